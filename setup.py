@@ -1,0 +1,30 @@
+"""ament_python package `monopod`; builds with colcon on ROS 2 Jazzy and installs with pip."""
+from glob import glob
+
+from setuptools import find_packages, setup
+
+PACKAGE = "monopod"
+
+setup(
+    name=PACKAGE,
+    version="0.1.0",
+    packages=find_packages(include=["monopod_sim*", "monopod_control*", "monopod_msgs_py*",
+                                    "monopod_tools*"]),
+    package_data={"monopod_sim": ["scenarios/*.yaml"]},
+    data_files=[
+        ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
+        (f"share/{PACKAGE}", ["package.xml"]),
+        (f"share/{PACKAGE}/launch", glob("launch/*.py")),
+    ],
+    install_requires=["numpy", "scipy", "numba", "pyyaml"],
+    zip_safe=False,
+    python_requires=">=3.10",
+    description="Monopod x-MP hopping on viscoplastic planetary terrain, as a ROS 2 node graph",
+    license="Apache-2.0",
+    tests_require=["pytest"],
+    entry_points={
+        "console_scripts": [
+            "monopod = monopod_tools.cli:main",
+        ],
+    },
+)
