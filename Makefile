@@ -7,7 +7,7 @@ STAMP := $(VENV)/.installed
 OUT ?= out
 # DDS stays on loopback with a private domain and log dir for everything started from here.
 export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
-export ROS_DOMAIN_ID ?= $(shell echo $$(( $$$$ % 200 + 20 )))
+export ROS_DOMAIN_ID ?= $(shell echo $$(( $$$$ % 80 + 20 )))
 export ROS_LOG_DIR ?= $(shell mktemp -d /tmp/monopod-roslog.XXXXXX)
 
 .PHONY: venv demo test bench clean

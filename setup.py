@@ -21,7 +21,6 @@ setup(
     python_requires=">=3.10",
     description="Monopod x-MP hopping on viscoplastic planetary terrain, as a ROS 2 node graph",
     license="Apache-2.0",
-    tests_require=["pytest"],
     entry_points={
         "console_scripts": [
             "monopod = monopod_tools.cli:main",

@@ -3,5 +3,5 @@ import os
 import tempfile
 
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-os.environ.setdefault("ROS_DOMAIN_ID", str(os.getpid() % 200 + 20))
+os.environ.setdefault("ROS_DOMAIN_ID", str(os.getpid() % 80 + 20))
 os.environ.setdefault("ROS_LOG_DIR", tempfile.mkdtemp(prefix="monopod-roslog-"))

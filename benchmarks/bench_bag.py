@@ -1,0 +1,72 @@
+"""Bag recording throughput: BagWriter with pre-serialized bytes, and serialize + write.
+
+Prints messages per second for sensor-tick traffic (WrenchStamped, JointState, Imu in turn),
+the shape the recorder sees at the 1 kHz tick rate. Target: >= 50k msg/s raw write.
+"""
+from __future__ import annotations
+
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from rclpy.serialization import serialize_message  # noqa: E402
+
+from monopod_msgs_py import convert, topics  # noqa: E402
+from monopod_tools.bag import BagReader, BagWriter  # noqa: E402
+
+N_TICKS = 20_000
+
+
+def _ticks() -> list[tuple]:
+    rng = np.random.default_rng(0)
+    out = []
+    for k in range(N_TICKS):
+        row = rng.normal(size=10)
+        row[0] = k / 1000.0
+        out.append((convert.seconds_to_ns(row[0]), convert.tick_to_msgs(row, (1.0, 2.0))))
+    return out
+
+
+def _bench(bag_dir: Path, ticks: list[tuple], serialize: bool) -> float:
+    names = [t.name for t in topics.SENSOR_TOPICS]
+    payload = [(ns, [serialize_message(m) for m in msgs]) for ns, msgs in ticks]
+    start = time.perf_counter()
+    with BagWriter(bag_dir) as bag:
+        for t in topics.SENSOR_TOPICS:
+            bag.add_topic(t.name, t.ros_type, t.qos)
+        if serialize:
+            for ns, msgs in ticks:
+                for name, msg in zip(names, msgs):
+                    bag.write(name, serialize_message(msg), ns)
+        else:
+            for ns, datas in payload:
+                for name, data in zip(names, datas):
+                    bag.write(name, data, ns)
+    elapsed = time.perf_counter() - start
+    with BagReader(bag_dir) as reader:
+        assert reader.message_count == 3 * len(ticks)
+    return 3 * len(ticks) / elapsed
+
+
+def main() -> int:
+    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    ticks = _ticks()
+    with tempfile.TemporaryDirectory() as tmp:
+        raw = _bench(Path(tmp) / "raw", ticks, serialize=False)
+        size = (Path(tmp) / "raw" / "raw_0.mcap").stat().st_size
+        full = _bench(Path(tmp) / "ser", ticks, serialize=True)
+    print(f"bag write, pre-serialized bytes: {raw:,.0f} msg/s "
+          f"({3 * N_TICKS} msgs, {size / 3 / N_TICKS:.0f} B/msg on disk)")
+    print(f"bag write, serialize + write:    {full:,.0f} msg/s")
+    print(f"target >= 50,000 msg/s raw write: {'met' if raw >= 50_000 else 'MISSED'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,221 @@
+"""The controller facade (docs/architecture.md): sensor ticks in, stride commands out.
+
+It runs the body-state estimator on every tick, finds the touchdown and liftoff ticks from the
+contact column (the contact rule the motor driver applies to the same samples), logs each
+stance, measures each touchdown ground point (eqs 18-19), and at every liftoff tick asks the
+stride policy (x-MP or the Raibert baseline) for the next stride's command. All per-tick work
+is vectorised over a batch and every decision depends only on the logged arrays, so feeding
+ticks one at a time or in batches gives bit-identical results.
+"""
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass, field, replace
+from typing import Any, Protocol
+
+import numpy as np
+
+from monopod_control.decision import StrideContext, StridePolicy, Targets
+from monopod_control.estimator import BodyEstimator, EstimatorConfig
+from monopod_control.raibert import RaibertConfig, RaibertPolicy
+from monopod_control.stance_log import StanceLog, stance_rows
+from monopod_control.touchdown import GroundPoint, ground_point
+from monopod_control.xmp import XmpConfig, XmpPolicy
+from monopod_msgs_py.contact_rule import ContactThresholds
+from monopod_msgs_py.robot import RobotParams
+from monopod_msgs_py.samples import COL, StateEstimate, StrideCommand
+
+ALGORITHMS = ("xmp", "raibert")
+# Columns of the estimator output (see :class:`StateEstimator`).
+EST_BODY, EST_FOOT, EST_FOOT_VEL, EST_CONTACT = slice(0, 4), slice(4, 8), slice(6, 8), 8
+GROUND_POINTS_KEPT = 2   # eq 20 needs the last two touchdown points
+
+
+class StateEstimator(Protocol):
+    """What the facade needs from a body-state estimator (monopod_control.estimator)."""
+
+    def update(self, ticks: np.ndarray) -> np.ndarray:
+        """``(n, N_SENSOR_FIELDS)`` ticks -> ``(n, 9)``: body x, y, vx, vy, foot x, y, vx, vy
+        (world frame) and in_contact (0/1) per tick."""
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    """Controller configuration.
+
+    Attributes
+    ----------
+    algorithm : str
+        ``"xmp"`` or ``"raibert"`` (baseline).
+    xmp : XmpConfig
+        x-MP parameters; also the targets and flight servo gains in force for either policy.
+    raibert : RaibertConfig
+        Baseline parameters.
+    estimator : EstimatorConfig or None
+        Estimator settings (None: its defaults).
+    initial_ground_height_m : float
+        Height of the ground under the release point in the estimate's world frame, the
+        touchdown reference of stride 1 (no touchdown has been measured yet).
+    """
+
+    algorithm: str = "xmp"
+    xmp: XmpConfig = field(default_factory=XmpConfig)
+    raibert: RaibertConfig = field(default_factory=RaibertConfig)
+    estimator: EstimatorConfig | None = None
+    initial_ground_height_m: float = 0.0
+
+    def __post_init__(self) -> None:
+        if self.algorithm not in ALGORITHMS:
+            raise ValueError(f"algorithm must be one of {ALGORITHMS}, got {self.algorithm!r}")
+
+    @property
+    def flight_gains(self) -> tuple[float, float]:
+        """(K_p [N*m/rad], K_d [N*m*s/rad]) of the flight servo for the motor driver."""
+        return self.xmp.flight_kp_Nm_per_rad, self.xmp.flight_kd_Nms_per_rad
+
+
+def make_policy(config: ControllerConfig, robot: RobotParams,
+                gravity_mps2: float) -> StridePolicy:
+    """The stride policy selected by ``config.algorithm``."""
+    if config.algorithm == "raibert":
+        return RaibertPolicy(config.raibert, robot, gravity_mps2)
+    return XmpPolicy(config.xmp, robot, gravity_mps2)
+
+
+class Controller:
+    """Per-run controller state; build with :func:`make_controller`.
+
+    Parameters
+    ----------
+    config : ControllerConfig
+        Configuration.
+    robot : RobotParams
+        The controller's estimate of the robot.
+    gravity_mps2 : float
+        g.
+    thresholds : ContactThresholds
+        The contact rule shared with the motor driver.
+    initial : StateEstimate
+        Release state: body at apex (vy = 0) with the leg vertical at rest length, moving
+        rigidly with the body.
+    estimator : StateEstimator, optional
+        Replaces the :class:`~monopod_control.estimator.BodyEstimator` (true-state debugging,
+        tests).
+    """
+
+    def __init__(self, config: ControllerConfig, robot: RobotParams, gravity_mps2: float,
+                 thresholds: ContactThresholds, initial: StateEstimate,
+                 estimator: StateEstimator | None = None) -> None:
+        self.config = config
+        self.robot = robot
+        self._estimator = estimator if estimator is not None else BodyEstimator(
+            robot, gravity_mps2, thresholds, initial, config.estimator)
+        self._policy = make_policy(config, robot, gravity_mps2)
+        self._targets = Targets(config.xmp.speed_target_mps, config.xmp.clearance_target_m)
+        self._initial = initial
+        self._initial_command: StrideCommand | None = None
+        self._estimate = initial
+        self._in_contact = bool(initial.in_contact)
+        self._stride = 1                      # the stride whose flight is under way at t0
+        self._ground_points: deque[GroundPoint] = deque(maxlen=GROUND_POINTS_KEPT)
+        self._stance_chunks: list[np.ndarray] = []
+        self._foot_velocity_td = np.zeros(2)
+        self._last_foot_velocity = np.array([initial.vx, initial.vy])
+        self.stride_log: list[dict[str, Any]] = []
+
+    @property
+    def estimate(self) -> StateEstimate:
+        """Latest body-state estimate."""
+        return self._estimate
+
+    @property
+    def targets(self) -> Targets:
+        """Objectives in force."""
+        return self._targets
+
+    def set_targets(self, speed_mps: float | None = None,
+                    clearance_m: float | None = None) -> None:
+        """Change the objectives; they apply from the next decision on."""
+        changes = {k: v for k, v in (("speed_mps", speed_mps), ("clearance_m", clearance_m))
+                   if v is not None}
+        self._targets = replace(self._targets, **changes)
+
+    def initial_command(self) -> StrideCommand:
+        """Command of stride 1 at t0 from the release state (computed once)."""
+        if self._initial_command is None:
+            ini = self._initial
+            body = np.array([ini.x, ini.y, ini.vx, ini.vy])
+            foot = body - np.array([0.0, self.robot.leg_rest_length_m, 0.0, 0.0])
+            self._initial_command = self._decide(1, ini.t, body, foot, None)
+        return self._initial_command
+
+    def process(self, ticks: np.ndarray) -> list[StrideCommand]:
+        """Consume sensor ticks; return one command per liftoff tick among them."""
+        ticks = np.atleast_2d(np.asarray(ticks, dtype=np.float64))
+        if ticks.shape[0] == 0:
+            return []
+        est = np.asarray(self._estimator.update(ticks), dtype=np.float64)
+        contact = est[:, EST_CONTACT] > 0.5
+        previous = np.concatenate(([self._in_contact], contact[:-1]))
+        switches = np.flatnonzero(contact != previous)
+        commands = []
+        start = 0
+        for i in switches:
+            if self._in_contact:                       # stance [start, i) ends at liftoff i
+                self._stance_chunks.append(stance_rows(ticks[start:i], est[start:i]))
+                commands.append(self._on_liftoff(ticks[i], est[i]))
+            else:                                      # touchdown tick i
+                self._on_touchdown(ticks[i], est[i],
+                                   est[i - 1, EST_FOOT_VEL] if i > 0 else self._last_foot_velocity)
+            self._in_contact = not self._in_contact
+            start = i
+        if self._in_contact:
+            self._stance_chunks.append(stance_rows(ticks[start:], est[start:]))
+        self._last_foot_velocity = est[-1, EST_FOOT_VEL].copy()
+        last = est[-1]
+        self._estimate = StateEstimate(float(ticks[-1, COL["t"]]), float(last[0]),
+                                       float(last[1]), float(last[2]), float(last[3]),
+                                       bool(contact[-1]))
+        return commands
+
+    def _on_touchdown(self, tick: np.ndarray, est: np.ndarray,
+                      foot_velocity_before: np.ndarray) -> None:
+        self._ground_points.append(ground_point(float(est[0]), float(est[1]),
+                                                float(tick[COL["leg_length"]]),
+                                                float(tick[COL["leg_angle"]])))   # eqs 18-19
+        self._foot_velocity_td = np.array(foot_velocity_before, dtype=np.float64)
+        self._stance_chunks = []
+
+    def _on_liftoff(self, tick: np.ndarray, est: np.ndarray) -> StrideCommand:
+        # a run released in contact has a stance without a measured touchdown: no log then
+        log = (StanceLog(np.vstack(self._stance_chunks), self._foot_velocity_td,
+                         float(tick[COL["t"]])) if self._ground_points else None)
+        self._stance_chunks = []
+        self._stride += 1
+        return self._decide(self._stride, float(tick[COL["t"]]), est[EST_BODY].copy(),
+                            est[EST_FOOT].copy(), log)
+
+    def _decide(self, stride: int, t: float, body: np.ndarray, foot: np.ndarray,
+                stance: StanceLog | None) -> StrideCommand:
+        ctx = StrideContext(stride, t, body, foot, self._targets, tuple(self._ground_points),
+                            GroundPoint(self._initial.x, self.config.initial_ground_height_m),
+                            stance)
+        decision = self._policy.decide(ctx)
+        measured = self._ground_points[-1] if stance is not None else None
+        self.stride_log.append({
+            "stride": stride, "t_decision": t, "algorithm": self.config.algorithm,
+            "gamma_td": decision.touchdown_angle, "tau_s": decision.stance_torque,
+            "speed_target": self._targets.speed_mps, "clearance_target": self._targets.clearance_m,
+            "measured_td_x": measured.x if measured else float("nan"),
+            "measured_td_y": measured.y if measured else float("nan"),
+            "stance_duration": stance.duration if stance is not None else float("nan"),
+            **decision.log,
+        })
+        return StrideCommand(t, stride, decision.touchdown_angle, decision.stance_torque)
+
+
+def make_controller(config: ControllerConfig, robot: RobotParams, gravity_mps2: float,
+                    thresholds: ContactThresholds, initial: StateEstimate,
+                    estimator: StateEstimator | None = None) -> Controller:
+    """Build the controller facade (docs/architecture.md)."""
+    return Controller(config, robot, gravity_mps2, thresholds, initial, estimator)

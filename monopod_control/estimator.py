@@ -1,0 +1,462 @@
+"""Body-state estimator of the planar monopod (design note section 5, paper section 4.4).
+
+Model-based fusion of the foot force sensor, the leg encoders and the IMU. Two facts of the
+model (eqs 8-11) carry it:
+
+* Momentum balance of the whole robot: the centre of mass (CoM) of body + foot accelerates
+  with ``g_vec + F_ground / (M + m)`` whatever the leg does, because the spring, damper and
+  hip torque are internal forces. In flight ``F_ground = 0`` and the CoM is exactly ballistic;
+  the body alone is not (leg swing and the ~26 Hz ringing of the leg spring move it by
+  ``m / (M + m)`` of the leg motion).
+* Kinematics: the leg vector ``r = l (sin g, -cos g)`` from the encoders ties body, foot and
+  CoM together: ``body = c - m/(M+m) r``, ``foot = c + M/(M+m) r``.
+
+Per axis (x forward, y up; the body does not pitch, paper assumption iv, so IMU axes are world
+axes and the axes decouple) a 5-state linear Kalman filter runs on
+
+    [c, w, v_b, b, p_c] = CoM position, CoM velocity, body velocity, IMU bias, contact point.
+
+Prediction: ``w`` with the ground force from the force sensor (in flight exactly ballistic);
+``v_b`` with the IMU specific force minus its bias. Two accelerometers on two different points
+are fused through the measured leg rate, ``w - v_b = m/(M+m) dr/dt``. The force sensor is
+unbiased and sees the CoM directly, but samples the foot's impact spike at only 1 kHz; the IMU
+sees the body behind the leg spring (smooth) but is biased; the filter weights them per tick.
+
+Stance (contact rule on the axial force, the same rule as the motor driver): the contact point
+``p_c`` is frozen at touchdown (initialised from ``c + M/(M+m) r``, fully correlated with the
+flight estimate) and the encoders measure ``p_c - c = M/(M+m) r``. Horizontally the foot
+velocity is zero while it sticks; where the ground force is outside a friction cone the foot
+is treated as slipping and ``p_c`` may move freely (the momentum balance then tracks the
+CoM). Vertically the foot sinks into compliant ground by millimetres to centimetres, so
+``p_c`` is the undeformed surface under the foot and the foot is ``p_c - depth(F_n)`` by a
+Hertz-like law with a reference stiffness, with a standard deviation proportional to the
+depth (the soil is not known); permanent deformation is a slow random walk of ``p_c``.
+Touchdown thus corrects the flight: the stance constraint reveals the CoM velocity, and the
+filter's position-velocity correlation built up over the flight carries that correction back
+to the position.
+
+Limits: absolute height is unobservable (design note 5). The vertical CoM velocity is only
+anchored by the sink law, whose error (soil stiffness, Hunt-Crossley damping, permanent
+deformation) makes the height drift by centimetres over 20 m; horizontal position stays
+within millimetres. The gyro is not used (the body does not pitch).
+
+All per-tick work runs in one numba kernel over the batch; the estimator state is one flat
+float64 array, so that feeding ticks one by one or in batches gives bit-identical results and
+a copy/restore of the estimator is a plain array copy.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+from monopod_msgs_py.contact_rule import ContactThresholds, next_in_contact
+from monopod_msgs_py.robot import RobotParams
+from monopod_msgs_py.samples import COL, N_SENSOR_FIELDS, StateEstimate
+
+_next_in_contact = njit(cache=True)(next_in_contact)
+
+# Sensor-tick columns as plain ints (numba reads module-level ints as constants).
+_T, _FA, _FL = COL["t"], COL["force_axial"], COL["force_lateral"]
+_GAM, _LEN, _GDOT, _LDOT = (COL["leg_angle"], COL["leg_length"], COL["leg_angle_rate"],
+                            COL["leg_length_rate"])
+_AX, _AZ = COL["accel_x"], COL["accel_z"]
+
+# Output columns of BodyEstimator.update.
+OUTPUT_FIELDS: tuple[str, ...] = ("x", "y", "vx", "vy", "x_ft", "y_ft", "vx_ft", "vy_ft",
+                                  "in_contact")
+N_OUTPUT = len(OUTPUT_FIELDS)
+
+# Filter state per axis.
+S_C, S_W, S_V, S_B, S_P = range(5)
+N_X = 5
+N_AXES = 2
+
+# Auxiliary scalars of the estimator state (slots of the aux part of the state buffer).
+(A_INIT, A_T, A_CONTACT, A_FX, A_FY) = range(5)
+A_OUT = 5                     # last output row, N_OUTPUT slots
+N_AUX = A_OUT + N_OUTPUT
+
+# Layout of the flat state buffer: x (2, 5) | P (2, 5, 5) | aux.
+_X_END = N_AXES * N_X
+_P_END = _X_END + N_AXES * N_X * N_X
+N_STATE = _P_END + N_AUX
+
+# Slots of the parameter vector of the kernel.
+(K_M, K_MF, K_G, K_TD, K_LO, K_VF, K_VACC, K_QBIAS, K_VQ_A, K_VQ_L, K_VRATE_A, K_VRATE_L,
+ K_IMPACT, K_SLIP_RATIO, K_SLIP_STD, K_CREEP_STD, K_SINK_WALK, K_SINK_K, K_SINK_EXP,
+ K_ZUPT_STD, K_P0, K_V0, K_B0, K_SINK_FRAC) = range(24)
+N_K = 24
+
+
+@dataclass(frozen=True)
+class EstimatorConfig:
+    """Sensor noise model and filter tuning (all SI). Sensor defaults = the simulator's.
+
+    Attributes
+    ----------
+    force_std_N : float
+        Foot force sensor noise per axis and sample.
+    leg_angle_resolution_rad, leg_length_resolution_m : float
+        Encoder quantisation steps (treated as uniform noise, variance step^2 / 12).
+    leg_angle_rate_std_radps, leg_length_rate_std_mps : float
+        Noise of the encoder rate channels.
+    accel_std_mps2 : float
+        IMU accelerometer noise per axis and sample.
+    accel_sampling_std_mps2 : float
+        Extra per-sample error of the IMU as an integrator input: a sample is a point value of
+        a body acceleration that steps with the held hip torque at every flight tick and rings
+        with the leg spring, so one sample per tick misrepresents the interval. Measured on the
+        simulator: weighting the IMU by its sensor noise alone lets it pull the CoM velocity
+        by ~1 mm/s.
+    accel_bias_std_mps2 : float
+        Prior standard deviation of the constant accelerometer bias.
+    accel_bias_walk_mps2_per_sqrt_s : float
+        Random walk allowed to the bias, so that the filter keeps tracking it.
+    impact_force_factor : float
+        Extra CoM-acceleration noise per tick as a fraction of the change of the ground force
+        since the previous tick: the trapezoidal integral of a 1 kHz force sample misses part
+        of the foot's impact spike, and this makes the filter lean on the (smooth) IMU there.
+    slip_force_ratio : float
+        The foot is treated as slipping while ``|F_x| > ratio * F_y`` (world frame). Below the
+        smallest Coulomb coefficient expected (0.4, soft soil), above the stick ratio of a
+        leg within ~10 deg of vertical on slopes up to 5 deg.
+    slip_speed_std_mps : float
+        Random-walk speed of the contact point while slipping (the foot is arrested from
+        about the hopping speed).
+    creep_speed_std_mps : float
+        Random-walk speed of the contact point while sticking (horizontal).
+    sink_walk_std_m_per_sqrt_s : float
+        Random walk of the contact point's height during stance (permanent deformation of
+        soft ground that the elastic law below does not cover).
+    sink_stiffness_N_per_m_exp, sink_exponent : float
+        Sink law ``depth = (F_n / k)^(1 / n)`` of the foot below the contact point for the
+        world-vertical ground force F_n: reference contact stiffness k [N/m^n] and Hertz
+        exponent n (paper: stiff soil 4e5, n = 1.5).
+    sink_std_fraction : float
+        Standard deviation of that depth as a fraction of it (soil and damping unknown).
+    foot_speed_std_mps : float
+        Standard deviation of the zero-foot-velocity pseudo-measurement while sticking.
+    initial_position_std_m, initial_velocity_std_mps : float
+        Uncertainty of the release state passed to the constructor.
+    """
+
+    force_std_N: float = 0.2
+    leg_angle_resolution_rad: float = 2.0 * math.pi / 2**14
+    leg_length_resolution_m: float = 1e-5
+    leg_angle_rate_std_radps: float = 0.01
+    leg_length_rate_std_mps: float = 0.001
+    accel_std_mps2: float = 0.05
+    accel_sampling_std_mps2: float = 0.5
+    accel_bias_std_mps2: float = 0.02
+    accel_bias_walk_mps2_per_sqrt_s: float = 1e-4
+    impact_force_factor: float = 0.05
+    slip_force_ratio: float = 0.3
+    slip_speed_std_mps: float = 1.0
+    creep_speed_std_mps: float = 1e-4
+    sink_walk_std_m_per_sqrt_s: float = 1e-3
+    sink_stiffness_N_per_m_exp: float = 4e5
+    sink_exponent: float = 1.5
+    sink_std_fraction: float = 0.3
+    foot_speed_std_mps: float = 1e-3
+    initial_position_std_m: float = 1e-3
+    initial_velocity_std_mps: float = 1e-2
+
+    def __post_init__(self) -> None:
+        for name, value in self.__dict__.items():
+            if not value >= 0.0:
+                raise ValueError(f"estimator.{name} must be >= 0, got {value!r}")
+        for name in ("sink_stiffness_N_per_m_exp", "sink_exponent", "foot_speed_std_mps",
+                     "initial_position_std_m", "initial_velocity_std_mps"):
+            if not getattr(self, name) > 0.0:
+                raise ValueError(f"estimator.{name} must be > 0, got {getattr(self, name)!r}")
+
+
+def _kernel_params(robot: RobotParams, gravity_mps2: float, thresholds: ContactThresholds,
+                   cfg: EstimatorConfig) -> np.ndarray:
+    """The flat parameter vector of :func:`_run` (variances where the kernel needs them)."""
+    k = np.zeros(N_K)
+    k[K_M], k[K_MF], k[K_G] = robot.body_mass_kg, robot.foot_mass_kg, gravity_mps2
+    k[K_TD], k[K_LO] = thresholds.touchdown_N, thresholds.liftoff_N
+    k[K_VF] = cfg.force_std_N ** 2
+    k[K_VACC] = cfg.accel_std_mps2 ** 2 + cfg.accel_sampling_std_mps2 ** 2
+    k[K_QBIAS] = cfg.accel_bias_walk_mps2_per_sqrt_s ** 2
+    k[K_VQ_A] = cfg.leg_angle_resolution_rad ** 2 / 12.0
+    k[K_VQ_L] = cfg.leg_length_resolution_m ** 2 / 12.0
+    k[K_VRATE_A] = cfg.leg_angle_rate_std_radps ** 2
+    k[K_VRATE_L] = cfg.leg_length_rate_std_mps ** 2
+    k[K_IMPACT] = cfg.impact_force_factor
+    k[K_SLIP_RATIO] = cfg.slip_force_ratio
+    k[K_SLIP_STD] = cfg.slip_speed_std_mps
+    k[K_CREEP_STD] = cfg.creep_speed_std_mps
+    k[K_SINK_WALK] = cfg.sink_walk_std_m_per_sqrt_s ** 2
+    k[K_SINK_K] = cfg.sink_stiffness_N_per_m_exp
+    k[K_SINK_EXP] = cfg.sink_exponent
+    k[K_ZUPT_STD] = cfg.foot_speed_std_mps ** 2
+    k[K_P0] = cfg.initial_position_std_m ** 2
+    k[K_V0] = cfg.initial_velocity_std_mps ** 2
+    k[K_B0] = cfg.accel_bias_std_mps2 ** 2
+    k[K_SINK_FRAC] = cfg.sink_std_fraction
+    return k
+
+
+@njit(cache=True)
+def _update(x: np.ndarray, P: np.ndarray, ia: int, ca: float, ib: int, cb: float,
+            z: float, r: float, ph: np.ndarray) -> None:
+    """Scalar Kalman update with ``h = ca e_ia + cb e_ib`` (in place on x, P)."""
+    for i in range(N_X):
+        ph[i] = ca * P[i, ia] + cb * P[i, ib]
+    inv_s = 1.0 / (ca * ph[ia] + cb * ph[ib] + r)
+    gain = (z - (ca * x[ia] + cb * x[ib])) * inv_s
+    for i in range(N_X):
+        x[i] += ph[i] * gain
+    # (ph_i * ph_j) * inv_s keeps P bitwise symmetric
+    for i in range(N_X):
+        for j in range(N_X):
+            P[i, j] -= ph[i] * ph[j] * inv_s
+
+
+@njit(cache=True)
+def _predict(x: np.ndarray, P: np.ndarray, dt: float, a_com: float, a_body: float,
+             q_com: float, q_body: float, q_bias: float, q_contact: float) -> None:
+    """Propagate one axis over dt: c, w with the CoM acceleration, v_b with the IMU."""
+    x[S_C] += x[S_W] * dt + 0.5 * a_com * dt * dt
+    x[S_W] += a_com * dt
+    x[S_V] += (a_body - x[S_B]) * dt
+    # P <- Phi P Phi' for Phi = I + dt (e_c e_w' - e_v e_b'); rows then columns, in place
+    for j in range(N_X):
+        P[S_C, j] += dt * P[S_W, j]
+        P[S_V, j] -= dt * P[S_B, j]
+    for i in range(N_X):
+        P[i, S_C] += dt * P[i, S_W]
+        P[i, S_V] -= dt * P[i, S_B]
+    # white acceleration held over the step: G = (dt^2/2, dt) on (c, w)
+    P[S_C, S_C] += q_com * dt ** 4 / 4.0
+    P[S_C, S_W] += q_com * dt ** 3 / 2.0
+    P[S_W, S_C] += q_com * dt ** 3 / 2.0
+    P[S_W, S_W] += q_com * dt * dt
+    P[S_V, S_V] += q_body * dt * dt
+    P[S_B, S_B] += q_bias * dt
+    P[S_P, S_P] += q_contact
+
+
+@njit(cache=True)
+def _run(ticks: np.ndarray, X: np.ndarray, P: np.ndarray, aux: np.ndarray, k: np.ndarray,
+         initial: np.ndarray, out: np.ndarray) -> None:
+    """Process the sensor ticks in order; state (X, P, aux) in place, one output row each.
+
+    ``initial`` = (t, x, y, vx, vy) of the release state, used on the very first tick.
+    """
+    mb, mf, g = k[K_M], k[K_MF], k[K_G]
+    mt = mb + mf
+    rb, rf = mf / mt, mb / mt            # body = c - rb r, foot = c + rf r
+    ph = np.empty(N_X)
+    for n in range(ticks.shape[0]):
+        row = ticks[n]
+        t = row[_T]
+        fa, fl = row[_FA], row[_FL]
+        gam, l = row[_GAM], row[_LEN]
+        gdot, ldot = row[_GDOT], row[_LDOT]
+        sg, cg = math.sin(gam), math.cos(gam)
+        # leg vector r = l (sin g, -cos g), its rate, and their noise variances per axis
+        r_ax = (l * sg, -l * cg)
+        rdot_ax = (ldot * sg + l * gdot * cg, -ldot * cg + l * gdot * sg)
+        vq_ax = (sg * sg * k[K_VQ_L] + l * l * cg * cg * k[K_VQ_A],
+                 cg * cg * k[K_VQ_L] + l * l * sg * sg * k[K_VQ_A])
+        vr_ax = (sg * sg * k[K_VRATE_L] + l * l * cg * cg * k[K_VRATE_A],
+                 cg * cg * k[K_VRATE_L] + l * l * sg * sg * k[K_VRATE_A])
+        # ground force on the foot in the world frame (monopod_msgs_py.samples frames)
+        fx = -fa * sg + fl * cg
+        fy = fa * cg + fl * sg
+        ax, ay = row[_AX], row[_AZ] - g     # body acceleration a = f + g_vec
+
+        if aux[A_INIT] == 0.0:
+            # release state at initial[0]; CoM and contact point from this tick's leg
+            vel0 = (initial[3], initial[4])
+            pos0 = (initial[1], initial[2])
+            for a in range(N_AXES):
+                X[a, S_C] = pos0[a] + rb * r_ax[a]
+                X[a, S_W] = vel0[a] + rb * rdot_ax[a]
+                X[a, S_V] = vel0[a]
+                X[a, S_B] = 0.0
+                X[a, S_P] = X[a, S_C] + rf * r_ax[a]
+                P[a, :, :] = 0.0
+                for i in (S_C, S_P):
+                    for j in (S_C, S_P):
+                        P[a, i, j] = k[K_P0]
+                for i in (S_W, S_V):
+                    for j in (S_W, S_V):
+                        P[a, i, j] = k[K_V0]
+                P[a, S_B, S_B] = k[K_B0]
+            aux[A_T] = initial[0]
+            aux[A_FX], aux[A_FY] = fx, fy
+            aux[A_INIT] = 1.0
+
+        was_contact = aux[A_CONTACT] != 0.0
+        contact = _next_in_contact(was_contact, fa, k[K_TD], k[K_LO])
+        touchdown = contact and not was_contact
+        dt = t - aux[A_T]
+        # trapezoidal inputs between the previous tick and this one; no ground force on an
+        # interval between two flight ticks: the CoM is exactly ballistic there
+        loaded = contact or was_contact
+        fbar = (0.5 * (aux[A_FX] + fx), 0.5 * (aux[A_FY] + fy))
+        dforce = (fx - aux[A_FX], fy - aux[A_FY])
+        # the IMU: this tick's sample. The hip torque is held from one tick to the next and
+        # set right after sampling, so a sample reflects the torque of the interval it ends;
+        # a step of the torque at every flight tick would bias a trapezoid rule
+        abody = (ax, ay)
+        grav = (0.0, -g)
+        # elastic sink for the current normal force, the friction cone for slip
+        fn = fy if fy > 0.0 else 0.0
+        sink = (fn / k[K_SINK_K]) ** (1.0 / k[K_SINK_EXP]) if contact else 0.0
+        slipping = abs(fx) > k[K_SLIP_RATIO] * fn
+
+        for a in range(N_AXES):
+            x = X[a]
+            Pa = P[a]
+            if loaded:
+                a_com = grav[a] + fbar[a] / mt
+                # two independent samples averaged: half the variance; plus the impact term
+                q_com = (0.5 * k[K_VF] + (k[K_IMPACT] * dforce[a]) ** 2) / (mt * mt)
+            else:
+                a_com = grav[a]
+                q_com = 0.0
+            q_contact = 0.0
+            if contact and not touchdown:
+                if a == 0:
+                    v = k[K_SLIP_STD] if slipping else k[K_CREEP_STD]
+                    q_contact = v * v * dt * dt
+                else:
+                    q_contact = k[K_SINK_WALK] * dt
+            if dt > 0.0:
+                _predict(x, Pa, dt, a_com, abody[a], q_com, k[K_VACC],
+                         k[K_QBIAS], q_contact)
+            if touchdown:
+                # contact point frozen here: p_c = c + rf r, correlated like c, plus the
+                # encoder noise of this tick
+                x[S_P] = x[S_C] + rf * r_ax[a] + (sink if a == 1 else 0.0)
+                for i in range(N_X):
+                    Pa[S_P, i] = Pa[S_C, i]
+                    Pa[i, S_P] = Pa[i, S_C]
+                Pa[S_P, S_P] = Pa[S_C, S_C] + rf * rf * vq_ax[a]
+                if a == 1:
+                    Pa[S_P, S_P] += (k[K_SINK_FRAC] * sink) ** 2
+            # w - v_b = rb dr/dt: the two accelerometers meet through the leg rate
+            _update(x, Pa, S_W, 1.0, S_V, -1.0, rb * rdot_ax[a], rb * rb * vr_ax[a], ph)
+            if contact and not touchdown:
+                r_pos = rf * rf * vq_ax[a]
+                z_pos = rf * r_ax[a]
+                if a == 1:
+                    # foot = p_c - sink: p_c is the undeformed surface under the foot
+                    z_pos += sink
+                    r_pos += (k[K_SINK_FRAC] * sink) ** 2
+                _update(x, Pa, S_P, 1.0, S_C, -1.0, z_pos, r_pos, ph)
+                if a == 0 and not slipping:
+                    # foot velocity ((M+m) w - M v_b) / m = 0 while it sticks
+                    _update(x, Pa, S_W, mt / mf, S_V, -mb / mf, 0.0, k[K_ZUPT_STD], ph)
+
+        for a in range(N_AXES):
+            x = X[a]
+            out[n, a] = x[S_C] - rb * r_ax[a]
+            out[n, 2 + a] = x[S_V]
+            out[n, 4 + a] = x[S_C] + rf * r_ax[a]
+            out[n, 6 + a] = (mt * x[S_W] - mb * x[S_V]) / mf
+        out[n, 8] = 1.0 if contact else 0.0
+        aux[A_T] = t
+        aux[A_CONTACT] = out[n, 8]
+        aux[A_FX], aux[A_FY] = fx, fy
+        for j in range(N_OUTPUT):
+            aux[A_OUT + j] = out[n, j]
+
+
+class BodyEstimator:
+    """Body and foot state from the sensor ticks (see the module docstring).
+
+    Parameters
+    ----------
+    robot : RobotParams
+        Robot description (masses; the leg spring is not needed).
+    gravity_mps2 : float
+        g [m/s^2].
+    thresholds : ContactThresholds
+        The contact rule shared with the motor driver.
+    initial : StateEstimate
+        Release state: body position and velocity at ``initial.t``; the leg is taken from the
+        first tick, moving with the body as the tick's rates say.
+    config : EstimatorConfig, optional
+        Noise model and tuning (defaults: the simulator's default sensors).
+    """
+
+    def __init__(self, robot: RobotParams, gravity_mps2: float, thresholds: ContactThresholds,
+                 initial: StateEstimate, config: EstimatorConfig | None = None) -> None:
+        if not gravity_mps2 > 0.0:
+            raise ValueError(f"gravity_mps2 must be > 0, got {gravity_mps2!r}")
+        self.config = config if config is not None else EstimatorConfig()
+        self.robot = robot
+        self._k = _kernel_params(robot, gravity_mps2, thresholds, self.config)
+        self._initial = np.array([initial.t, initial.x, initial.y, initial.vx, initial.vy])
+        self._buf = np.zeros(N_STATE)
+        aux = self._aux
+        aux[A_CONTACT] = 1.0 if initial.in_contact else 0.0
+        aux[A_T] = initial.t
+        aux[A_OUT:A_OUT + 4] = (initial.x, initial.y, initial.vx, initial.vy)
+        aux[A_OUT + 8] = aux[A_CONTACT]
+
+    @property
+    def _X(self) -> np.ndarray:
+        return self._buf[:_X_END].reshape(N_AXES, N_X)
+
+    @property
+    def _P(self) -> np.ndarray:
+        return self._buf[_X_END:_P_END].reshape(N_AXES, N_X, N_X)
+
+    @property
+    def _aux(self) -> np.ndarray:
+        return self._buf[_P_END:]
+
+    def update(self, ticks: np.ndarray) -> np.ndarray:
+        """Process ``(n, N_SENSOR_FIELDS)`` sensor ticks (time order).
+
+        Returns
+        -------
+        numpy.ndarray
+            ``(n, 9)`` float64 per tick: body x, y, vx, vy; foot x, y, vx, vy (world frame);
+            in_contact (0/1) by the contact rule on the axial force.
+        """
+        ticks = np.ascontiguousarray(np.atleast_2d(ticks), dtype=np.float64)
+        if ticks.shape[1] != N_SENSOR_FIELDS:
+            raise ValueError(f"ticks must have {N_SENSOR_FIELDS} columns, got {ticks.shape}")
+        out = np.empty((ticks.shape[0], N_OUTPUT))
+        _run(ticks, self._X, self._P, self._aux, self._k, self._initial, out)
+        return out
+
+    @property
+    def state(self) -> StateEstimate:
+        """Latest body-state estimate."""
+        aux = self._aux
+        o = aux[A_OUT:A_OUT + N_OUTPUT]
+        return StateEstimate(float(aux[A_T]), float(o[0]), float(o[1]), float(o[2]),
+                             float(o[3]), bool(o[8] > 0.5))
+
+    @property
+    def covariance(self) -> np.ndarray:
+        """Copy of the per-axis covariance ``(2, 5, 5)`` of [c, w, v_b, b, p_c]."""
+        return self._P.copy()
+
+    @property
+    def accel_bias(self) -> np.ndarray:
+        """Estimated IMU accelerometer bias (x, z) [m/s^2]."""
+        return self._X[:, S_B].copy()
+
+    def get_state(self) -> np.ndarray:
+        """Copy of the whole estimator state (one flat float64 array)."""
+        return self._buf.copy()
+
+    def set_state(self, state: np.ndarray) -> None:
+        """Restore a state from :meth:`get_state` (of an estimator with the same setup)."""
+        state = np.asarray(state, dtype=np.float64)
+        if state.shape != self._buf.shape:
+            raise ValueError(f"state must have shape {self._buf.shape}, got {state.shape}")
+        self._buf[:] = state

@@ -1,0 +1,327 @@
+"""The x-MP stride decision (paper section 4; spec 4.3 A, 4.4) and its energy metrics (eq 25).
+
+At the liftoff of stride j-1: identify the equivalent model from the stance just ended
+(:func:`monopod_control.equivalent.identify`), predict the touchdown ground point
+(:mod:`monopod_control.touchdown`, eqs 18-23), set h_des by eq 24, update the bias
+correction from the apex the coming flight is already bound to reach, and solve
+``predict(gamma_td, tau_s) = (h*, xdot*)`` by bounded 2-D shooting warm-started from the
+previous stride. The shooting solver is a numba-compiled projected Levenberg-Marquardt
+iteration around :func:`monopod_control.equivalent.stride`, so a decision costs a few tens of
+microseconds.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from numba import njit
+
+from monopod_control.decision import StrideContext, StrideDecision
+from monopod_control.equivalent import (IdentificationOptions, StrideOptions, identify,
+                                        nominal_model, stride)
+from monopod_control.touchdown import (center_of_mass, com_leg_length, desired_apex_height,
+                                       predict_touchdown, slope_estimate)
+from monopod_msgs_py.robot import RobotParams
+
+# Exit codes of the shooting solver.
+CONVERGED = 0
+MAX_ITERATIONS = 1
+STALLED = 2        # no descent possible: a bound is active or the target is unreachable
+SOLVER_STATUS = {CONVERGED: "converged", MAX_ITERATIONS: "max_iterations", STALLED: "stalled"}
+
+
+@dataclass(frozen=True)
+class ShootingOptions:
+    """Settings of the 2-D shooting solve (spec 4.3 A).
+
+    Attributes
+    ----------
+    max_iterations : int
+        Levenberg-Marquardt iterations (each costs three equivalent strides).
+    tolerance : float
+        Converged when the scaled residual norm is below this.
+    height_scale_m, speed_scale_mps : float
+        Residual scales: a height error of ``height_scale_m`` weighs as much as a speed
+        error of ``speed_scale_mps`` when the target is out of reach.
+    fd_step_angle_rad, fd_step_torque_Nm : float
+        Forward-difference steps of the Jacobian. The stride is smooth to ~1e-13 (liftoff
+        located to machine precision), so small steps are accurate.
+    initial_damping : float
+        Starting Marquardt parameter (small: start as Gauss-Newton).
+    max_damping_increases : int
+        Rejected trial steps per iteration before the solver reports STALLED.
+    """
+
+    max_iterations: int = 30
+    tolerance: float = 1e-9
+    height_scale_m: float = 0.01
+    speed_scale_mps: float = 0.01
+    fd_step_angle_rad: float = 1e-7
+    fd_step_torque_Nm: float = 1e-6
+    initial_damping: float = 1e-6
+    max_damping_increases: int = 12
+
+    def __post_init__(self) -> None:
+        for name in ("tolerance", "height_scale_m", "speed_scale_mps", "fd_step_angle_rad",
+                     "fd_step_torque_Nm", "initial_damping"):
+            if not getattr(self, name) > 0.0:
+                raise ValueError(f"solver.{name} must be > 0, got {getattr(self, name)!r}")
+        if self.max_iterations < 1 or self.max_damping_increases < 1:
+            raise ValueError("solver iteration counts must be >= 1")
+
+
+@dataclass(frozen=True)
+class XmpConfig:
+    """x-MP parameters. The defaults are meant for every soil and gravity (no per-scenario tuning).
+
+    Attributes
+    ----------
+    speed_target_mps : float
+        xdot_des [m/s] (paper section 5: 0.6).
+    clearance_target_m : float
+        dh_cl,des [m] (eq 24; paper: 0.32).
+    flight_kp_Nm_per_rad, flight_kd_Nms_per_rad : float
+        Flight PD servo gains (spec 4.5). The servo runs in the robot's motor driver; they
+        live here because the controller owns the servo design: swing inertia
+        ``mu L^2 ~ 0.040 kg m^2`` critically damped at 60 rad/s.
+    touchdown_angle_min_rad, touchdown_angle_max_rad : float
+        Bounds of gamma_td (spec 4.3: -10 deg, 30 deg).
+    stance_torque_limit_Nm : float or None
+        Bound on |tau_s|; None uses the robot's actuator limit.
+    bias_gain : float
+        Gain of the apex bias correction (spec 4.4: 1 = deadbeat on a constant model bias;
+        0 disables it).
+    bias_limit_height_m, bias_limit_speed_mps : float
+        Clamp of the accumulated corrections (anti-windup while a torque bound is active).
+    com_refinement : bool
+        Predict the touchdown point from the CoM with L_c (spec 3) rather than from the
+        body with L (the paper's literal eqs 21-22).
+    slope_min_dx_m : float
+        Touchdown points closer than this give no slope estimate (eq 20 ill-conditioned).
+    slope_limit_rad : float
+        Clip of the slope estimate.
+    solver, stride, identification : options dataclasses
+        See :class:`ShootingOptions`, :class:`~monopod_control.equivalent.StrideOptions`,
+        :class:`~monopod_control.equivalent.IdentificationOptions`.
+    """
+
+    speed_target_mps: float = 0.6
+    clearance_target_m: float = 0.32
+    flight_kp_Nm_per_rad: float = 144.0
+    flight_kd_Nms_per_rad: float = 4.8
+    touchdown_angle_min_rad: float = math.radians(-10.0)
+    touchdown_angle_max_rad: float = math.radians(30.0)
+    stance_torque_limit_Nm: float | None = None
+    bias_gain: float = 1.0
+    bias_limit_height_m: float = 0.1
+    bias_limit_speed_mps: float = 0.3
+    com_refinement: bool = True
+    slope_min_dx_m: float = 0.02
+    slope_limit_rad: float = math.radians(10.0)
+    solver: ShootingOptions = field(default_factory=ShootingOptions)
+    stride: StrideOptions = field(default_factory=StrideOptions)
+    identification: IdentificationOptions = field(default_factory=IdentificationOptions)
+
+    def __post_init__(self) -> None:
+        if not self.clearance_target_m > 0.0:
+            raise ValueError(f"clearance_target_m must be > 0, got {self.clearance_target_m!r}")
+        if self.flight_kp_Nm_per_rad <= 0.0 or self.flight_kd_Nms_per_rad < 0.0:
+            raise ValueError("flight gains need kp > 0, kd >= 0")
+        if not (-0.5 * math.pi < self.touchdown_angle_min_rad < self.touchdown_angle_max_rad
+                < 0.5 * math.pi):
+            raise ValueError("need -pi/2 < touchdown_angle_min_rad < touchdown_angle_max_rad "
+                             "< pi/2")
+        if self.stance_torque_limit_Nm is not None and not self.stance_torque_limit_Nm > 0.0:
+            raise ValueError("stance_torque_limit_Nm must be > 0 or None")
+        if not 0.0 <= self.bias_gain <= 1.0:
+            raise ValueError(f"bias_gain must be in [0, 1], got {self.bias_gain!r}")
+        if self.bias_limit_height_m < 0.0 or self.bias_limit_speed_mps < 0.0:
+            raise ValueError("bias limits must be >= 0")
+        if self.slope_min_dx_m < 0.0 or not 0.0 <= self.slope_limit_rad < 0.5 * math.pi:
+            raise ValueError("need slope_min_dx_m >= 0 and 0 <= slope_limit_rad < pi/2")
+
+    def torque_limit(self, robot: RobotParams) -> float:
+        """Bound on |tau_s| [N*m]: the configured one, never above the actuator's."""
+        if self.stance_torque_limit_Nm is None:
+            return robot.torque_limit_Nm
+        return min(self.stance_torque_limit_Nm, robot.torque_limit_Nm)
+
+
+@njit(cache=True)
+def _residual(gamma, tau, h_target, v_target, h_scale, v_scale, par, liftoff_iterations):
+    apex, speed, _, _, _, _, _, _, status = stride(
+        gamma, tau, par[0], par[1], par[2], par[3], par[4], par[5], par[6], par[7], par[8],
+        par[9], par[10], par[11], par[12], liftoff_iterations)
+    return (apex - h_target) / h_scale, (speed - v_target) / v_scale
+
+
+@njit(cache=True)
+def solve_shooting(gamma0, tau0, gamma_min, gamma_max, tau_max, h_target, v_target, h_scale,
+                   v_scale, par, liftoff_iterations, max_iterations, tolerance, fd_gamma,
+                   fd_tau, initial_damping, max_damping_increases):
+    """Projected Levenberg-Marquardt on the scaled apex residual (spec 4.3 A).
+
+    ``par`` packs the stride kernel's arguments after ``(gamma, tau)``:
+    ``[com_y, com_vx, com_vy, ground_y, k', b', M, m, L, g, step, max_stance, min_leg]``.
+    Returns ``(gamma, tau, residual_norm, iterations, exit_code)``.
+    """
+    g = min(max(gamma0, gamma_min), gamma_max)
+    t = min(max(tau0, -tau_max), tau_max)
+    r1, r2 = _residual(g, t, h_target, v_target, h_scale, v_scale, par, liftoff_iterations)
+    cost = r1 * r1 + r2 * r2
+    lam = initial_damping
+    it = 0
+    code = MAX_ITERATIONS
+    while it < max_iterations:
+        if math.sqrt(cost) < tolerance:
+            code = CONVERGED
+            break
+        it += 1
+        a1, a2 = _residual(g + fd_gamma, t, h_target, v_target, h_scale, v_scale, par,
+                           liftoff_iterations)
+        b1, b2 = _residual(g, t + fd_tau, h_target, v_target, h_scale, v_scale, par,
+                           liftoff_iterations)
+        j11, j21 = (a1 - r1) / fd_gamma, (a2 - r2) / fd_gamma
+        j12, j22 = (b1 - r1) / fd_tau, (b2 - r2) / fd_tau
+        # normal equations (J^T J + lam diag(J^T J)) d = -J^T r, Marquardt scaling
+        n11 = j11 * j11 + j21 * j21
+        n22 = j12 * j12 + j22 * j22
+        n12 = j11 * j12 + j21 * j22
+        q1 = -(j11 * r1 + j21 * r2)
+        q2 = -(j12 * r1 + j22 * r2)
+        accepted = False
+        for _ in range(max_damping_increases):
+            m11, m22 = n11 * (1.0 + lam), n22 * (1.0 + lam)
+            det = m11 * m22 - n12 * n12
+            if det > 0.0:
+                gn = min(max(g + (m22 * q1 - n12 * q2) / det, gamma_min), gamma_max)
+                tn = min(max(t + (m11 * q2 - n12 * q1) / det, -tau_max), tau_max)
+                s1, s2 = _residual(gn, tn, h_target, v_target, h_scale, v_scale, par,
+                                   liftoff_iterations)
+                cost_new = s1 * s1 + s2 * s2
+                if cost_new < cost:
+                    g, t, r1, r2, cost = gn, tn, s1, s2, cost_new
+                    lam = max(0.1 * lam, initial_damping)
+                    accepted = True
+                    break
+            lam *= 10.0
+        if not accepted:
+            code = STALLED
+            break
+    if code == MAX_ITERATIONS and math.sqrt(cost) < tolerance:
+        code = CONVERGED
+    return g, t, math.sqrt(cost), it, code
+
+
+def apex_from_liftoff(com: np.ndarray, robot: RobotParams, gravity_mps2: float) -> tuple[float, float]:
+    """Apex (body height, forward speed) the flight starting at ``com`` will reach (spec 4.4).
+
+    ``h = y_cm + max(vy_cm, 0)^2 / (2 g) + m L / (M + m)``, ``v = vx_cm``.
+    """
+    vy = max(float(com[3]), 0.0)
+    return (float(com[1]) + vy * vy / (2.0 * gravity_mps2)
+            + robot.foot_mass_kg * robot.leg_rest_length_m / robot.total_mass_kg,
+            float(com[2]))
+
+
+class XmpPolicy:
+    """x-MP stride decisions for one run (keeps the warm start and the bias correction).
+
+    Parameters
+    ----------
+    config : XmpConfig
+        Parameters.
+    robot : RobotParams
+        The controller's estimate of the robot.
+    gravity_mps2 : float
+        g.
+    """
+
+    def __init__(self, config: XmpConfig, robot: RobotParams, gravity_mps2: float) -> None:
+        self.config = config
+        self.robot = robot
+        self.gravity = gravity_mps2
+        self._bias_h = 0.0
+        self._bias_v = 0.0
+        self._previous: tuple[float, float, float, float] | None = None  # gamma, tau, h_des, v_des
+
+    def decide(self, ctx: StrideContext) -> StrideDecision:
+        """gamma_td^j and tau_s^j for stride ``ctx.stride`` (spec 4.6)."""
+        cfg, robot, g = self.config, self.robot, self.gravity
+        # equivalent model of the stance just ended (spec 4.1)
+        points = ctx.ground_points
+        if ctx.stance is None:
+            model = nominal_model(robot)
+        else:
+            model = identify(ctx.stance, points[-1], robot, cfg.identification)
+        # next touchdown point (eqs 20-23)
+        last = points[-1] if points else ctx.initial_ground
+        slope = slope_estimate(points[-2] if len(points) > 1 else None,
+                               points[-1] if points else None,
+                               cfg.slope_min_dx_m, cfg.slope_limit_rad)
+        com = center_of_mass(ctx.body, ctx.foot, robot)
+        gamma_prev = self._previous[0] if self._previous is not None else 0.0
+        if cfg.com_refinement:
+            td = predict_touchdown(com, gamma_prev, last, slope, com_leg_length(robot), g)
+        else:
+            td = predict_touchdown(np.asarray(ctx.body, dtype=np.float64), gamma_prev, last,
+                                   slope, robot.leg_rest_length_m, g)
+        h_des = desired_apex_height(ctx.targets.clearance_m, td.y)          # eq 24
+        # bias correction (spec 4.4): the coming apex is the outcome of the previous command
+        apex_h, apex_v = apex_from_liftoff(com, robot, g)
+        if self._previous is not None:
+            _, _, h_used, v_used = self._previous
+            self._bias_h = _clip(self._bias_h + cfg.bias_gain * (h_used - apex_h),
+                                 cfg.bias_limit_height_m)
+            self._bias_v = _clip(self._bias_v + cfg.bias_gain * (v_used - apex_v),
+                                 cfg.bias_limit_speed_mps)
+        h_target = h_des + self._bias_h
+        v_target = ctx.targets.speed_mps + self._bias_v
+        # 2-D shooting (spec 4.3 A), warm-started from the previous stride
+        gamma0, tau0 = (self._previous[0], self._previous[1]) if self._previous else (0.0, 0.0)
+        so, st = cfg.solver, cfg.stride
+        par = np.array([com[1], com[2], com[3], td.y, model.stiffness_N_per_m,
+                        model.damping_Ns_per_m, robot.body_mass_kg, robot.foot_mass_kg,
+                        robot.leg_rest_length_m, g, st.step_s, st.max_stance_s,
+                        st.min_leg_fraction])
+        gamma, tau, res, iters, code = solve_shooting(
+            gamma0, tau0, cfg.touchdown_angle_min_rad, cfg.touchdown_angle_max_rad,
+            cfg.torque_limit(robot), h_target, v_target, so.height_scale_m, so.speed_scale_mps,
+            par, st.liftoff_iterations, so.max_iterations, so.tolerance, so.fd_step_angle_rad,
+            so.fd_step_torque_Nm, so.initial_damping, so.max_damping_increases)
+        self._previous = (gamma, tau, h_des, ctx.targets.speed_mps)
+        return StrideDecision(gamma, tau, {
+            "predicted_td_x": td.x, "predicted_td_y": td.y,
+            "predicted_flight_time": td.flight_time, "flagged": td.flagged,
+            "slope_est": slope, "h_des": h_des, "h_target": h_target, "v_target": v_target,
+            "bias_h": self._bias_h, "bias_v": self._bias_v,
+            "apex_h_est": apex_h, "apex_vx_est": apex_v,
+            "k_eq": model.stiffness_N_per_m, "b_eq": model.damping_Ns_per_m,
+            "E_leg_damping": model.leg_damping_loss_J, "E_ground": model.ground_loss_J,
+            "E_foot_arrest": model.foot_arrest_loss_J, "model_identified": model.identified,
+            "solver_residual": res, "solver_iterations": iters,
+            "solver_status": SOLVER_STATUS[code],
+        })
+
+
+def _clip(value: float, limit: float) -> float:
+    return min(max(value, -limit), limit)
+
+
+def actuator_work(t: np.ndarray, torque: np.ndarray,
+                  leg_angle_rate: np.ndarray) -> dict[str, float]:
+    """Hip actuator work over a run [J]: ``abs`` = int |tau gdot| dt, ``positive`` (motoring
+    only) and ``net`` (spec 4.6: log all three; eq 25 uses one of them as W)."""
+    power = np.asarray(torque) * np.asarray(leg_angle_rate)
+    return {"abs": float(np.trapezoid(np.abs(power), t)),
+            "positive": float(np.trapezoid(np.maximum(power, 0.0), t)),
+            "net": float(np.trapezoid(power, t))}
+
+
+def cost_of_transport(work_J: float, robot: RobotParams, gravity_mps2: float,
+                      distance_m: float) -> float:
+    """CoT = W / ((M + m) g d) (eq 25)."""
+    if not distance_m > 0.0:
+        raise ValueError(f"distance_m must be > 0, got {distance_m!r}")
+    return work_J / (robot.total_mass_kg * gravity_mps2 * distance_m)

@@ -1,0 +1,308 @@
+"""Conversions between the contract's plain data (:mod:`monopod_msgs_py.samples`) and ROS messages.
+
+The only module of the contract that imports ROS message packages. Encodings (see also
+``docs/contract.md``):
+
+* **Time.** A float time ``t`` [s] maps to the nearest integer nanosecond,
+  ``ns = round(t * 1e9)`` (one rounding of the product, ties to even), then
+  ``sec, nanosec = divmod(ns, 10**9)`` so that ``nanosec`` is in ``[0, 1e9)`` also for
+  negative times. Back, ``t = ns / 1e9`` (one correctly rounded division). A float survives
+  ``float -> Time -> float`` bit-exactly when it is the double nearest to a whole number of
+  nanoseconds over 1e9 -- true of tick times computed as ``ns / 1e9`` or ``k / rate`` with
+  integer ``k`` and rate in Hz dividing 1e9 -- while ``|t| < 2**52`` ns (~52 days). Wall-clock
+  stamps (~1.7e18 ns) do not fit a double to the nanosecond: use :func:`ns_to_time` and
+  :func:`time_to_ns` for them.
+* **Sensor tick.** One row of :data:`~monopod_msgs_py.samples.SENSOR_FIELDS` becomes three
+  messages with the same stamp: ``WrenchStamped`` (force.z = axial, force.x = lateral, all
+  else 0, frame ``foot_sensor``), ``JointState`` (``leg_angle`` [rad], ``leg_length`` [m];
+  velocity in rad/s, m/s; effort = applied hip torque [N*m] and leg spring force [N]) and ``Imu`` (frame ``base_link``; specific force in
+  ``linear_acceleration`` x / z, pitch rate in ``angular_velocity.y``; orientation not
+  measured, so ``orientation_covariance[0] = -1`` per ``sensor_msgs/Imu``).
+* **Stride command.** ``sensor_msgs/JointState`` with entries ``("leg_angle", "stride")``:
+  ``position = [touchdown_angle, stride]``, ``velocity = [0, 0]`` (the flight servo's rate
+  target), ``effort = [stance_torque, 0]``, stamp = decision time. ``"stride"`` is a bookkeeping entry whose position is the
+  integer stride index (exact in a float64). Why: standard types only, so that a hardware
+  driver needs no custom interface package (none can be built without colcon), every number
+  is labeled by name for bag tools, and the header keeps its usual meaning.
+* **No empty arrays.** Every ``JointState`` carries position, velocity and effort with one
+  entry per name: rclpy (FastCDR) serializes an empty float64 sequence with alignment padding
+  that strict CDR readers such as ``rosbags`` reject, which would make bags unreadable there.
+* **State estimate / ground truth.** ``nav_msgs/Odometry``, ``odom`` -> ``base_link``;
+  paper (x, y) -> ROS (x, z); identity orientation (the body does not pitch, so body axes are
+  world axes and the twist is the world-frame velocity). The contact flag is not encoded: it
+  follows from ``/monopod/foot_force`` and the contact rule.
+* **Terrain truth.** ``geometry_msgs/Vector3Stamped`` in ``odom``: the unit surface normal
+  under the foot, ``(-sin s, 0, cos s)`` for slope angle ``s`` (> 0 rising forward). A
+  normal is a frame-correct geometric quantity, unlike a bare angle in a vector field.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from builtin_interfaces.msg import Time
+from geometry_msgs.msg import Vector3Stamped, WrenchStamped
+from nav_msgs.msg import Odometry
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import Imu, JointState
+
+from monopod_msgs_py import topics
+from monopod_msgs_py.samples import (COL, N_SENSOR_FIELDS, StateEstimate,
+                                     StrideCommand)
+
+NS_PER_S = 1_000_000_000
+_INT32_MIN, _INT32_MAX = -2**31, 2**31 - 1
+_JOINT_NAMES = list(topics.JOINT_NAMES)
+_COMMAND_NAMES = list(topics.COMMAND_JOINT_NAMES)
+
+
+# --- time -------------------------------------------------------------------------------------
+
+def seconds_to_ns(t: float) -> int:
+    """Nearest integer nanosecond of ``t`` [s]; raises ValueError for non-finite ``t``."""
+    if not math.isfinite(t):
+        raise ValueError(f"time must be finite, got {t!r}")
+    return round(t * 1e9)
+
+
+def ns_to_seconds(ns: int) -> float:
+    """``ns / 1e9`` [s], correctly rounded."""
+    return ns / NS_PER_S
+
+
+def ns_to_time(ns: int) -> Time:
+    """``builtin_interfaces/Time`` of an integer nanosecond count (nanosec always >= 0)."""
+    sec, nanosec = divmod(ns, NS_PER_S)
+    if not _INT32_MIN <= sec <= _INT32_MAX:
+        raise ValueError(f"time {ns} ns does not fit builtin_interfaces/Time (int32 seconds)")
+    return Time(sec=sec, nanosec=nanosec)
+
+
+def time_to_ns(stamp: Time) -> int:
+    """Integer nanoseconds of a ``builtin_interfaces/Time``."""
+    return stamp.sec * NS_PER_S + stamp.nanosec
+
+
+def seconds_to_time(t: float) -> Time:
+    """``builtin_interfaces/Time`` nearest to ``t`` [s] (see module docstring)."""
+    return ns_to_time(seconds_to_ns(t))
+
+
+def time_to_seconds(stamp: Time) -> float:
+    """Float seconds of a ``builtin_interfaces/Time`` (see module docstring)."""
+    return (stamp.sec * NS_PER_S + stamp.nanosec) / NS_PER_S
+
+
+def clock_msg(t: float) -> Clock:
+    """``rosgraph_msgs/Clock`` for sim time ``t`` [s]."""
+    return Clock(clock=seconds_to_time(t))
+
+
+# --- sensor tick ------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class ImuCovariance:
+    """Diagonal IMU noise variances (x, y, z) from the publisher's noise model.
+
+    All zeros means "covariance unknown" (``sensor_msgs/Imu`` convention).
+
+    Attributes
+    ----------
+    accel_variance : tuple of float
+        Specific-force noise variance per axis [(m/s^2)^2].
+    gyro_variance : tuple of float
+        Angular-rate noise variance per axis [(rad/s)^2].
+    """
+
+    accel_variance: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    gyro_variance: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    _accel: np.ndarray = field(init=False, repr=False, compare=False)
+    _gyro: np.ndarray = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        for name in ("accel_variance", "gyro_variance"):
+            v = getattr(self, name)
+            if len(v) != 3 or not all(math.isfinite(x) and x >= 0.0 for x in v):
+                raise ValueError(f"ImuCovariance.{name} needs 3 finite values >= 0, got {v!r}")
+        # Built once: the 3x3 matrices are copied into every message at the tick rate.
+        object.__setattr__(self, "_accel", np.diag(np.asarray(self.accel_variance, float)).ravel())
+        object.__setattr__(self, "_gyro", np.diag(np.asarray(self.gyro_variance, float)).ravel())
+
+
+_NO_IMU_COVARIANCE = ImuCovariance()
+_ORIENTATION_UNKNOWN = np.zeros(9)
+_ORIENTATION_UNKNOWN[0] = -1.0
+
+
+def tick_to_msgs(row: np.ndarray, effort: tuple[float, float],
+                 imu_covariance: ImuCovariance = _NO_IMU_COVARIANCE,
+                 ) -> tuple[WrenchStamped, JointState, Imu]:
+    """The three sensor messages of one tick.
+
+    Parameters
+    ----------
+    row : numpy.ndarray
+        One sensor tick, columns :data:`~monopod_msgs_py.samples.SENSOR_FIELDS`.
+    effort : tuple of float
+        (applied hip torque [N*m], leg spring force [N]) for ``JointState.effort``.
+    imu_covariance : ImuCovariance
+        Noise variances for the IMU covariance fields.
+
+    Returns
+    -------
+    (WrenchStamped, JointState, Imu)
+        Messages for ``/monopod/foot_force``, ``/monopod/joint_states``, ``/monopod/imu``.
+    """
+    if row.shape[-1] < N_SENSOR_FIELDS:
+        raise ValueError(f"sensor tick needs {N_SENSOR_FIELDS} columns, got shape {row.shape}")
+    t, fa, fl, g, ln, gd, ld, ax, az, wy = row[:N_SENSOR_FIELDS].tolist()
+    ns = seconds_to_ns(t)
+
+    wrench = WrenchStamped()
+    wrench.header.stamp = ns_to_time(ns)
+    wrench.header.frame_id = topics.FRAME_FOOT_SENSOR
+    wrench.wrench.force.x = fl
+    wrench.wrench.force.z = fa
+
+    joints = JointState()
+    joints.header.stamp = ns_to_time(ns)
+    joints.name = _JOINT_NAMES
+    joints.position = [g, ln]
+    joints.velocity = [gd, ld]
+    joints.effort = [float(effort[0]), float(effort[1])]
+
+    imu = Imu()
+    imu.header.stamp = ns_to_time(ns)
+    imu.header.frame_id = topics.FRAME_BASE
+    imu.orientation_covariance = _ORIENTATION_UNKNOWN.copy()
+    imu.angular_velocity.y = wy
+    imu.angular_velocity_covariance = imu_covariance._gyro.copy()
+    imu.linear_acceleration.x = ax
+    imu.linear_acceleration.z = az
+    imu.linear_acceleration_covariance = imu_covariance._accel.copy()
+    return wrench, joints, imu
+
+
+def _joint_indices(names: list[str]) -> tuple[int, int]:
+    if names == _JOINT_NAMES:
+        return 0, 1
+    try:
+        return names.index(_JOINT_NAMES[0]), names.index(_JOINT_NAMES[1])
+    except ValueError:
+        raise ValueError(f"joint_states needs joints {_JOINT_NAMES}, got {names}") from None
+
+
+def msgs_to_tick(wrench: WrenchStamped, joints: JointState, imu: Imu,
+                 out: np.ndarray | None = None) -> np.ndarray:
+    """One sensor tick row from the three messages of a tick (inverse of :func:`tick_to_msgs`).
+
+    Parameters
+    ----------
+    wrench, joints, imu : messages
+        Messages of one tick; their stamps must be identical.
+    out : numpy.ndarray, optional
+        Row to fill in place (avoids an allocation per tick).
+
+    Returns
+    -------
+    numpy.ndarray
+        The filled row, shape ``(N_SENSOR_FIELDS,)``.
+    """
+    ns = time_to_ns(wrench.header.stamp)
+    if time_to_ns(joints.header.stamp) != ns or time_to_ns(imu.header.stamp) != ns:
+        raise ValueError(
+            "sensor messages of one tick must share a stamp, got foot_force "
+            f"{ns} ns, joint_states {time_to_ns(joints.header.stamp)} ns, "
+            f"imu {time_to_ns(imu.header.stamp)} ns")
+    ia, il = _joint_indices(joints.name)
+    if len(joints.position) != len(joints.name) or len(joints.velocity) != len(joints.name):
+        raise ValueError("joint_states needs one position and one velocity per joint name")
+    row = np.empty(N_SENSOR_FIELDS) if out is None else out
+    row[COL["t"]] = ns / NS_PER_S
+    row[COL["force_axial"]] = wrench.wrench.force.z
+    row[COL["force_lateral"]] = wrench.wrench.force.x
+    row[COL["leg_angle"]] = joints.position[ia]
+    row[COL["leg_length"]] = joints.position[il]
+    row[COL["leg_angle_rate"]] = joints.velocity[ia]
+    row[COL["leg_length_rate"]] = joints.velocity[il]
+    row[COL["accel_x"]] = imu.linear_acceleration.x
+    row[COL["accel_z"]] = imu.linear_acceleration.z
+    row[COL["gyro_y"]] = imu.angular_velocity.y
+    return row
+
+
+# --- stride command ---------------------------------------------------------------------------
+
+def command_to_msg(cmd: StrideCommand) -> JointState:
+    """``/monopod/stride_command`` message of a stride command (see module docstring)."""
+    msg = JointState()
+    msg.header.stamp = seconds_to_time(cmd.t)
+    msg.name = _COMMAND_NAMES
+    msg.position = [float(cmd.touchdown_angle), float(cmd.stride)]
+    msg.velocity = [0.0, 0.0]
+    msg.effort = [float(cmd.stance_torque), 0.0]
+    return msg
+
+
+def msg_to_command(msg: JointState) -> StrideCommand:
+    """Stride command of a ``/monopod/stride_command`` message; ValueError if malformed."""
+    try:
+        i_leg, i_stride = msg.name.index(_COMMAND_NAMES[0]), msg.name.index(_COMMAND_NAMES[1])
+    except ValueError:
+        raise ValueError(f"stride_command needs entries {_COMMAND_NAMES}, got {msg.name}") from None
+    if len(msg.position) != len(msg.name) or len(msg.effort) != len(msg.name):
+        raise ValueError("stride_command needs one position and one effort per name")
+    stride = msg.position[i_stride]
+    if not (stride >= 0 and stride == int(stride)):
+        raise ValueError(f"stride_command stride index must be a whole number >= 0, got {stride}")
+    return StrideCommand(t=time_to_seconds(msg.header.stamp), stride=int(stride),
+                         touchdown_angle=msg.position[i_leg], stance_torque=msg.effort[i_leg])
+
+
+# --- body state -------------------------------------------------------------------------------
+
+def body_state_to_odometry(t: float, x: float, y: float, vx: float, vy: float) -> Odometry:
+    """``nav_msgs/Odometry`` (``odom`` -> ``base_link``) of a planar body state.
+
+    Paper coordinates (x forward, y up) map to ROS (x, z).
+    """
+    msg = Odometry()
+    msg.header.stamp = seconds_to_time(t)
+    msg.header.frame_id = topics.FRAME_ODOM
+    msg.child_frame_id = topics.FRAME_BASE
+    msg.pose.pose.position.x = float(x)
+    msg.pose.pose.position.z = float(y)
+    msg.twist.twist.linear.x = float(vx)
+    msg.twist.twist.linear.z = float(vy)
+    return msg
+
+
+def estimate_to_odometry(est: StateEstimate) -> Odometry:
+    """``/monopod/state_estimate`` message (the contact flag is not encoded)."""
+    return body_state_to_odometry(est.t, est.x, est.y, est.vx, est.vy)
+
+
+def odometry_to_estimate(msg: Odometry, in_contact: bool) -> StateEstimate:
+    """State estimate of an odometry message; ``in_contact`` comes from the contact rule."""
+    return StateEstimate(t=time_to_seconds(msg.header.stamp),
+                         x=msg.pose.pose.position.x, y=msg.pose.pose.position.z,
+                         vx=msg.twist.twist.linear.x, vy=msg.twist.twist.linear.z,
+                         in_contact=bool(in_contact))
+
+
+# --- terrain truth ----------------------------------------------------------------------------
+
+def terrain_to_msg(t: float, slope_rad: float) -> Vector3Stamped:
+    """``/monopod/ground_truth/terrain``: unit surface normal for slope ``slope_rad``."""
+    msg = Vector3Stamped()
+    msg.header.stamp = seconds_to_time(t)
+    msg.header.frame_id = topics.FRAME_ODOM
+    msg.vector.x = -math.sin(slope_rad)
+    msg.vector.z = math.cos(slope_rad)
+    return msg
+
+
+def msg_to_terrain(msg: Vector3Stamped) -> tuple[float, float]:
+    """(time [s], slope [rad]) of a terrain message (slope to within a few ulp)."""
+    return time_to_seconds(msg.header.stamp), math.atan2(-msg.vector.x, msg.vector.z)

@@ -1,0 +1,177 @@
+"""The ROS 2 topic contract: names, message types, QoS, rates, frames and directions.
+
+A hardware driver replaces the simulator by publishing every ``SENSOR`` topic and subscribing
+to every ``COMMAND`` topic exactly as described here; nothing else is required of it. The
+``TRUTH`` and ``CLOCK`` topics exist only in simulation; the controller never subscribes to
+them. Field-level meanings are documented in :mod:`monopod_msgs_py.convert` and
+``docs/contract.md``.
+
+This module imports no ROS package at import time (the headless runner uses it without ROS):
+message classes and ``rclpy`` QoS profiles are built on demand.
+"""
+from __future__ import annotations
+
+import enum
+import importlib
+from dataclasses import dataclass
+from typing import Any
+
+SENSOR_RATE_HZ = 1000.0
+"""Default sensor tick rate [Hz]; one message per sensor topic per tick."""
+TRUTH_RATE_HZ = 100.0
+"""Default ground-truth publishing rate [Hz] (decimated: it is for logging, not control)."""
+ESTIMATE_RATE_HZ = 100.0
+"""Default state-estimate publishing rate [Hz] (decimated, diagnostic only)."""
+MARKER_RATE_HZ = 30.0
+"""Default visualization rate [Hz]."""
+
+FRAME_ODOM = "odom"
+FRAME_BASE = "base_link"
+FRAME_FOOT_SENSOR = "foot_sensor"
+
+JOINT_NAMES: tuple[str, str] = ("leg_angle", "leg_length")
+"""Order of the joints in ``/monopod/joint_states`` (receivers must still look up by name)."""
+COMMAND_JOINT_NAMES: tuple[str, str] = ("leg_angle", "stride")
+"""Entries of ``/monopod/stride_command``: the hip joint target and the stride-index entry."""
+
+
+class Direction(enum.Enum):
+    """Who talks on a topic, seen from the controller."""
+
+    SENSOR = "sensor"      # driver (simulator or hardware) -> controller
+    COMMAND = "command"    # controller -> driver
+    ESTIMATE = "estimate"  # controller -> anyone (diagnostics)
+    TRUTH = "truth"        # simulator -> logging only; never read by the controller
+    VIZ = "viz"            # simulator -> RViz / Foxglove
+    CLOCK = "clock"        # simulator -> everyone running on sim time
+
+
+@dataclass(frozen=True)
+class QosSpec:
+    """A QoS profile as plain data (the subset of QoS the contract fixes).
+
+    Attributes
+    ----------
+    reliability : str
+        ``"reliable"`` or ``"best_effort"``.
+    durability : str
+        ``"volatile"`` or ``"transient_local"``.
+    history : str
+        ``"keep_last"`` or ``"keep_all"``.
+    depth : int
+        Queue depth for ``keep_last``.
+    """
+
+    reliability: str
+    durability: str
+    history: str = "keep_last"
+    depth: int = 10
+
+    def __post_init__(self) -> None:
+        allowed = {"reliability": ("reliable", "best_effort"),
+                   "durability": ("volatile", "transient_local"),
+                   "history": ("keep_last", "keep_all")}
+        for field, values in allowed.items():
+            if getattr(self, field) not in values:
+                raise ValueError(f"QosSpec.{field} must be one of {values}, "
+                                 f"got {getattr(self, field)!r}")
+        if self.depth < 1:
+            raise ValueError(f"QosSpec.depth must be >= 1, got {self.depth!r}")
+
+    def profile(self) -> Any:
+        """The equivalent ``rclpy.qos.QoSProfile`` (imports rclpy on first use)."""
+        from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile,
+                               ReliabilityPolicy)
+        return QoSProfile(
+            history=HistoryPolicy[self.history.upper()],
+            depth=self.depth,
+            reliability=ReliabilityPolicy[self.reliability.upper()],
+            durability=DurabilityPolicy[self.durability.upper()],
+        )
+
+
+# Lockstep must never drop a tick, so sensor data is reliable despite its rate; the depth
+# covers a controller that stalls for ~0.1 s of ticks.
+SENSOR_QOS = QosSpec(reliability="reliable", durability="volatile", depth=100)
+# A controller (or driver) that starts late still gets the command in force.
+COMMAND_QOS = QosSpec(reliability="reliable", durability="transient_local", depth=10)
+DIAGNOSTIC_QOS = QosSpec(reliability="reliable", durability="volatile", depth=100)
+VIZ_QOS = QosSpec(reliability="reliable", durability="volatile", depth=10)
+# Matches rclcpp/rclpy's ClockQoS, which the time source subscribes with.
+CLOCK_QOS = QosSpec(reliability="best_effort", durability="volatile", depth=1)
+
+
+@dataclass(frozen=True)
+class Topic:
+    """One topic of the contract.
+
+    Attributes
+    ----------
+    name : str
+        Absolute topic name.
+    ros_type : str
+        ROS interface name, e.g. ``"sensor_msgs/msg/Imu"``.
+    qos : QosSpec
+        QoS every publisher and subscriber of the contract uses.
+    rate_hz : float or None
+        Default publishing rate; ``None`` for event-driven topics (one message per stride).
+    frame_id : str
+        ``header.frame_id`` of every message ("" when the type has no meaningful frame).
+    direction : Direction
+        Who publishes it and who may read it.
+    child_frame_id : str
+        ``child_frame_id`` for ``nav_msgs/Odometry`` topics, "" otherwise.
+    """
+
+    name: str
+    ros_type: str
+    qos: QosSpec
+    rate_hz: float | None
+    frame_id: str
+    direction: Direction
+    child_frame_id: str = ""
+
+    @property
+    def msg_module(self) -> str:
+        """Python module holding the message class, e.g. ``"sensor_msgs.msg"``."""
+        package, _, _ = self.ros_type.split("/")
+        return f"{package}.msg"
+
+    @property
+    def msg_class_path(self) -> str:
+        """Import path of the message class, e.g. ``"sensor_msgs.msg.Imu"``."""
+        return f"{self.msg_module}.{self.ros_type.rsplit('/', 1)[1]}"
+
+    def msg_class(self) -> type:
+        """The message class (imports the ROS message package on first use)."""
+        return getattr(importlib.import_module(self.msg_module),
+                       self.ros_type.rsplit("/", 1)[1])
+
+
+FOOT_FORCE = Topic("/monopod/foot_force", "geometry_msgs/msg/WrenchStamped", SENSOR_QOS,
+                   SENSOR_RATE_HZ, FRAME_FOOT_SENSOR, Direction.SENSOR)
+JOINT_STATES = Topic("/monopod/joint_states", "sensor_msgs/msg/JointState", SENSOR_QOS,
+                     SENSOR_RATE_HZ, "", Direction.SENSOR)
+IMU = Topic("/monopod/imu", "sensor_msgs/msg/Imu", SENSOR_QOS, SENSOR_RATE_HZ, FRAME_BASE,
+            Direction.SENSOR)
+STRIDE_COMMAND = Topic("/monopod/stride_command", "sensor_msgs/msg/JointState", COMMAND_QOS,
+                       None, "", Direction.COMMAND)
+STATE_ESTIMATE = Topic("/monopod/state_estimate", "nav_msgs/msg/Odometry", DIAGNOSTIC_QOS,
+                       ESTIMATE_RATE_HZ, FRAME_ODOM, Direction.ESTIMATE, FRAME_BASE)
+GROUND_TRUTH = Topic("/monopod/ground_truth", "nav_msgs/msg/Odometry", DIAGNOSTIC_QOS,
+                     TRUTH_RATE_HZ, FRAME_ODOM, Direction.TRUTH, FRAME_BASE)
+GROUND_TRUTH_TERRAIN = Topic("/monopod/ground_truth/terrain", "geometry_msgs/msg/Vector3Stamped",
+                             DIAGNOSTIC_QOS, TRUTH_RATE_HZ, FRAME_ODOM, Direction.TRUTH)
+MARKERS = Topic("/monopod/markers", "visualization_msgs/msg/MarkerArray", VIZ_QOS,
+                MARKER_RATE_HZ, FRAME_ODOM, Direction.VIZ)
+CLOCK = Topic("/clock", "rosgraph_msgs/msg/Clock", CLOCK_QOS, SENSOR_RATE_HZ, "",
+              Direction.CLOCK)
+
+SENSOR_TOPICS: tuple[Topic, ...] = (FOOT_FORCE, JOINT_STATES, IMU)
+"""What a hardware driver must publish, once each per tick, with identical stamps."""
+COMMAND_TOPICS: tuple[Topic, ...] = (STRIDE_COMMAND,)
+"""What a hardware driver must subscribe to."""
+ALL_TOPICS: tuple[Topic, ...] = (FOOT_FORCE, JOINT_STATES, IMU, STRIDE_COMMAND, STATE_ESTIMATE,
+                                 GROUND_TRUTH, GROUND_TRUTH_TERRAIN, MARKERS, CLOCK)
+BY_NAME: dict[str, Topic] = {t.name: t for t in ALL_TOPICS}
+"""Topic lookup by name."""

@@ -1,0 +1,193 @@
+"""Python API of the simulated robot: step the plant under any policy.
+
+Example
+-------
+>>> from monopod_sim.plant import Plant, InitialState
+>>> from monopod_sim.params import PlantParams, SOIL_PRESETS
+>>> from monopod_sim import terrain
+>>> plant = Plant(PlantParams(gravity_mps2=3.711), terrain.flat(SOIL_PRESETS["stiff"]),
+...               InitialState(height_m=0.32, speed_mps=0.6), seed=0)
+>>> plant.set_command(0.08, -1.4)          # gamma_td [rad], tau_s [N m] for stride 1
+>>> seg = plant.advance(n_ticks=2000)      # until 2 s or the first liftoff tick
+>>> seg.status, seg.sensors.shape[1]
+('decision', 10)
+
+:meth:`Plant.advance` stops at every *decision tick* (the liftoff tick of the contact rule)
+so that a controller can set the next stride's command; the same plant runs inside the ROS
+simulator node and the headless runner.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from monopod_msgs_py.samples import N_SENSOR_FIELDS
+from monopod_sim import engine
+from monopod_sim.dynamics import (H_CPHI, H_LAMR, H_SLIPDIR, N_H, N_S, S_VX, S_VXF, S_VY,
+                                  S_VYF, S_X, S_XF, S_Y, S_YF, mechanical_energy)
+from monopod_sim.params import PlantParams
+from monopod_sim.terrain import Terrain
+
+STATUS_NAMES = {engine.ST_DONE: "done", engine.ST_DECISION: "decision", engine.ST_FALL: "fall",
+                engine.ST_STUCK: "stuck", engine.ST_OFF_TERRAIN: "off_terrain",
+                engine.ST_NUMERIC: "numeric_failure",
+                engine.ST_EVENT_OVERFLOW: "event_overflow"}
+NOISE_BLOCK_TICKS = 4096
+INITIAL_STEP_S = 1e-4
+
+
+@dataclass(frozen=True)
+class InitialState:
+    """Release state: body at ``height_m`` above the ground under it, moving at ``speed_mps``.
+
+    The leg is at rest length and ``leg_angle_rad``, moving rigidly with the body.
+    """
+
+    height_m: float = 0.32
+    speed_mps: float = 0.6
+    x_m: float = 0.0
+    vertical_speed_mps: float = 0.0
+    leg_angle_rad: float = 0.0
+
+
+@dataclass
+class Segment:
+    """What one :meth:`Plant.advance` produced.
+
+    Attributes
+    ----------
+    status : str
+        ``done``, ``decision`` (a liftoff tick: set the next command), or why the run failed
+        (``fall``, ``stuck``, ``off_terrain``, ``numeric_failure``).
+    sensors : numpy.ndarray
+        ``(n, 10)`` sensor ticks (monopod_msgs_py.samples.SENSOR_FIELDS).
+    truth : numpy.ndarray
+        ``(n, 24)`` ground truth at the same ticks (engine.TRUTH_FIELDS).
+    events : numpy.ndarray
+        ``(m, 15)`` located hybrid events (engine.EV_* codes in column 0).
+    """
+
+    status: str
+    sensors: np.ndarray
+    truth: np.ndarray
+    events: np.ndarray
+
+
+class Plant:
+    """The monopod on its terrain, with its sensors and embedded motor driver."""
+
+    def __init__(self, params: PlantParams, terrain: Terrain, initial: InitialState,
+                 seed: int = 0) -> None:
+        self.params = params
+        self.terrain = terrain
+        self.seed = int(seed)
+        self._p = params.vector()
+        self._s = np.zeros(N_S)
+        self._h = np.zeros(N_H)
+        self._h[H_CPHI] = 1.0
+        self._h[H_LAMR] = 1.0
+        self._h[H_SLIPDIR] = 1.0
+        self._c = np.zeros(engine.N_C, dtype=np.int64)
+        self._row = np.zeros(N_SENSOR_FIELDS)
+        self._cmd = np.zeros(2)
+        self._dt_try = np.array([INITIAL_STEP_S])
+        self._noise_cache: dict[int, np.ndarray] = {}
+        sens = params.sensors
+        self._noiseless = not any((sens.force_std_N, sens.leg_angle_rate_std,
+                                   sens.leg_length_rate_std, sens.accel_std_mps2,
+                                   sens.gyro_std_radps))
+        self._set_initial(initial)
+        rng = np.random.default_rng(np.random.SeedSequence(self.seed, spawn_key=(0,)))
+        self._bias = rng.uniform(-1.0, 1.0, 3) * np.array(
+            [sens.accel_bias_max_mps2, sens.accel_bias_max_mps2, sens.gyro_bias_max_radps])
+
+    def _set_initial(self, ini: InitialState) -> None:
+        length = self.params.robot.leg_rest_length_m
+        ground = float(self.terrain.height(ini.x_m))
+        s = self._s
+        s[S_X], s[S_Y] = ini.x_m, ground + ini.height_m
+        s[S_XF] = ini.x_m + length * np.sin(ini.leg_angle_rad)
+        s[S_YF] = s[S_Y] - length * np.cos(ini.leg_angle_rad)
+        s[S_VX] = s[S_VXF] = ini.speed_mps
+        s[S_VY] = s[S_VYF] = ini.vertical_speed_mps
+        if s[S_YF] <= float(self.terrain.height(s[S_XF])):
+            raise ValueError(f"initial state puts the foot in the ground: height_m="
+                             f"{ini.height_m} must exceed the leg length {length} m")
+        self.initial_energy_J = float(mechanical_energy(s, self._p))
+
+    # --- commands and state -------------------------------------------------------------
+    def set_command(self, touchdown_angle_rad: float, stance_torque_Nm: float) -> None:
+        """Command the driver: flight servo target and constant stance torque."""
+        self._cmd[0] = touchdown_angle_rad
+        self._cmd[1] = stance_torque_Nm
+
+    @property
+    def command(self) -> tuple[float, float]:
+        """Current (gamma_td [rad], tau_s [N m])."""
+        return float(self._cmd[0]), float(self._cmd[1])
+
+    @property
+    def tick(self) -> int:
+        """Index of the current sensor tick."""
+        return int(self._c[engine.C_TICK])
+
+    @property
+    def t(self) -> float:
+        """Simulated time of the current tick [s]."""
+        return self.tick * float(self._p[engine.P_DT])
+
+    @property
+    def stride(self) -> int:
+        """Liftoffs detected so far by the contact rule."""
+        return int(self._c[engine.C_STRIDE])
+
+    @property
+    def state(self) -> np.ndarray:
+        """Copy of the continuous state (dynamics.S_* slots)."""
+        return self._s.copy()
+
+    @property
+    def energy_J(self) -> float:
+        """Current mechanical energy [J]."""
+        return float(mechanical_energy(self._s, self._p))
+
+    # --- stepping ----------------------------------------------------------------------
+    def _noise_block(self, block: int) -> np.ndarray:
+        """Standard-normal draws of ticks [block*B, (block+1)*B): reproducible per seed
+        whatever the chunking of the calls."""
+        if block not in self._noise_cache:
+            if self._noiseless:
+                draws = np.zeros((NOISE_BLOCK_TICKS, engine.N_Z))
+            else:
+                rng = np.random.default_rng(
+                    np.random.SeedSequence(self.seed, spawn_key=(1, block)))
+                draws = rng.standard_normal((NOISE_BLOCK_TICKS, engine.N_Z))
+            self._noise_cache = {block: draws}
+        return self._noise_cache[block]
+
+    def advance(self, n_ticks: int, stop_on_decision: bool = True) -> Segment:
+        """Simulate up to ``n_ticks`` new sensor ticks (see :class:`Segment`)."""
+        n_ticks = int(n_ticks)
+        if n_ticks < 0:
+            raise ValueError(f"n_ticks must be >= 0, got {n_ticks}")
+        sensors = np.empty((n_ticks, N_SENSOR_FIELDS))
+        truth = np.empty((n_ticks, engine.N_TRUTH))
+        event_parts = []
+        done, status = 0, engine.ST_DONE
+        while done < n_ticks and status == engine.ST_DONE:
+            block, offset = divmod(self.tick + int(self._c[engine.C_SAMPLED]),
+                                   NOISE_BLOCK_TICKS)
+            chunk = min(n_ticks - done, NOISE_BLOCK_TICKS - offset)
+            events = np.empty((64 + chunk // 4, engine.N_EV_COLS))
+            status = engine.advance(
+                self._s, self._h, self._c, self._row, self._cmd, self._p,
+                self.terrain.table, self.terrain.x0_m, self.terrain.dx_m, self.terrain.memory,
+                self._noise_block(block)[offset:offset + chunk], self._bias, chunk,
+                stop_on_decision, self._dt_try, sensors[done:done + chunk],
+                truth[done:done + chunk], events)
+            done += int(self._c[engine.C_N_SENS])
+            event_parts.append(events[:int(self._c[engine.C_N_EV])])
+        return Segment(STATUS_NAMES[status], sensors[:done], truth[:done],
+                       np.concatenate(event_parts) if event_parts
+                       else np.empty((0, engine.N_EV_COLS)))

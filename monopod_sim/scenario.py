@@ -1,0 +1,267 @@
+"""Scenario files: one YAML document fixes a whole run.
+
+A scenario names the robot, contact model, terrain and soil, gravity, initial conditions, the
+motor driver, sensors, integrator, the controller and its commands, the duration and the seed.
+Every key is checked: an unknown key or a bad value raises :class:`ScenarioError` naming it
+(``terrain.soil.k_g: must be > 0``). The paper's scenarios ship as presets
+(:func:`preset_names`); anywhere a scenario file is accepted, a preset name is too.
+
+The ``controller`` section is kept as a mapping here and validated by the controller package
+(:func:`monopod_control.controller.make_controller`), which the simulator must not import.
+"""
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from monopod_msgs_py.contact_rule import ContactThresholds
+from monopod_msgs_py.robot import RobotParams
+from monopod_sim import terrain as terrain_mod
+from monopod_sim.params import (SOIL_PRESETS, ContactModel, DriverParams, IntegratorParams,
+                                PlantParams, SensorNoise, Soil, resolve_gravity)
+from monopod_sim.plant import InitialState
+
+PRESET_PACKAGE = "monopod_sim.scenarios"
+TERRAIN_KINDS = ("flat", "rough", "crater", "csv")
+
+
+class ScenarioError(ValueError):
+    """A scenario that cannot be run; the message names the offending key."""
+
+
+@dataclass(frozen=True)
+class TerrainSpec:
+    """How to build the terrain (see :mod:`monopod_sim.terrain`)."""
+
+    kind: str = "flat"
+    soil: Any = "stiff"
+    length_m: float = 40.0
+    x_start_m: float = -2.0
+    slope_deg: float = 0.0
+    max_inclination_deg: float = 2.0
+    seed: int = 0
+    correlation_m: float = 0.25
+    rim_soil: Any = "stiff"
+    centre_soil: Any = field(default_factory=lambda: {"k_g": 8e4, "mu_s": 0.5, "mu_c": 0.4,
+                                                      "a": 2.0, "beta": 1.0})
+    width_m: float = 4.0
+    depth_m: float = 0.08
+    centre_x_m: float = 4.0
+    path: str = ""
+
+
+@dataclass(frozen=True)
+class CommandChange:
+    """A change of the controller's targets at time ``t_s`` (None = unchanged)."""
+
+    t_s: float
+    speed_mps: float | None = None
+    clearance_m: float | None = None
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A complete, validated run description."""
+
+    name: str = "custom"
+    description: str = ""
+    gravity: float | str = "earth"
+    robot: RobotParams = field(default_factory=RobotParams)
+    contact: ContactModel = field(default_factory=ContactModel)
+    terrain: TerrainSpec = field(default_factory=TerrainSpec)
+    initial: InitialState = field(default_factory=InitialState)
+    driver: DriverParams = field(default_factory=DriverParams)
+    thresholds: ContactThresholds = field(default_factory=ContactThresholds)
+    sensors: SensorNoise = field(default_factory=SensorNoise)
+    integrator: IntegratorParams = field(default_factory=IntegratorParams)
+    controller: dict = field(default_factory=lambda: {"kind": "xmp"})
+    commands: tuple[CommandChange, ...] = ()
+    duration_s: float = 30.0
+    seed: int = 0
+
+    @property
+    def gravity_mps2(self) -> float:
+        """Gravity [m/s^2]."""
+        return resolve_gravity(self.gravity)
+
+    def plant_params(self) -> PlantParams:
+        """The plant's parameters."""
+        return PlantParams(self.robot, self.gravity_mps2, self.contact, self.driver,
+                           self.thresholds, self.sensors, self.integrator)
+
+    def build_terrain(self) -> terrain_mod.Terrain:
+        """A fresh terrain (no impacts yet)."""
+        spec, cell = self.terrain, self.contact.cell_size_m
+        try:
+            if spec.kind == "flat":
+                return terrain_mod.flat(_soil(spec.soil, "terrain.soil"), spec.length_m,
+                                        spec.x_start_m, cell, spec.slope_deg)
+            if spec.kind == "rough":
+                return terrain_mod.random_rough(_soil(spec.soil, "terrain.soil"),
+                                                spec.max_inclination_deg, spec.seed,
+                                                spec.length_m, spec.x_start_m, cell,
+                                                spec.correlation_m)
+            if spec.kind == "crater":
+                return terrain_mod.crater(_soil(spec.rim_soil, "terrain.rim_soil"),
+                                          _soil(spec.centre_soil, "terrain.centre_soil"),
+                                          spec.width_m, spec.depth_m, spec.centre_x_m,
+                                          spec.length_m, spec.x_start_m, cell)
+            return terrain_mod.from_csv(spec.path, _soil(spec.soil, "terrain.soil"), cell)
+        except ValueError as exc:
+            if isinstance(exc, ScenarioError):
+                raise
+            raise ScenarioError(f"terrain: {exc}") from None
+
+    def to_dict(self) -> dict:
+        """Plain mapping that :func:`from_dict` turns back into an equal scenario."""
+        out = dataclasses.asdict(self)
+        out["commands"] = [dataclasses.asdict(c) for c in self.commands]
+        return out
+
+    def to_yaml(self) -> str:
+        """YAML text of :meth:`to_dict`."""
+        return yaml.safe_dump(self.to_dict(), sort_keys=False)
+
+    def replace(self, **changes: Any) -> "Scenario":
+        """A copy with top-level fields replaced."""
+        return dataclasses.replace(self, **changes)
+
+
+def _soil(value: Any, where: str) -> Soil:
+    if isinstance(value, str):
+        if value not in SOIL_PRESETS:
+            raise ScenarioError(f"{where}: unknown soil {value!r}; known: "
+                                + ", ".join(SOIL_PRESETS))
+        return SOIL_PRESETS[value]
+    if isinstance(value, Soil):
+        return value
+    return _build(Soil, value, where)
+
+
+def _coerce(value: Any, annotation: str, where: str) -> Any:
+    """Check one scalar against the dataclass field's annotation."""
+    if annotation in ("float", "float | None"):
+        if value is None and annotation.endswith("None"):
+            return None
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ScenarioError(f"{where}: expected a number, got {value!r}")
+        return float(value)
+    if annotation == "int":
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ScenarioError(f"{where}: expected an integer, got {value!r}")
+        return value
+    if annotation == "str":
+        if not isinstance(value, str):
+            raise ScenarioError(f"{where}: expected a string, got {value!r}")
+        return value
+    return value
+
+
+def _build(cls: type, data: Any, where: str) -> Any:
+    """Instantiate dataclass ``cls`` from a mapping, naming any bad key."""
+    if data is None:
+        data = {}
+    if not isinstance(data, dict):
+        raise ScenarioError(f"{where}: expected a mapping, got {data!r}")
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    unknown = sorted(set(data) - set(fields))
+    if unknown:
+        raise ScenarioError(f"{where}.{unknown[0]}: unknown key; allowed: "
+                            + ", ".join(fields))
+    kwargs = {k: _coerce(v, str(fields[k].type), f"{where}.{k}") for k, v in data.items()}
+    try:
+        return cls(**kwargs)
+    except (ValueError, TypeError) as exc:
+        raise ScenarioError(f"{where}: {exc}") from None
+
+
+def from_dict(data: Any) -> Scenario:
+    """Validate a mapping (parsed YAML) into a :class:`Scenario`."""
+    if not isinstance(data, dict):
+        raise ScenarioError(f"scenario: expected a mapping at the top level, got {type(data).__name__}")
+    top = {f.name for f in dataclasses.fields(Scenario)}
+    unknown = sorted(set(data) - top)
+    if unknown:
+        raise ScenarioError(f"{unknown[0]}: unknown key; allowed: {', '.join(sorted(top))}")
+    sections = {"robot": RobotParams, "contact": ContactModel, "initial": InitialState,
+                "driver": DriverParams, "thresholds": ContactThresholds,
+                "sensors": SensorNoise, "integrator": IntegratorParams,
+                "terrain": TerrainSpec}
+    kwargs: dict[str, Any] = {}
+    for key, value in data.items():
+        if key in sections:
+            kwargs[key] = _build(sections[key], value, key)
+        elif key == "commands":
+            if not isinstance(value, list):
+                raise ScenarioError(f"commands: expected a list, got {value!r}")
+            kwargs[key] = tuple(_build(CommandChange, c, f"commands[{i}]")
+                                for i, c in enumerate(value))
+        elif key == "controller":
+            if not isinstance(value, dict):
+                raise ScenarioError(f"controller: expected a mapping, got {value!r}")
+            kwargs[key] = dict(value)
+        elif key == "gravity":
+            try:
+                resolve_gravity(value)
+            except (TypeError, ValueError) as exc:
+                raise ScenarioError(f"gravity: {exc}") from None
+            kwargs[key] = value
+        else:
+            kwargs[key] = _coerce(value, str(next(f.type for f in dataclasses.fields(Scenario)
+                                                  if f.name == key)), key)
+    scenario = Scenario(**kwargs)
+    _check(scenario)
+    return scenario
+
+
+def _check(sc: Scenario) -> None:
+    spec = sc.terrain
+    if spec.kind not in TERRAIN_KINDS:
+        raise ScenarioError(f"terrain.kind: unknown terrain {spec.kind!r}; known: "
+                            + ", ".join(TERRAIN_KINDS))
+    if spec.kind == "csv" and not spec.path:
+        raise ScenarioError("terrain.path: a csv terrain needs a path")
+    if not sc.duration_s > 0:
+        raise ScenarioError(f"duration_s: must be > 0, got {sc.duration_s!r}")
+    for i, c in enumerate(sc.commands):
+        if not 0 <= c.t_s <= sc.duration_s:
+            raise ScenarioError(f"commands[{i}].t_s: must lie within the run, got {c.t_s!r}")
+    sc.build_terrain()
+
+
+def preset_names() -> list[str]:
+    """Names of the shipped scenarios."""
+    return sorted(p.name[:-5] for p in resources.files(PRESET_PACKAGE).iterdir()
+                  if p.name.endswith(".yaml"))
+
+
+def preset_text(name: str) -> str:
+    """YAML text of a shipped scenario."""
+    if name not in preset_names():
+        raise ScenarioError(f"unknown scenario preset {name!r}; known: "
+                            + ", ".join(preset_names()))
+    return resources.files(PRESET_PACKAGE).joinpath(f"{name}.yaml").read_text()
+
+
+def load(source: str | Path) -> Scenario:
+    """A scenario from a preset name or a YAML file path."""
+    text_source = str(source)
+    if text_source in preset_names():
+        text = preset_text(text_source)
+    else:
+        path = Path(source)
+        if not path.is_file():
+            raise ScenarioError(f"scenario {text_source!r}: no such file or preset; presets: "
+                                + ", ".join(preset_names()))
+        text = path.read_text()
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise ScenarioError(f"scenario {text_source}: invalid YAML ({exc})".replace("\n", " ")) \
+            from None
+    return from_dict(data)

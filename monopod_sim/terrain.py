@@ -1,0 +1,183 @@
+"""Terrain: a profile y = f(x), soil property fields along x, and the memory of impacts.
+
+The profile and the fields are sampled on one grid whose spacing is the terrain-memory cell
+size (about the foot's size, :class:`~monopod_sim.params.ContactModel`). Between nodes the
+profile is linear, so the inclination phi used in the local contact frame (eqs 12-17) is the
+slope of the segment under the foot. Each node also remembers, for the viscoplastic model of
+eqs 1-6, how many impacts it has taken, its lambda_r and its permanent depth y_e.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from scipy.ndimage import gaussian_filter1d
+
+from monopod_sim.params import SOIL_PRESETS, Soil
+
+# Columns of the terrain array handed to the kernels.
+T_Y, T_KG, T_MUS, T_MUC, T_A, T_BETA = 0, 1, 2, 3, 4, 5
+N_T = 6
+# Columns of the impact-memory array: impacts so far i, lambda_r^i, y_e^i [m].
+MEM_I, MEM_LAM, MEM_YE = 0, 1, 2
+
+
+@dataclass
+class Terrain:
+    """A sampled terrain with its impact memory.
+
+    Attributes
+    ----------
+    x0_m : float
+        x of the first node [m].
+    dx_m : float
+        Node spacing = memory cell size [m].
+    table : numpy.ndarray
+        ``(N, 6)`` columns y [m], k_g [N/m^1.5], mu_s, mu_c, a, beta.
+    memory : numpy.ndarray
+        ``(N, 3)`` columns impacts i, lambda_r, y_e [m]; starts at (0, 1, 0): untouched ground.
+    """
+
+    x0_m: float
+    dx_m: float
+    table: np.ndarray
+    memory: np.ndarray
+
+    @classmethod
+    def from_fields(cls, x_m: np.ndarray, y_m: np.ndarray, soil: dict[str, np.ndarray]) -> "Terrain":
+        """Build from node positions (uniform spacing) and per-node soil fields."""
+        x_m = np.asarray(x_m, dtype=float)
+        if x_m.ndim != 1 or x_m.size < 2 or not np.allclose(np.diff(x_m), x_m[1] - x_m[0]):
+            raise ValueError("terrain nodes must be a uniform 1-D grid with >= 2 points")
+        table = np.empty((x_m.size, N_T))
+        table[:, T_Y] = y_m
+        for col, key in ((T_KG, "k_g"), (T_MUS, "mu_s"), (T_MUC, "mu_c"), (T_A, "a"),
+                         (T_BETA, "beta")):
+            table[:, col] = soil[key]
+        if not np.all(np.isfinite(table)):
+            raise ValueError("terrain has non-finite heights or soil values")
+        if np.any(table[:, T_KG] <= 0) or np.any(table[:, T_MUC] > table[:, T_MUS]) \
+                or np.any(table[:, [T_MUC, T_A, T_BETA]] < 0):
+            raise ValueError("terrain soil fields need k_g > 0, 0 <= mu_c <= mu_s, a, beta >= 0")
+        memory = np.zeros((x_m.size, 3))
+        memory[:, MEM_LAM] = 1.0
+        return cls(float(x_m[0]), float(x_m[1] - x_m[0]), table, memory)
+
+    @property
+    def x_m(self) -> np.ndarray:
+        """Node positions [m]."""
+        return self.x0_m + self.dx_m * np.arange(self.table.shape[0])
+
+    @property
+    def x_end_m(self) -> float:
+        """x of the last node [m]."""
+        return self.x0_m + self.dx_m * (self.table.shape[0] - 1)
+
+    def height(self, x_m: np.ndarray | float) -> np.ndarray:
+        """Undeformed profile f(x) [m]."""
+        return np.interp(x_m, self.x_m, self.table[:, T_Y])
+
+    def slope_rad(self, x_m: np.ndarray | float) -> np.ndarray:
+        """Inclination phi of the segment under x [rad]."""
+        idx = np.clip(((np.asarray(x_m) - self.x0_m) / self.dx_m).astype(int), 0,
+                      self.table.shape[0] - 2)
+        return np.arctan((self.table[idx + 1, T_Y] - self.table[idx, T_Y]) / self.dx_m)
+
+    def reset_memory(self) -> None:
+        """Forget every impact (fresh, untouched ground)."""
+        self.memory[:] = 0.0
+        self.memory[:, MEM_LAM] = 1.0
+
+    def copy(self) -> "Terrain":
+        """An independent copy (memory included)."""
+        return Terrain(self.x0_m, self.dx_m, self.table.copy(), self.memory.copy())
+
+
+def _grid(x_start_m: float, length_m: float, cell_m: float) -> np.ndarray:
+    if not length_m > cell_m:
+        raise ValueError(f"terrain length must exceed the cell size, got {length_m!r}")
+    return x_start_m + cell_m * np.arange(int(round(length_m / cell_m)) + 1)
+
+
+def _uniform_soil(n: int, soil: Soil) -> dict[str, np.ndarray]:
+    return {key: np.full(n, getattr(soil, key)) for key in ("k_g", "mu_s", "mu_c", "a", "beta")}
+
+
+def flat(soil: Soil, length_m: float = 40.0, x_start_m: float = -2.0,
+         cell_m: float = 0.01, slope_deg: float = 0.0) -> Terrain:
+    """Flat ground, optionally a uniform incline of ``slope_deg`` (rising toward +x)."""
+    x = _grid(x_start_m, length_m, cell_m)
+    return Terrain.from_fields(x, (x - x_start_m) * np.tan(np.radians(slope_deg)),
+                               _uniform_soil(x.size, soil))
+
+
+def random_rough(soil: Soil, max_inclination_deg: float, seed: int, length_m: float = 40.0,
+                 x_start_m: float = -2.0, cell_m: float = 0.01,
+                 correlation_m: float = 0.25) -> Terrain:
+    """Random rough ground whose inclination never exceeds ``max_inclination_deg``.
+
+    Slopes are white noise smoothed over ``correlation_m`` and rescaled so that the largest
+    |phi| equals the bound; the first metre after ``x_start_m`` is kept flat so that a robot
+    released there starts over level ground.
+    """
+    if not 0 < max_inclination_deg < 45:
+        raise ValueError(f"max_inclination_deg must be in (0, 45), got {max_inclination_deg!r}")
+    x = _grid(x_start_m, length_m, cell_m)
+    rng = np.random.default_rng(seed)
+    slope = gaussian_filter1d(rng.standard_normal(x.size - 1), correlation_m / cell_m)
+    slope *= np.tan(np.radians(max_inclination_deg)) / np.max(np.abs(slope))
+    ramp = np.clip((x[:-1] - x_start_m - 1.0) / 0.5, 0.0, 1.0)  # flat first metre, eased in
+    y = np.concatenate(([0.0], np.cumsum(slope * ramp * cell_m)))
+    return Terrain.from_fields(x, y, _uniform_soil(x.size, soil))
+
+
+def crater(rim_soil: Soil, centre_soil: Soil, width_m: float = 4.0, depth_m: float = 0.08,
+           centre_x_m: float = 4.0, length_m: float = 40.0, x_start_m: float = -2.0,
+           cell_m: float = 0.01) -> Terrain:
+    """The shallow crater of Fig 5: a parabolic bowl, stiff rims grading to a soft centre.
+
+    Inside the bowl ``w = 1 - (2 (x - c) / width)^2`` runs from 0 at the rims to 1 at the
+    centre; the depth is ``depth * w`` and every soil property blends linearly from
+    ``rim_soil`` (w = 0) to ``centre_soil`` (w = 1). Outside, flat rim soil. The rim slope is
+    ``4 depth / width`` (4.6 deg for the defaults).
+    """
+    if not (width_m > 0 and depth_m >= 0):
+        raise ValueError("crater width must be > 0 and depth >= 0")
+    x = _grid(x_start_m, length_m, cell_m)
+    w = np.clip(1.0 - (2.0 * (x - centre_x_m) / width_m) ** 2, 0.0, 1.0)
+    soil = {key: (1 - w) * getattr(rim_soil, key) + w * getattr(centre_soil, key)
+            for key in ("k_g", "mu_s", "mu_c", "a", "beta")}
+    return Terrain.from_fields(x, -depth_m * w, soil)
+
+
+def from_csv(path: str | Path, default_soil: Soil, cell_m: float = 0.01) -> Terrain:
+    """Terrain from a CSV with header ``x,y`` and optional ``k_g,mu_s,mu_c,a,beta`` columns.
+
+    The columns are resampled linearly onto the memory-cell grid; missing soil columns take
+    ``default_soil``.
+    """
+    path = Path(path)
+    try:
+        data = np.genfromtxt(path, delimiter=",", names=True)
+    except OSError as exc:
+        raise ValueError(f"terrain csv {path}: cannot read ({exc})") from None
+    names = data.dtype.names or ()
+    if "x" not in names or "y" not in names:
+        raise ValueError(f"terrain csv {path}: needs a header with columns x and y, got {names}")
+    xs, ys = np.atleast_1d(data["x"]), np.atleast_1d(data["y"])
+    if xs.size < 2 or np.any(np.diff(xs) <= 0) or not np.all(np.isfinite(ys)):
+        raise ValueError(f"terrain csv {path}: x must increase strictly and y be finite")
+    x = _grid(float(xs[0]), float(xs[-1] - xs[0]), cell_m)
+    soil = {key: (np.interp(x, xs, np.atleast_1d(data[key])) if key in names
+                  else np.full(x.size, getattr(default_soil, key)))
+            for key in ("k_g", "mu_s", "mu_c", "a", "beta")}
+    return Terrain.from_fields(x, np.interp(x, xs, ys), soil)
+
+
+def soil_preset(name: str) -> Soil:
+    """A named soil of section 5 (soft, moderate, stiff)."""
+    try:
+        return SOIL_PRESETS[name]
+    except KeyError:
+        raise ValueError(f"unknown soil {name!r}; known: {', '.join(SOIL_PRESETS)}") from None

@@ -1,0 +1,260 @@
+"""Tests of monopod_control.estimator.
+
+Synthetic cases are exact by construction: body and foot trajectories are prescribed
+analytically and every sensor is derived from them by the momentum balance
+``F_ground = M a_b + m a_f - (M + m) g_vec`` (true whatever the internal leg forces are) and
+the leg kinematics, then quantised / corrupted like the simulator's sensors. A closed-loop run
+on the real plant (monopod_sim) checks the accuracy target against its ground truth.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from monopod_control.estimator import BodyEstimator, EstimatorConfig
+from monopod_msgs_py.contact_rule import ContactThresholds
+from monopod_msgs_py.robot import RobotParams
+from monopod_msgs_py.samples import COL, N_SENSOR_FIELDS, StateEstimate
+
+ROBOT = RobotParams()
+G = 9.81
+M, MF = ROBOT.body_mass_kg, ROBOT.foot_mass_kg
+RB = MF / (M + MF)                    # body = CoM - RB * leg vector
+L0 = ROBOT.leg_rest_length_m
+RATE_HZ = 1000.0
+CFG = EstimatorConfig()
+
+
+def _leg(gam, gd, gdd, l, ld, ldd):
+    """Leg vector r = l (sin g, -cos g) and its first two derivatives, each (n, 2)."""
+    u = np.column_stack((np.sin(gam), -np.cos(gam)))
+    nrm = np.column_stack((np.cos(gam), np.sin(gam)))
+    r = l[:, None] * u
+    rd = ld[:, None] * u + (l * gd)[:, None] * nrm
+    rdd = ((ldd - l * gd ** 2)[:, None] * u + (2 * ld * gd + l * gdd)[:, None] * nrm)
+    return r, rd, rdd
+
+
+def _sensors(t, gam, gd, l, ld, a_body, a_foot, rng, bias=(0.0, 0.0)):
+    """Sensor ticks of the simulator's noise model from exact kinematics."""
+    f_world = M * a_body + MF * a_foot + (M + MF) * np.array([0.0, G])
+    s, c = np.sin(gam), np.cos(gam)
+    n = t.size
+    ticks = np.empty((n, N_SENSOR_FIELDS))
+    ticks[:, COL["t"]] = t
+    ticks[:, COL["force_axial"]] = (-f_world[:, 0] * s + f_world[:, 1] * c
+                                    + CFG.force_std_N * rng.standard_normal(n))
+    ticks[:, COL["force_lateral"]] = (f_world[:, 0] * c + f_world[:, 1] * s
+                                      + CFG.force_std_N * rng.standard_normal(n))
+    qa, ql = CFG.leg_angle_resolution_rad, CFG.leg_length_resolution_m
+    ticks[:, COL["leg_angle"]] = qa * np.floor(gam / qa + 0.5)
+    ticks[:, COL["leg_length"]] = ql * np.floor(l / ql + 0.5)
+    ticks[:, COL["leg_angle_rate"]] = gd + CFG.leg_angle_rate_std_radps * rng.standard_normal(n)
+    ticks[:, COL["leg_length_rate"]] = ld + CFG.leg_length_rate_std_mps * rng.standard_normal(n)
+    ticks[:, COL["accel_x"]] = (a_body[:, 0] + bias[0]
+                                + CFG.accel_std_mps2 * rng.standard_normal(n))
+    ticks[:, COL["accel_z"]] = (a_body[:, 1] + G + bias[1]
+                                + CFG.accel_std_mps2 * rng.standard_normal(n))
+    ticks[:, COL["gyro_y"]] = 0.005 * rng.standard_normal(n)
+    return ticks
+
+
+def flight_case(seed: int = 1, duration_s: float = 0.3):
+    """Ballistic CoM with the leg swinging (servo-like) and the spring ringing at 26 Hz.
+
+    Returns ticks, true body (n, 4) [x, y, vx, vy], true foot (n, 2), release estimate.
+    """
+    rng = np.random.default_rng(seed)
+    t = np.arange(0.0, duration_s, 1.0 / RATE_HZ)
+    c0, w0 = np.array([0.0, 0.40]), np.array([0.6, 0.9])
+    com = c0 + w0 * t[:, None] + 0.5 * np.array([0.0, -G]) * t[:, None] ** 2
+    om_s, om_r = 2 * math.pi * 3.0, 2 * math.pi * 26.0
+    amp_g, amp_l = 0.15, 0.004
+    gam = -0.06 + amp_g * np.sin(om_s * t)
+    gd = amp_g * om_s * np.cos(om_s * t)
+    gdd = -amp_g * om_s ** 2 * np.sin(om_s * t)
+    l = L0 - amp_l * np.sin(om_r * t)
+    ld = -amp_l * om_r * np.cos(om_r * t)
+    ldd = amp_l * om_r ** 2 * np.sin(om_r * t)
+    r, rd, rdd = _leg(gam, gd, gdd, l, ld, ldd)
+    a_com = np.tile([0.0, -G], (t.size, 1))
+    body = np.column_stack((com - RB * r, w0 + np.array([0.0, -G]) * t[:, None] - RB * rd))
+    a_body = a_com - RB * rdd
+    a_foot = a_com + (1 - RB) * rdd
+    ticks = _sensors(t, gam, gd, l, ld, a_body, a_foot, rng)
+    initial = StateEstimate(0.0, *body[0], False)
+    return ticks, body, com + (1 - RB) * r, initial
+
+
+def stance_case(seed: int = 2, duration_s: float = 0.09):
+    """Foot pinned at the origin, body vaulting over it with a compressing leg."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(0.0, duration_s, 1.0 / RATE_HZ)
+    om = math.pi / duration_s
+    g_td, g_rate, depth = 0.09, 2.0, 0.02
+    gam = g_td - g_rate * t
+    gd = np.full_like(t, -g_rate)
+    gdd = np.zeros_like(t)
+    l = L0 - depth * np.sin(om * t)
+    ld = -depth * om * np.cos(om * t)
+    ldd = depth * om ** 2 * np.sin(om * t)
+    r, rd, rdd = _leg(gam, gd, gdd, l, ld, ldd)
+    body = np.column_stack((-r, -rd))
+    ticks = _sensors(t, gam, gd, l, ld, -rdd, np.zeros_like(rdd), rng)
+    initial = StateEstimate(0.0, *body[0], True)
+    return ticks, body, initial
+
+
+def make(initial: StateEstimate, config: EstimatorConfig | None = None) -> BodyEstimator:
+    return BodyEstimator(ROBOT, G, ContactThresholds(), initial, config)
+
+
+def test_flight_tracks_ballistic_com_not_ballistic_body():
+    ticks, body, foot, initial = flight_case()
+    out = make(initial).update(ticks)
+    assert np.all(out[:, 8] == 0.0)
+    err = np.abs(out[:, 0:2] - body[:, 0:2]).max()
+    assert err < 2e-4
+    assert np.abs(out[:, 2:4] - body[:, 2:4]).max() < 5e-3
+    assert np.abs(out[:, 4:6] - foot).max() < 3e-4
+    # the case is meaningful: a ballistic *body* would be off by millimetres
+    t = ticks[:, COL["t"]][:, None]
+    body_ballistic = (body[0, 0:2] + body[0, 2:4] * t + 0.5 * np.array([0.0, -G]) * t ** 2)
+    assert np.abs(body_ballistic - body[:, 0:2]).max() > 10 * err
+
+
+def test_stance_body_from_contact_point():
+    ticks, body, initial = stance_case()
+    out = make(initial).update(ticks)
+    assert np.all(out[:, 8] == 1.0)
+    assert np.abs(out[:, 0] - body[:, 0]).max() < 3e-4
+    assert np.abs(out[:, 2] - body[:, 2]).max() < 0.02
+    # the foot stays on its pin and (horizontally) at rest
+    assert np.abs(out[:, 4]).max() < 3e-4
+    assert np.abs(out[10:, 6]).max() < 0.02
+
+
+def test_touchdown_freezes_contact_point_and_corrects_velocity():
+    """Flight with a 5 cm/s velocity error in the release state, then a pinned stance: the
+    stance must reveal the CoM velocity (the flight error itself is unobservable)."""
+    fticks, fbody, ffoot, initial = flight_case(duration_s=0.2)
+    sticks, sbody, _ = stance_case()
+    # place the stance where the flight's foot ends, shift its clock after the flight
+    offset = ffoot[-1]
+    sticks = sticks.copy()
+    sticks[:, COL["t"]] += fticks[-1, COL["t"]] + 1.0 / RATE_HZ
+    sbody = sbody.copy()
+    sbody[:, 0:2] += offset
+    ticks = np.vstack((fticks, sticks))
+    wrong = StateEstimate(initial.t, initial.x, initial.y, initial.vx + 0.05, initial.vy, False)
+    out = make(wrong).update(ticks)
+    n_f = fticks.shape[0]
+    assert out[n_f - 1, 8] == 0.0 and out[n_f, 8] == 1.0
+    # body velocity in stance corrected to the kinematic one
+    assert abs(out[-1, 2] - sbody[-1, 2]) < 0.01
+    assert abs(out[-1, 2] - sbody[-1, 2]) < 0.2 * 0.05
+
+
+def test_batch_equals_single_ticks_bitwise():
+    fticks, _, _, initial = flight_case(duration_s=0.15)
+    sticks, _, _ = stance_case()
+    sticks = sticks.copy()
+    sticks[:, COL["t"]] += fticks[-1, COL["t"]] + 1.0 / RATE_HZ
+    later = fticks.copy()
+    later[:, COL["t"]] += sticks[-1, COL["t"]] + 1.0 / RATE_HZ
+    ticks = np.vstack((fticks, sticks, later))          # flight, touchdown, liftoff, flight
+    batch = make(initial).update(ticks)
+    single_est = make(initial)
+    single = np.vstack([single_est.update(ticks[i:i + 1]) for i in range(ticks.shape[0])])
+    assert np.array_equal(batch, single)
+    # uneven chunks too
+    chunk_est = make(initial)
+    cuts = [0, 7, 8, 150, 151, 200, ticks.shape[0]]
+    chunks = np.vstack([chunk_est.update(ticks[a:b]) for a, b in zip(cuts[:-1], cuts[1:])])
+    assert np.array_equal(batch, chunks)
+    last = single_est.state
+    assert last.x == batch[-1, 0] and last.vy == batch[-1, 3]
+    assert last.in_contact == bool(batch[-1, 8])
+
+
+def test_state_copy_restore():
+    ticks, _, _, initial = flight_case()
+    est = make(initial)
+    est.update(ticks[:100])
+    saved = est.get_state()
+    a = est.update(ticks[100:])
+    est.set_state(saved)
+    b = est.update(ticks[100:])
+    assert np.array_equal(a, b)
+    with pytest.raises(ValueError):
+        est.set_state(saved[:-1])
+
+
+def test_initial_state_before_first_tick():
+    ticks, _, _, initial = flight_case()
+    est = make(initial)
+    assert est.state == initial
+    assert est.update(np.empty((0, N_SENSOR_FIELDS))).shape == (0, 9)
+
+
+def test_config_validation():
+    with pytest.raises(ValueError):
+        EstimatorConfig(force_std_N=-1.0)
+    with pytest.raises(ValueError):
+        EstimatorConfig(foot_speed_std_mps=0.0)
+    with pytest.raises(ValueError):
+        make(StateEstimate(0, 0, 0.3, 0, 0, False)).update(np.zeros((3, 4)))
+
+
+def _closed_loop_run(distance_m: float):
+    """The plant (monopod_sim) hopping on flat stiff Earth ground under the x-MP controller,
+    which runs this estimator; returns sensor ticks, ground truth and the release estimate."""
+    plant_mod = pytest.importorskip("monopod_sim.plant")
+    from monopod_control.controller import ControllerConfig, make_controller
+    from monopod_sim import terrain
+    from monopod_sim.params import SOIL_PRESETS, PlantParams
+
+    params = PlantParams(gravity_mps2=G)
+    ground = terrain.flat(SOIL_PRESETS["stiff"])
+    release = plant_mod.InitialState(height_m=0.32, speed_mps=0.6)
+    plant = plant_mod.Plant(params, ground, release, seed=3)
+    y0 = float(ground.height(0.0)) + release.height_m
+    initial = StateEstimate(0.0, 0.0, y0, release.speed_mps, 0.0, False)
+    ctrl = make_controller(ControllerConfig(initial_ground_height_m=float(ground.height(0.0))),
+                           params.robot, G, params.thresholds, initial)
+    cmd = ctrl.initial_command()
+    plant.set_command(cmd.touchdown_angle, cmd.stance_torque)
+    sensors, truth = [], []
+    while True:
+        seg = plant.advance(2000)
+        sensors.append(seg.sensors)
+        truth.append(seg.truth)
+        for cmd in ctrl.process(seg.sensors) if seg.sensors.shape[0] else []:
+            plant.set_command(cmd.touchdown_angle, cmd.stance_torque)
+        assert seg.status in ("decision", "done"), seg.status
+        if seg.truth.shape[0] and seg.truth[-1, 1] > distance_m:
+            return np.vstack(sensors), np.vstack(truth), initial
+
+
+def test_plant_20m_accuracy_against_ground_truth():
+    """Accuracy target on the real simulator, default sensor noise, 20 m of hopping."""
+    from monopod_sim.engine import TRUTH_FIELDS
+
+    ticks, truth, initial = _closed_loop_run(20.0)
+    col = {name: i for i, name in enumerate(TRUTH_FIELDS)}
+    est = make(initial)
+    out = est.update(ticks)
+    err_x = np.abs(out[:, 0] - truth[:, col["x"]]).max()
+    err_y = np.abs(out[:, 1] - truth[:, col["y"]]).max()
+    err_vx = np.sqrt(np.mean((out[:, 2] - truth[:, col["vx"]]) ** 2))
+    assert truth[-1, col["x"]] > 20.0
+    assert err_x < 0.02
+    assert err_vx < 0.005
+    # vertical: unobservable in absolute terms, bounded by the ground-sink model (see the
+    # estimator's docstring); checked here against a drift bound, not the 2 cm target
+    assert err_y < 0.1
+    # foot estimate during stance: on the ground point within the same bounds
+    stance = out[:, 8] == 1.0
+    assert np.abs(out[stance, 4] - truth[stance, col["x_ft"]]).max() < 0.02
