@@ -56,6 +56,10 @@ class ControllerConfig:
     initial_ground_height_m : float
         Height of the ground under the release point in the estimate's world frame, the
         touchdown reference of stride 1 (no touchdown has been measured yet).
+    min_stance_s : float
+        A contact shorter than this is a graze, not a stance (e.g. the foot clipping the rim
+        of its own footprint while it swings forward after liftoff): its liftoff re-issues
+        the pending command and neither its ground point nor its log is used.
     """
 
     algorithm: str = "xmp"
@@ -63,10 +67,13 @@ class ControllerConfig:
     raibert: RaibertConfig = field(default_factory=RaibertConfig)
     estimator: EstimatorConfig | None = None
     initial_ground_height_m: float = 0.0
+    min_stance_s: float = 0.015
 
     def __post_init__(self) -> None:
         if self.algorithm not in ALGORITHMS:
             raise ValueError(f"algorithm must be one of {ALGORITHMS}, got {self.algorithm!r}")
+        if self.min_stance_s < 0.0:
+            raise ValueError(f"min_stance_s must be >= 0, got {self.min_stance_s!r}")
 
     @property
     def flight_gains(self) -> tuple[float, float]:
@@ -118,6 +125,9 @@ class Controller:
         self._in_contact = bool(initial.in_contact)
         self._stride = 1                      # the stride whose flight is under way at t0
         self._ground_points: deque[GroundPoint] = deque(maxlen=GROUND_POINTS_KEPT)
+        self._touchdown_point: GroundPoint | None = None   # of the stance under way
+        self._last_command: StrideCommand | None = None
+        self._grazes = 0
         self._stance_chunks: list[np.ndarray] = []
         self._foot_velocity_td = np.zeros(2)
         self._last_foot_velocity = np.array([initial.vx, initial.vy])
@@ -180,20 +190,28 @@ class Controller:
 
     def _on_touchdown(self, tick: np.ndarray, est: np.ndarray,
                       foot_velocity_before: np.ndarray) -> None:
-        self._ground_points.append(ground_point(float(est[0]), float(est[1]),
-                                                float(tick[COL["leg_length"]]),
-                                                float(tick[COL["leg_angle"]])))   # eqs 18-19
+        self._touchdown_point = ground_point(float(est[0]), float(est[1]),
+                                             float(tick[COL["leg_length"]]),
+                                             float(tick[COL["leg_angle"]]))   # eqs 18-19
         self._foot_velocity_td = np.array(foot_velocity_before, dtype=np.float64)
         self._stance_chunks = []
 
     def _on_liftoff(self, tick: np.ndarray, est: np.ndarray) -> StrideCommand:
-        # a run released in contact has a stance without a measured touchdown: no log then
-        log = (StanceLog(np.vstack(self._stance_chunks), self._foot_velocity_td,
-                         float(tick[COL["t"]])) if self._ground_points else None)
+        t = float(tick[COL["t"]])
+        rows = np.vstack(self._stance_chunks)
         self._stance_chunks = []
+        if self._touchdown_point is None:
+            log = None                  # released in contact: no touchdown was measured
+        else:
+            log = StanceLog(rows, self._foot_velocity_td, t)
+            if log.duration < self.config.min_stance_s and self._last_command is not None:
+                self._grazes += 1
+                self._touchdown_point = None
+                return replace(self._last_command, t=t)
+            self._ground_points.append(self._touchdown_point)
+            self._touchdown_point = None
         self._stride += 1
-        return self._decide(self._stride, float(tick[COL["t"]]), est[EST_BODY].copy(),
-                            est[EST_FOOT].copy(), log)
+        return self._decide(self._stride, t, est[EST_BODY].copy(), est[EST_FOOT].copy(), log)
 
     def _decide(self, stride: int, t: float, body: np.ndarray, foot: np.ndarray,
                 stance: StanceLog | None) -> StrideCommand:
@@ -209,9 +227,13 @@ class Controller:
             "measured_td_x": measured.x if measured else float("nan"),
             "measured_td_y": measured.y if measured else float("nan"),
             "stance_duration": stance.duration if stance is not None else float("nan"),
+            "grazes": self._grazes,
             **decision.log,
         })
-        return StrideCommand(t, stride, decision.touchdown_angle, decision.stance_torque)
+        self._grazes = 0
+        self._last_command = StrideCommand(t, stride, decision.touchdown_angle,
+                                           decision.stance_torque)
+        return self._last_command
 
 
 def make_controller(config: ControllerConfig, robot: RobotParams, gravity_mps2: float,

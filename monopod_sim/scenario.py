@@ -140,7 +140,7 @@ def _soil(value: Any, where: str) -> Soil:
         return SOIL_PRESETS[value]
     if isinstance(value, Soil):
         return value
-    return _build(Soil, value, where)
+    return build_dataclass(Soil, value, where)
 
 
 def _coerce(value: Any, annotation: str, where: str) -> Any:
@@ -162,7 +162,7 @@ def _coerce(value: Any, annotation: str, where: str) -> Any:
     return value
 
 
-def _build(cls: type, data: Any, where: str) -> Any:
+def build_dataclass(cls: type, data: Any, where: str) -> Any:
     """Instantiate dataclass ``cls`` from a mapping, naming any bad key."""
     if data is None:
         data = {}
@@ -195,11 +195,11 @@ def from_dict(data: Any) -> Scenario:
     kwargs: dict[str, Any] = {}
     for key, value in data.items():
         if key in sections:
-            kwargs[key] = _build(sections[key], value, key)
+            kwargs[key] = build_dataclass(sections[key], value, key)
         elif key == "commands":
             if not isinstance(value, list):
                 raise ScenarioError(f"commands: expected a list, got {value!r}")
-            kwargs[key] = tuple(_build(CommandChange, c, f"commands[{i}]")
+            kwargs[key] = tuple(build_dataclass(CommandChange, c, f"commands[{i}]")
                                 for i, c in enumerate(value))
         elif key == "controller":
             if not isinstance(value, dict):

@@ -1,0 +1,144 @@
+"""Per-stride table and run summary from ground truth (eq 25 for the cost of transport).
+
+Stride j is flight j (from liftoff j-1, or the release, to touchdown j) followed by stance j.
+Its command was decided at liftoff j-1. ``apex_clearance`` is the body's apex height in
+flight j above the terrain under the body at that instant; ``apex_forward_speed`` is the body's
+forward speed there.
+"""
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from monopod_sim import engine
+from monopod_sim.terrain import Terrain
+
+if TYPE_CHECKING:
+    from monopod_tools.runner import RunResult
+
+TR = {name: i for i, name in enumerate(engine.TRUTH_FIELDS)}
+TRACKING_SETTLE_STRIDES = 8  # paper Fig 4: "after a short transient"
+CONTROLLER_COLUMNS = ("predicted_td_x", "predicted_td_y", "slope_est", "h_des", "k_eq", "b_eq",
+                      "flagged")
+
+
+def _events(result: "RunResult", code: int) -> np.ndarray:
+    return result.events[result.events[:, 0] == code]
+
+
+def stride_table(result: "RunResult", terrain: Terrain) -> list[dict]:
+    """One row per touchdown (see module docstring)."""
+    truth = result.truth
+    t = truth[:, TR["t"]]
+    td = _events(result, engine.EV_TOUCHDOWN)
+    lo = _events(result, engine.EV_IMPACT_END)
+    ctrl = {row["stride"]: row for row in result.controller_log}
+    rows = []
+    for j, ev in enumerate(td, start=1):
+        t_td = ev[1]
+        t_prev = lo[j - 2, 1] if j >= 2 and j - 2 < len(lo) else 0.0
+        t_lo = lo[j - 1, 1] if j - 1 < len(lo) else np.nan
+        flight = (t >= t_prev) & (t <= t_td)
+        if not flight.any():
+            continue
+        k = np.flatnonzero(flight)[np.argmax(truth[flight, TR["y"]])]
+        body_x, body_y = truth[k, TR["x"]], truth[k, TR["y"]]
+        rel_x, rel_y = ev[4] - ev[2], ev[5] - ev[3]
+        cmd = result.commands[j - 1] if j - 1 < len(result.commands) else None
+        stride_rows = (t >= t_prev) & (t <= (t_lo if np.isfinite(t_lo) else t[-1]))
+        w = truth[stride_rows]
+        row = {
+            "stride": j,
+            "t_touchdown": t_td,
+            "touchdown_x_actual": ev[10],
+            "touchdown_y_actual": ev[11],
+            "slope_true_rad": ev[12],
+            "gamma_td_commanded": cmd.touchdown_angle if cmd else np.nan,
+            "gamma_td_actual": float(np.arctan2(rel_x, -rel_y)),
+            "tau_s": cmd.stance_torque if cmd else np.nan,
+            "apex_t": truth[k, TR["t"]],
+            "apex_height": body_y,
+            "apex_clearance": body_y - float(terrain.height(body_x)),
+            "apex_forward_speed": truth[k, TR["vx"]],
+            "stance_duration": t_lo - t_td,
+            "work_abs": w[-1, TR["W_abs"]] - w[0, TR["W_abs"]],
+            "work_pos": w[-1, TR["W_pos"]] - w[0, TR["W_pos"]],
+            "work_net": w[-1, TR["W_net"]] - w[0, TR["W_net"]],
+            "leg_damping_loss": w[-1, TR["E_leg_damping"]] - w[0, TR["E_leg_damping"]],
+            "ground_loss": -(w[-1, TR["W_ground_normal"]] - w[0, TR["W_ground_normal"]]),
+            "friction_loss": -(w[-1, TR["W_ground_friction"]] - w[0, TR["W_ground_friction"]]),
+        }
+        log = ctrl.get(j, {})
+        for key in CONTROLLER_COLUMNS:
+            row[key] = float(log[key]) if key in log else np.nan
+        rows.append(row)
+    return rows
+
+
+def summarize(result: "RunResult", terrain: Terrain) -> dict:
+    """Totals, energy balance, CoT (eq 25), tracking and touchdown-prediction statistics."""
+    sc = result.scenario
+    truth = result.truth
+    first, last = truth[0], truth[-1]
+    g = sc.gravity_mps2
+    weight = sc.robot.total_mass_kg * g
+    distance = float(last[TR["x"]] - first[TR["x"]])
+    losses = {
+        "actuator_work_abs_J": last[TR["W_abs"]],
+        "actuator_work_positive_J": last[TR["W_pos"]],
+        "actuator_work_net_J": last[TR["W_net"]],
+        "leg_damping_loss_J": last[TR["E_leg_damping"]],
+        "ground_dissipation_J": -last[TR["W_ground_normal"]],
+        "friction_loss_J": -last[TR["W_ground_friction"]],
+    }
+    balance = (last[TR["E_mech"]] - first[TR["E_mech"]]) - (
+        losses["actuator_work_net_J"] - losses["leg_damping_loss_J"]
+        - losses["ground_dissipation_J"] - losses["friction_loss_J"])
+    duration = float(last[TR["t"]])
+    out = {
+        "scenario": sc.name,
+        "status": result.status,
+        "duration_s": duration,
+        "distance_m": distance,
+        "strides": len(result.strides),
+        "mean_speed_mps": distance / duration if duration > 0 else 0.0,
+        **{k: float(v) for k, v in losses.items()},
+        "energy_balance_residual_J": float(balance),
+        "cot_abs": float(losses["actuator_work_abs_J"] / (weight * distance))
+        if distance > 0 else None,
+        "cot_positive": float(losses["actuator_work_positive_J"] / (weight * distance))
+        if distance > 0 else None,
+        "wall_s": result.wall_s,
+        "realtime_factor": duration / result.wall_s if result.wall_s > 0 else None,
+    }
+    rows = result.strides
+    if rows:
+        out["apexes"] = [{"t": r["apex_t"], "height": r["apex_height"],
+                          "clearance": r["apex_clearance"], "speed": r["apex_forward_speed"]}
+                         for r in rows]
+        out["touchdowns"] = [{"t": r["t_touchdown"], "x": r["touchdown_x_actual"],
+                              "y": r["touchdown_y_actual"]} for r in rows]
+        out["stance_durations_s"] = [r["stance_duration"] for r in rows]
+        settled = [r for r in rows[TRACKING_SETTLE_STRIDES:]]
+        if settled and result.controller_log:
+            speed_err = [r["apex_forward_speed"] - result.controller_log[min(
+                r["stride"] - 1, len(result.controller_log) - 1)]["speed_target"]
+                for r in settled]
+            clear_err = [r["apex_clearance"] - result.controller_log[min(
+                r["stride"] - 1, len(result.controller_log) - 1)]["clearance_target"]
+                for r in settled]
+            out["tracking_after_stride_8"] = {
+                "max_abs_speed_error_mps": float(np.max(np.abs(speed_err))),
+                "max_abs_clearance_error_m": float(np.max(np.abs(clear_err))),
+            }
+        pred = np.array([[r["predicted_td_x"] - r["touchdown_x_actual"],
+                          r["predicted_td_y"] - r["touchdown_y_actual"]] for r in rows])
+        pred = pred[np.all(np.isfinite(pred), axis=1)]
+        if pred.size:
+            dist = np.hypot(pred[:, 0], pred[:, 1])
+            out["touchdown_prediction_error_m"] = {"mean": float(dist.mean()),
+                                                   "max": float(dist.max()),
+                                                   "mean_x": float(pred[:, 0].mean()),
+                                                   "mean_y": float(pred[:, 1].mean())}
+    return out

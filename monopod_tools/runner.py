@@ -1,0 +1,226 @@
+"""Headless runner: the plant and the controller coupled in one process.
+
+The same controller object the ROS controller node wraps is fed the plant's sensor ticks in
+batches that end at each decision tick (docs/architecture.md), so the command sequence equals
+the lockstep node graph's. This is also the engine of sweeps and experiments.
+"""
+from __future__ import annotations
+
+import dataclasses
+import json
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from monopod_control.controller import Controller, ControllerConfig, make_controller
+from monopod_control.estimator import EstimatorConfig
+from monopod_control.raibert import RaibertConfig
+from monopod_control.xmp import XmpConfig
+from monopod_msgs_py.samples import SENSOR_FIELDS, StateEstimate, StrideCommand
+from monopod_sim import engine
+from monopod_sim.plant import Plant
+from monopod_sim.scenario import Scenario, ScenarioError, build_dataclass
+from monopod_tools.metrics import stride_table, summarize
+
+CONTROLLER_KINDS = ("xmp", "raibert", "open_loop")
+
+
+@dataclass
+class RunResult:
+    """Everything a run produced.
+
+    Attributes
+    ----------
+    scenario : Scenario
+        What was run.
+    status : str
+        ``completed`` or the plant's failure (``fall``, ``stuck``, ``off_terrain``, ...).
+    truth, sensors, events : numpy.ndarray
+        Ground truth and sensor ticks (same rows), and the located hybrid events.
+    commands : list of StrideCommand
+        Every command in force, stride 1 first.
+    controller_log : list of dict
+        The controller's per-stride records (empty for open loop).
+    strides : list of dict
+        Per-stride table (:func:`monopod_tools.metrics.stride_table`).
+    summary : dict
+        Totals and tracking figures (:func:`monopod_tools.metrics.summarize`).
+    wall_s : float
+        Wall-clock time of the simulation loop.
+    """
+
+    scenario: Scenario
+    status: str
+    truth: np.ndarray
+    sensors: np.ndarray
+    events: np.ndarray
+    commands: list[StrideCommand]
+    controller_log: list[dict] = field(default_factory=list)
+    strides: list[dict] = field(default_factory=list)
+    summary: dict = field(default_factory=dict)
+    wall_s: float = 0.0
+
+    def write(self, out_dir: str | Path, trajectory_format: str = "npz") -> Path:
+        """Write trajectory (npz or csv), strides.csv, summary.json and scenario.yaml."""
+        out = Path(out_dir)
+        out.mkdir(parents=True, exist_ok=True)
+        if trajectory_format == "npz":
+            np.savez_compressed(out / "trajectory.npz", truth=self.truth, sensors=self.sensors,
+                                events=self.events, truth_fields=np.array(engine.TRUTH_FIELDS),
+                                sensor_fields=np.array(SENSOR_FIELDS))
+        elif trajectory_format == "csv":
+            np.savetxt(out / "trajectory.csv", self.truth, delimiter=",",
+                       header=",".join(engine.TRUTH_FIELDS), comments="")
+        else:
+            raise ValueError(f"trajectory format must be npz or csv, got {trajectory_format!r}")
+        write_csv(out / "strides.csv", self.strides)
+        (out / "summary.json").write_text(json.dumps(self.summary, indent=2) + "\n")
+        (out / "scenario.yaml").write_text(self.scenario.to_yaml())
+        return out
+
+
+def write_csv(path: Path, rows: list[dict]) -> None:
+    """Rows of dicts with the same keys as CSV (header from the first row)."""
+    if not rows:
+        path.write_text("")
+        return
+    keys = list(rows[0])
+    lines = [",".join(keys)]
+    lines += [",".join("" if r.get(k) is None else repr(float(r[k])) if isinstance(
+        r.get(k), (float, np.floating)) else str(r.get(k)) for k in keys) for r in rows]
+    path.write_text("\n".join(lines) + "\n")
+
+
+def controller_config(scenario: Scenario) -> ControllerConfig:
+    """The controller configuration of a scenario's ``controller`` section.
+
+    Keys: ``kind`` (xmp, raibert, open_loop), ``speed_mps``, ``clearance_m``, and the
+    sections ``xmp``, ``raibert``, ``estimator`` with the fields of their config classes.
+    """
+    data = dict(scenario.controller)
+    kind = data.pop("kind", "xmp")
+    if kind not in CONTROLLER_KINDS:
+        raise ScenarioError(f"controller.kind: unknown controller {kind!r}; known: "
+                            + ", ".join(CONTROLLER_KINDS))
+    data.pop("touchdown_angle_rad", None)
+    data.pop("stance_torque_Nm", None)
+    xmp_fields = dict(data.pop("xmp", None) or {})
+    for key, target in (("speed_mps", "speed_target_mps"),
+                        ("clearance_m", "clearance_target_m")):
+        if key in data:
+            xmp_fields[target] = data.pop(key)
+    xmp = build_dataclass(XmpConfig, xmp_fields, "controller.xmp")
+    raibert = build_dataclass(RaibertConfig, data.pop("raibert", None), "controller.raibert")
+    estimator = build_dataclass(EstimatorConfig, data.pop("estimator", None),
+                                "controller.estimator")
+    if data:
+        raise ScenarioError(f"controller.{sorted(data)[0]}: unknown key")
+    try:
+        return ControllerConfig(algorithm=kind if kind != "open_loop" else "xmp", xmp=xmp,
+                                raibert=raibert, estimator=estimator)
+    except ValueError as exc:
+        raise ScenarioError(f"controller: {exc}") from None
+
+
+def open_loop_command(scenario: Scenario) -> tuple[float, float] | None:
+    """(gamma_td, tau_s) of an open-loop scenario, else None."""
+    data = scenario.controller
+    if data.get("kind") != "open_loop":
+        return None
+    try:
+        return float(data["touchdown_angle_rad"]), float(data["stance_torque_Nm"])
+    except (KeyError, TypeError, ValueError):
+        raise ScenarioError("controller: open_loop needs numbers touchdown_angle_rad and "
+                            "stance_torque_Nm") from None
+
+
+def initial_estimate(scenario: Scenario, plant: Plant) -> StateEstimate:
+    """What the robot knows at release: its state (apex, given speed) in the plant's frame."""
+    s = plant.state
+    return StateEstimate(t=0.0, x=float(s[0]), y=float(s[1]), vx=float(s[4]),
+                         vy=float(s[5]), in_contact=False)
+
+
+def build_controller(scenario: Scenario, plant: Plant) -> Controller:
+    """The scenario's controller, released with the plant's initial state."""
+    config = controller_config(scenario)
+    ground = float(plant.terrain.height(scenario.initial.x_m))
+    config = dataclasses.replace(config, initial_ground_height_m=ground)
+    return make_controller(config, scenario.robot, scenario.gravity_mps2,
+                           scenario.thresholds, initial_estimate(scenario, plant))
+
+
+def run(scenario: Scenario, open_loop: tuple[float, float] | None = None,
+        controller: Any = None) -> RunResult:
+    """Simulate a scenario closed-loop (or open-loop with fixed per-stride commands).
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The run.
+    open_loop : (float, float), optional
+        Fixed (gamma_td [rad], tau_s [N m]) for every stride; overrides the scenario's
+        controller.
+    controller : Controller, optional
+        A prebuilt controller (replay tests, custom policies with the facade's interface).
+    """
+    open_loop = open_loop if open_loop is not None else open_loop_command(scenario)
+    plant = Plant(scenario.plant_params(), scenario.build_terrain(), scenario.initial,
+                  seed=scenario.seed)
+    ctrl = None
+    if open_loop is None:
+        ctrl = controller if controller is not None else build_controller(scenario, plant)
+        first = ctrl.initial_command()
+    else:
+        first = StrideCommand(0.0, 1, float(open_loop[0]), float(open_loop[1]))
+    commands = [first]
+    plant.set_command(first.touchdown_angle, first.stance_torque)
+    rate = scenario.sensors.rate_hz
+    n_total = int(round(scenario.duration_s * rate)) + 1
+    changes = sorted(scenario.commands, key=lambda c: c.t_s)
+    change_ticks = [int(round(c.t_s * rate)) for c in changes]
+    parts_truth, parts_sens, parts_ev = [], [], []
+    status = "completed"
+    done = 0
+    wall0 = time.perf_counter()
+    while done < n_total:
+        while changes and change_ticks[0] <= done and ctrl is not None:
+            c = changes.pop(0)
+            change_ticks.pop(0)
+            ctrl.set_targets(speed_mps=c.speed_mps, clearance_m=c.clearance_m)
+        horizon = n_total - done
+        if change_ticks:
+            horizon = min(horizon, max(change_ticks[0] - done, 1))
+        seg = plant.advance(horizon)
+        done += seg.sensors.shape[0]
+        parts_truth.append(seg.truth)
+        parts_sens.append(seg.sensors)
+        parts_ev.append(seg.events)
+        new = ctrl.process(seg.sensors) if ctrl is not None else []
+        if seg.status == "decision":
+            if ctrl is None:
+                cmd = StrideCommand(float(seg.sensors[-1, 0]), plant.stride + 1,
+                                    float(open_loop[0]), float(open_loop[1]))
+            elif len(new) != 1:
+                raise RuntimeError(f"controller returned {len(new)} commands at the liftoff "
+                                   f"tick t={seg.sensors[-1, 0]:.3f} s (expected 1)")
+            else:
+                cmd = new[0]
+            commands.append(cmd)
+            plant.set_command(cmd.touchdown_angle, cmd.stance_torque)
+        elif new:
+            raise RuntimeError("controller detected a liftoff the motor driver did not")
+        elif seg.status != "done":
+            status = seg.status
+            break
+    wall = time.perf_counter() - wall0
+    truth = np.concatenate(parts_truth)
+    result = RunResult(scenario, status, truth, np.concatenate(parts_sens),
+                       np.concatenate(parts_ev), commands,
+                       list(ctrl.stride_log) if ctrl is not None else [], wall_s=wall)
+    result.strides = stride_table(result, plant.terrain)
+    result.summary = summarize(result, plant.terrain)
+    return result
