@@ -24,6 +24,8 @@ setup(
     entry_points={
         "console_scripts": [
             "monopod = monopod_tools.cli:main",
+            "monopod_record = monopod_tools.record_node:main",
+            "monopod_play = monopod_tools.play_node:main",
         ],
     },
 )

@@ -1,0 +1,77 @@
+"""``monopod simulate`` (open loop) and ``monopod run`` (closed loop, headless)."""
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from monopod_sim import scenario
+from monopod_tools.cli import UsageError
+
+
+def _open_loop(text: str) -> tuple[float, float]:
+    try:
+        gamma, tau = (float(v) for v in text.split(","))
+    except ValueError:
+        raise UsageError(f"--open-loop takes GAMMA_TD,TAU (rad, N m), got {text!r}") from None
+    return gamma, tau
+
+
+def _load(args: argparse.Namespace) -> scenario.Scenario:
+    sc = scenario.load(args.scenario)
+    if args.duration is not None:
+        if not args.duration > 0:
+            raise UsageError(f"--duration must be > 0, got {args.duration}")
+        sc = sc.replace(duration_s=args.duration)
+    return sc
+
+
+def _report(result, out: Path, fmt: str) -> int:
+    from monopod_tools.runner import RunResult  # noqa: F401  (typing only)
+    result.write(out, fmt)
+    s = result.summary
+    keys = ("status", "duration_s", "distance_m", "strides", "mean_speed_mps",
+            "actuator_work_abs_J", "cot_abs", "realtime_factor")
+    print(json.dumps({k: s.get(k) for k in keys}))
+    print(f"wrote {out}/trajectory.{fmt}, strides.csv, summary.json, scenario.yaml")
+    return 0 if result.status == "completed" else 1
+
+
+def _simulate(args: argparse.Namespace) -> int:
+    from monopod_tools.runner import run
+    sc = _load(args)
+    result = run(sc, open_loop=_open_loop(args.open_loop))
+    return _report(result, Path(args.out), args.format)
+
+
+def _run(args: argparse.Namespace) -> int:
+    from monopod_tools.runner import run
+    sc = _load(args)
+    result = run(sc)
+    code = _report(result, Path(args.out), args.format)
+    if args.plot:
+        from monopod_tools.plots import plot_run
+        print(f"wrote {plot_run(result, Path(args.out))}")
+    return code
+
+
+def _common(p: argparse.ArgumentParser, default_out: str) -> None:
+    p.add_argument("scenario", help="scenario YAML file or preset name (monopod scenarios)")
+    p.add_argument("--out", default=default_out, help="output directory")
+    p.add_argument("--format", choices=["npz", "csv"], default="npz",
+                   help="trajectory file format")
+    p.add_argument("--duration", type=float, help="override duration_s [s]")
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add ``simulate`` and ``run``."""
+    p = sub.add_parser("simulate", help="open-loop run: fixed touchdown angle and stance "
+                                        "torque every stride")
+    _common(p, "out/simulate")
+    p.add_argument("--open-loop", required=True, metavar="GAMMA_TD,TAU",
+                   help="touchdown angle [rad] and stance torque [N m]")
+    p.set_defaults(func=_simulate)
+    p = sub.add_parser("run", help="closed-loop headless run with the scenario's controller")
+    _common(p, "out/run")
+    p.add_argument("--plot", action="store_true", help="draw the Fig 4 panels (PNG)")
+    p.set_defaults(func=_run)
