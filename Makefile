@@ -24,8 +24,11 @@ $(STAMP): requirements.txt setup.py
 demo: $(STAMP)
 	$(VENV)/bin/monopod experiment fig4 --out $(OUT)/fig4
 
+# pytest exits 5 when it collects nothing: a suite that runs no test is a failure here.
 test: $(STAMP)
-	$(PY) -m pytest -q test
+	@rm -f /dev/shm/fastrtps_* 2>/dev/null; \
+	$(PY) -m pytest -q test; rc=$$?; \
+	if [ $$rc -eq 5 ]; then echo "pytest collected no tests"; exit 1; fi; exit $$rc
 
 bench: $(STAMP)
 	for b in benchmarks/bench_*.py; do $(PY) $$b || exit 1; done
