@@ -217,7 +217,7 @@ class Controller:
                 stance: StanceLog | None) -> StrideCommand:
         ctx = StrideContext(stride, t, body, foot, self._targets, tuple(self._ground_points),
                             GroundPoint(self._initial.x, self.config.initial_ground_height_m),
-                            stance)
+                            stance, self._grazes)
         decision = self._policy.decide(ctx)
         measured = self._ground_points[-1] if stance is not None else None
         self.stride_log.append({

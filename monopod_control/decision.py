@@ -52,6 +52,9 @@ class StrideContext:
         Ground point assumed under the release point, used until one is measured.
     stance : StanceLog or None
         Log of stance j-1 (None at stride 1).
+    grazes : int
+        Grazing contacts (too short to be a stance) since the previous decision: the stride
+        just completed was disturbed and says little about the model.
     """
 
     stride: int
@@ -62,6 +65,7 @@ class StrideContext:
     ground_points: tuple[GroundPoint, ...]
     initial_ground: GroundPoint
     stance: StanceLog | None
+    grazes: int = 0
 
 
 @dataclass(frozen=True)

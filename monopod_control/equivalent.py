@@ -15,7 +15,9 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from monopod_control.stance_log import StanceLog
+from monopod_control.stance_log import (BODY_VX, BODY_VY, BODY_X, BODY_Y, FOOT_VX, FOOT_VY,
+                                        FORCE_X, FORCE_Y, LEG_LENGTH, LEG_LENGTH_RATE, T,
+                                        StanceLog)
 from monopod_control.touchdown import GroundPoint
 from monopod_msgs_py.robot import RobotParams
 
@@ -100,24 +102,51 @@ def identify(log: StanceLog, contact: GroundPoint, robot: RobotParams,
     """
     if len(log.rows) < options.min_samples:
         return nominal_model(robot)
-    k, b, rest = robot.leg_stiffness_N_per_m, robot.leg_damping_Ns_per_m, robot.leg_rest_length_m
-    t = log.t
-    rel = log.body[:, :2] - np.array([contact.x, contact.y])
-    r_eq = np.hypot(rel[:, 0], rel[:, 1])
-    delta = rest - r_eq
-    delta_rate = -np.einsum("ij,ij->i", rel, log.body[:, 2:4]) / r_eq
-    f_leg = k * (rest - log.leg_length) - b * log.leg_length_rate
-    coef, *_ = np.linalg.lstsq(np.column_stack((delta, delta_rate)), f_leg, rcond=None)
-    k_eq = float(coef[0])
-    if not (math.isfinite(k_eq) and k_eq > 0.0):
-        k_eq = k
-    e_leg = float(np.trapezoid(b * log.leg_length_rate ** 2, t))
-    e_ground = float(-np.trapezoid(np.einsum("ij,ij->i", log.force, log.foot[:, 2:4]), t))
+    k, b = robot.leg_stiffness_N_per_m, robot.leg_damping_Ns_per_m
+    k_fit, e_leg, e_ground, rate_sq = _stance_integrals(
+        log.rows, contact.x, contact.y, k, b, robot.leg_rest_length_m)
+    k_eq = k_fit if math.isfinite(k_fit) and k_fit > 0.0 else k
     e_arrest = 0.5 * robot.foot_mass_kg * float(np.dot(log.foot_velocity_td,
                                                        log.foot_velocity_td))
-    rate_sq = float(np.trapezoid(delta_rate ** 2, t))
     b_eq = max(0.0, (e_leg + e_ground - e_arrest) / rate_sq) if rate_sq > 0.0 else b
     return EquivalentModel(k_eq, b_eq, e_leg, e_ground, e_arrest, identified=True)
+
+
+@njit(cache=True)
+def _stance_integrals(rows, cx, cy, k, b, rest):
+    """Least-squares k' and the trapezoid integrals of :func:`identify` in one pass.
+
+    Returns ``(k_fit, E_b, E_g, int delta_dot^2 dt)``; ``k_fit`` is NaN when the fit is
+    singular.
+    """
+    s_dd = s_dr = s_rr = s_df = s_rf = 0.0
+    e_leg = e_ground = rate_sq = 0.0
+    prev_t = prev_leg = prev_ground = prev_rate = 0.0
+    for i in range(rows.shape[0]):
+        t = rows[i, T]
+        rx, ry = rows[i, BODY_X] - cx, rows[i, BODY_Y] - cy
+        r_eq = math.sqrt(rx * rx + ry * ry)
+        delta = rest - r_eq
+        delta_rate = -(rx * rows[i, BODY_VX] + ry * rows[i, BODY_VY]) / r_eq
+        ldot = rows[i, LEG_LENGTH_RATE]
+        f_leg = k * (rest - rows[i, LEG_LENGTH]) - b * ldot
+        s_dd += delta * delta
+        s_dr += delta * delta_rate
+        s_rr += delta_rate * delta_rate
+        s_df += delta * f_leg
+        s_rf += delta_rate * f_leg
+        leg = b * ldot * ldot
+        ground = -(rows[i, FORCE_X] * rows[i, FOOT_VX] + rows[i, FORCE_Y] * rows[i, FOOT_VY])
+        rate = delta_rate * delta_rate
+        if i > 0:
+            h = 0.5 * (t - prev_t)
+            e_leg += h * (leg + prev_leg)
+            e_ground += h * (ground + prev_ground)
+            rate_sq += h * (rate + prev_rate)
+        prev_t, prev_leg, prev_ground, prev_rate = t, leg, ground, rate
+    det = s_dd * s_rr - s_dr * s_dr
+    k_fit = (s_df * s_rr - s_dr * s_rf) / det if det > 0.0 else math.nan
+    return k_fit, e_leg, e_ground, rate_sq
 
 
 @dataclass(frozen=True)

@@ -23,22 +23,36 @@ unbiased and sees the CoM directly, but samples the foot's impact spike at only 
 sees the body behind the leg spring (smooth) but is biased; the filter weights them per tick.
 
 Stance (contact rule on the axial force, the same rule as the motor driver): the contact point
-``p_c`` is frozen at touchdown (initialised from ``c + M/(M+m) r``, fully correlated with the
-flight estimate) and the encoders measure ``p_c - c = M/(M+m) r``. Horizontally the foot
-velocity is zero while it sticks; where the ground force is outside a friction cone the foot
-is treated as slipping and ``p_c`` may move freely (the momentum balance then tracks the
-CoM). Vertically the foot sinks into compliant ground by millimetres to centimetres, so
-``p_c`` is the undeformed surface under the foot and the foot is ``p_c - depth(F_n)`` by a
-Hertz-like law with a reference stiffness, with a standard deviation proportional to the
-depth (the soil is not known); permanent deformation is a slow random walk of ``p_c``.
-Touchdown thus corrects the flight: the stance constraint reveals the CoM velocity, and the
-filter's position-velocity correlation built up over the flight carries that correction back
-to the position.
+``p_c`` is the foot position at the touchdown tick (initialised from ``c + M/(M+m) r``, fully
+correlated with the flight estimate) and the encoders measure ``foot - c = M/(M+m) r``.
+Horizontally the foot is at ``p_c`` and at rest while it sticks; where the ground force is
+outside a friction cone it is treated as slipping and ``p_c`` may move freely.
 
-Limits: absolute height is unobservable (design note 5). The vertical CoM velocity is only
-anchored by the sink law, whose error (soil stiffness, Hunt-Crossley damping, permanent
-deformation) makes the height drift by centimetres over 20 m; horizontal position stays
-within millimetres. The gyro is not used (the body does not pitch).
+Vertically the foot is *not* pinned: it sinks into the soil by up to ~1.5 cm and ends deeper
+by the permanent deformation, and pinning it (or a sink law with an assumed soil stiffness)
+biases the vertical CoM velocity at every stance, i.e. the height drifts by a bias per stride.
+The CoM is carried through stance by the measured ground force (its acceleration is exactly
+``F/(M+m) - g``) and the foot is ``p_c - d`` with the sink
+
+    d = alpha (u - u_td) + beta (u_max - u),  u = (F_n / (lambda + b ydot))^(1/n),
+
+the shape of the contact law ``F_n = k (lambda + b ydot) d^n`` (Hunt-Crossley, eq 1) with the
+scale *estimated*: ``alpha = k^(-1/n)`` (soil compliance) and ``beta`` (permanent set on
+unloading, ``lambda^(-1/n) = 1 - beta/alpha``) are two filter states, carried from stance to
+stance with a random walk (the soil changes along the path). ``u_max`` is ``u`` at the first
+compression peak (loading: ``lambda = 1``). ``ydot = -(w + M/(M+m) dr_y/dt)`` is the sink
+rate from the current estimate. The sink shape is linear in (alpha, beta), distinct from the
+ramp an error of the CoM velocity would leave, so each stance measures the vertical velocity
+without knowing the soil. Known: the exponent ``n`` and the damping factor ``b = 1.5 c_a`` of
+the contact model (``contact_damping_s_per_m``). Touchdown thus corrects the flight: the
+stance constraint reveals the CoM velocity, and the filter's position-velocity correlation
+built up over the flight carries that correction back to the position.
+
+Limits: absolute height is unobservable (design note 5); what the stance fixes is the vertical
+velocity, so the height makes a random walk of ~0.1-0.2 mm per stride with a small bias
+(< 0.05 mm/stride on the flat presets). The bias is sensitive to ``b``: a 30 % error of it
+gives ~0.2 mm/stride on stiff, ~3 mm/stride on soft ground. The gyro is not used (the body
+does not pitch).
 
 All per-tick work runs in one numba kernel over the batch; the estimator state is one flat
 float64 array, so that feeding ticks one by one or in batches gives bit-identical results and
@@ -69,14 +83,16 @@ OUTPUT_FIELDS: tuple[str, ...] = ("x", "y", "vx", "vy", "x_ft", "y_ft", "vx_ft",
                                   "in_contact")
 N_OUTPUT = len(OUTPUT_FIELDS)
 
-# Filter state per axis.
-S_C, S_W, S_V, S_B, S_P = range(5)
-N_X = 5
+# Filter state per axis. The two sink states only move on the vertical axis (the horizontal
+# axis runs the first N_X_H of them).
+S_C, S_W, S_V, S_B, S_P, S_AL, S_BE = range(7)
+N_X = 7
+N_X_H = 5
 N_AXES = 2
 
 # Auxiliary scalars of the estimator state (slots of the aux part of the state buffer).
-(A_INIT, A_T, A_CONTACT, A_FX, A_FY) = range(5)
-A_OUT = 5                     # last output row, N_OUTPUT slots
+(A_INIT, A_T, A_CONTACT, A_FX, A_FY, A_U0, A_UMAX, A_REST) = range(8)
+A_OUT = 8                     # last output row, N_OUTPUT slots
 N_AUX = A_OUT + N_OUTPUT
 
 # Layout of the flat state buffer: x (2, 5) | P (2, 5, 5) | aux.
@@ -86,9 +102,10 @@ N_STATE = _P_END + N_AUX
 
 # Slots of the parameter vector of the kernel.
 (K_M, K_MF, K_G, K_TD, K_LO, K_VF, K_VACC, K_QBIAS, K_VQ_A, K_VQ_L, K_VRATE_A, K_VRATE_L,
- K_IMPACT, K_SLIP_RATIO, K_SLIP_STD, K_CREEP_STD, K_SINK_WALK, K_SINK_K, K_SINK_EXP,
- K_ZUPT_STD, K_P0, K_V0, K_B0, K_SINK_FRAC) = range(24)
-N_K = 24
+ K_IMPACT, K_SLIP_RATIO, K_SLIP_STD, K_CREEP_STD, K_SINK_EXP, K_SINK_VAR, K_SINK_FRAC,
+ K_ZUPT_STD, K_P0, K_V0, K_B0, K_AL0, K_AL_VAR, K_BE0, K_BE_VAR, K_AL_WALK, K_BE_WALK,
+ K_AL_WALK_FRAC, K_DAMP) = range(31)
+N_K = 31
 
 
 @dataclass(frozen=True)
@@ -128,17 +145,34 @@ class EstimatorConfig:
         about the hopping speed).
     creep_speed_std_mps : float
         Random-walk speed of the contact point while sticking (horizontal).
-    sink_walk_std_m_per_sqrt_s : float
-        Random walk of the contact point's height during stance (permanent deformation of
-        soft ground that the elastic law below does not cover).
-    sink_stiffness_N_per_m_exp, sink_exponent : float
-        Sink law ``depth = (F_n / k)^(1 / n)`` of the foot below the contact point for the
-        world-vertical ground force F_n: reference contact stiffness k [N/m^n] and Hertz
-        exponent n (paper: stiff soil 4e5, n = 1.5).
+    sink_exponent : float
+        Exponent n of the contact law ``F_n ~ depth^n`` (Hertz: 1.5). Only the *shape* of
+        the sink is assumed; its scale is estimated (see the module docstring).
+    compliance_prior, compliance_prior_std : float
+        Prior mean and standard deviation of the sink compliance ``alpha`` in
+        ``depth = alpha * F_n^(1/n)`` [m / N^(1/n)]. ``alpha = k_g^(-1/n)``: 1.8e-4 for
+        k_g = 4e5 N/m^1.5, 5.4e-4 for 8e4; rigid ground is 0. The prior spans all soils.
+    deformation_prior, deformation_prior_std : float
+        Same for the permanent-deformation coefficient ``beta`` (depth kept per unit of
+        ``F_max^(1/n) - F_n^(1/n)`` during unloading; 0 for elastic ground, up to ~0.4 alpha).
+    compliance_walk, deformation_walk : float
+        Random-walk standard deviation added to ``alpha`` / ``beta`` at each touchdown (the
+        soil changes along the path: crater rims to centre).
+    compliance_walk_fraction : float
+        Extra random walk of both at each touchdown, as a fraction of the current ``alpha``.
+    contact_damping_s_per_m : float
+        Hunt-Crossley damping factor of the contact law, ``F_n = k (lambda + b ydot) d^n``
+        with ``b = 1.5 c_a`` (Marhefka-Orin form, paper's c_a = 0.2: 0.3 s/m). A property of
+        the contact model, not of the soil's stiffness; it shapes the sink during fast loading.
+        0 disables the correction.
+    sink_model_std_m : float
+        Standard deviation of the sink model per tick (Hunt-Crossley damping, the unloading
+        law's shape) as a floor [m].
     sink_std_fraction : float
-        Standard deviation of that depth as a fraction of it (soil and damping unknown).
+        Standard deviation of the sink model as a fraction of the modelled depth.
     foot_speed_std_mps : float
-        Standard deviation of the zero-foot-velocity pseudo-measurement while sticking.
+        Standard deviation of the zero-foot-velocity pseudo-measurement while sticking
+        (horizontal only).
     initial_position_std_m, initial_velocity_std_mps : float
         Uncertainty of the release state passed to the constructor.
     """
@@ -156,10 +190,17 @@ class EstimatorConfig:
     slip_force_ratio: float = 0.3
     slip_speed_std_mps: float = 1.0
     creep_speed_std_mps: float = 1e-4
-    sink_walk_std_m_per_sqrt_s: float = 1e-3
-    sink_stiffness_N_per_m_exp: float = 4e5
     sink_exponent: float = 1.5
-    sink_std_fraction: float = 0.3
+    compliance_prior: float = 3e-4
+    compliance_prior_std: float = 3e-4
+    deformation_prior: float = 0.0
+    deformation_prior_std: float = 1.5e-4
+    compliance_walk: float = 1e-5
+    deformation_walk: float = 1e-5
+    compliance_walk_fraction: float = 0.05
+    contact_damping_s_per_m: float = 0.3
+    sink_model_std_m: float = 1e-4
+    sink_std_fraction: float = 0.0
     foot_speed_std_mps: float = 1e-3
     initial_position_std_m: float = 1e-3
     initial_velocity_std_mps: float = 1e-2
@@ -168,7 +209,7 @@ class EstimatorConfig:
         for name, value in self.__dict__.items():
             if not value >= 0.0:
                 raise ValueError(f"estimator.{name} must be >= 0, got {value!r}")
-        for name in ("sink_stiffness_N_per_m_exp", "sink_exponent", "foot_speed_std_mps",
+        for name in ("sink_exponent", "foot_speed_std_mps", "sink_model_std_m",
                      "initial_position_std_m", "initial_velocity_std_mps"):
             if not getattr(self, name) > 0.0:
                 raise ValueError(f"estimator.{name} must be > 0, got {getattr(self, name)!r}")
@@ -191,55 +232,73 @@ def _kernel_params(robot: RobotParams, gravity_mps2: float, thresholds: ContactT
     k[K_SLIP_RATIO] = cfg.slip_force_ratio
     k[K_SLIP_STD] = cfg.slip_speed_std_mps
     k[K_CREEP_STD] = cfg.creep_speed_std_mps
-    k[K_SINK_WALK] = cfg.sink_walk_std_m_per_sqrt_s ** 2
-    k[K_SINK_K] = cfg.sink_stiffness_N_per_m_exp
-    k[K_SINK_EXP] = cfg.sink_exponent
+    k[K_SINK_EXP] = 1.0 / cfg.sink_exponent
+    k[K_SINK_VAR] = cfg.sink_model_std_m ** 2
+    k[K_SINK_FRAC] = cfg.sink_std_fraction
     k[K_ZUPT_STD] = cfg.foot_speed_std_mps ** 2
     k[K_P0] = cfg.initial_position_std_m ** 2
     k[K_V0] = cfg.initial_velocity_std_mps ** 2
     k[K_B0] = cfg.accel_bias_std_mps2 ** 2
-    k[K_SINK_FRAC] = cfg.sink_std_fraction
+    k[K_AL0], k[K_AL_VAR] = cfg.compliance_prior, cfg.compliance_prior_std ** 2
+    k[K_BE0], k[K_BE_VAR] = cfg.deformation_prior, cfg.deformation_prior_std ** 2
+    k[K_AL_WALK], k[K_BE_WALK] = cfg.compliance_walk ** 2, cfg.deformation_walk ** 2
+    k[K_AL_WALK_FRAC] = cfg.compliance_walk_fraction
+    k[K_DAMP] = cfg.contact_damping_s_per_m
     return k
 
 
-@njit(cache=True)
-def _update(x: np.ndarray, P: np.ndarray, ia: int, ca: float, ib: int, cb: float,
-            z: float, r: float, ph: np.ndarray) -> None:
-    """Scalar Kalman update with ``h = ca e_ia + cb e_ib`` (in place on x, P)."""
-    for i in range(N_X):
-        ph[i] = ca * P[i, ia] + cb * P[i, ib]
-    inv_s = 1.0 / (ca * ph[ia] + cb * ph[ib] + r)
-    gain = (z - (ca * x[ia] + cb * x[ib])) * inv_s
-    for i in range(N_X):
-        x[i] += ph[i] * gain
-    # (ph_i * ph_j) * inv_s keeps P bitwise symmetric
-    for i in range(N_X):
-        for j in range(N_X):
-            P[i, j] -= ph[i] * ph[j] * inv_s
+def _make_update(nx: int):
+    """The scalar Kalman update on the first ``nx`` states (a compile-time constant)."""
+
+    def update(x: np.ndarray, P: np.ndarray, ia: int, ca: float, ib: int, cb: float,
+               ic: int, cc: float, id_: int, cd: float, z: float, r: float,
+               ph: np.ndarray) -> None:
+        """``z = h x + noise(r)`` with ``h = ca e_ia + cb e_ib + cc e_ic + cd e_id`` (unused
+        terms: coefficient 0); in place on x, P."""
+        for i in range(nx):
+            ph[i] = ca * P[i, ia] + cb * P[i, ib] + cc * P[i, ic] + cd * P[i, id_]
+        inv_s = 1.0 / (ca * ph[ia] + cb * ph[ib] + cc * ph[ic] + cd * ph[id_] + r)
+        gain = (z - (ca * x[ia] + cb * x[ib] + cc * x[ic] + cd * x[id_])) * inv_s
+        for i in range(nx):
+            x[i] += ph[i] * gain
+        # (ph_i * ph_j) * inv_s keeps P bitwise symmetric
+        for i in range(nx):
+            for j in range(nx):
+                P[i, j] -= ph[i] * ph[j] * inv_s
+
+    return njit(update)
 
 
-@njit(cache=True)
-def _predict(x: np.ndarray, P: np.ndarray, dt: float, a_com: float, a_body: float,
-             q_com: float, q_body: float, q_bias: float, q_contact: float) -> None:
-    """Propagate one axis over dt: c, w with the CoM acceleration, v_b with the IMU."""
-    x[S_C] += x[S_W] * dt + 0.5 * a_com * dt * dt
-    x[S_W] += a_com * dt
-    x[S_V] += (a_body - x[S_B]) * dt
-    # P <- Phi P Phi' for Phi = I + dt (e_c e_w' - e_v e_b'); rows then columns, in place
-    for j in range(N_X):
-        P[S_C, j] += dt * P[S_W, j]
-        P[S_V, j] -= dt * P[S_B, j]
-    for i in range(N_X):
-        P[i, S_C] += dt * P[i, S_W]
-        P[i, S_V] -= dt * P[i, S_B]
-    # white acceleration held over the step: G = (dt^2/2, dt) on (c, w)
-    P[S_C, S_C] += q_com * dt ** 4 / 4.0
-    P[S_C, S_W] += q_com * dt ** 3 / 2.0
-    P[S_W, S_C] += q_com * dt ** 3 / 2.0
-    P[S_W, S_W] += q_com * dt * dt
-    P[S_V, S_V] += q_body * dt * dt
-    P[S_B, S_B] += q_bias * dt
-    P[S_P, S_P] += q_contact
+def _make_predict(nx: int):
+    """Propagation of one axis over dt on the first ``nx`` states (a compile-time constant)."""
+
+    def predict(x: np.ndarray, P: np.ndarray, dt: float, a_com: float, a_body: float,
+                q_com: float, q_body: float, q_bias: float, q_contact: float) -> None:
+        """c, w with the CoM acceleration, v_b with the IMU (in place on x, P)."""
+        x[S_C] += x[S_W] * dt + 0.5 * a_com * dt * dt
+        x[S_W] += a_com * dt
+        x[S_V] += (a_body - x[S_B]) * dt
+        # P <- Phi P Phi' for Phi = I + dt (e_c e_w' - e_v e_b'); rows then columns, in place
+        for j in range(nx):
+            P[S_C, j] += dt * P[S_W, j]
+            P[S_V, j] -= dt * P[S_B, j]
+        for i in range(nx):
+            P[i, S_C] += dt * P[i, S_W]
+            P[i, S_V] -= dt * P[i, S_B]
+        # white acceleration held over the step: G = (dt^2/2, dt) on (c, w)
+        P[S_C, S_C] += q_com * dt ** 4 / 4.0
+        P[S_C, S_W] += q_com * dt ** 3 / 2.0
+        P[S_W, S_C] += q_com * dt ** 3 / 2.0
+        P[S_W, S_W] += q_com * dt * dt
+        P[S_V, S_V] += q_body * dt * dt
+        P[S_B, S_B] += q_bias * dt
+        P[S_P, S_P] += q_contact
+
+    return njit(predict)
+
+
+_update_h, _update_v = _make_update(N_X_H), _make_update(N_X)
+_predict_h, _predict_v = _make_predict(N_X_H), _make_predict(N_X)
 
 
 @njit(cache=True)
@@ -277,10 +336,10 @@ def _run(ticks: np.ndarray, X: np.ndarray, P: np.ndarray, aux: np.ndarray, k: np
             vel0 = (initial[3], initial[4])
             pos0 = (initial[1], initial[2])
             for a in range(N_AXES):
+                X[a, :] = 0.0
                 X[a, S_C] = pos0[a] + rb * r_ax[a]
                 X[a, S_W] = vel0[a] + rb * rdot_ax[a]
                 X[a, S_V] = vel0[a]
-                X[a, S_B] = 0.0
                 X[a, S_P] = X[a, S_C] + rf * r_ax[a]
                 P[a, :, :] = 0.0
                 for i in (S_C, S_P):
@@ -290,8 +349,11 @@ def _run(ticks: np.ndarray, X: np.ndarray, P: np.ndarray, aux: np.ndarray, k: np
                     for j in (S_W, S_V):
                         P[a, i, j] = k[K_V0]
                 P[a, S_B, S_B] = k[K_B0]
+            X[1, S_AL], P[1, S_AL, S_AL] = k[K_AL0], k[K_AL_VAR]
+            X[1, S_BE], P[1, S_BE, S_BE] = k[K_BE0], k[K_BE_VAR]
             aux[A_T] = initial[0]
             aux[A_FX], aux[A_FY] = fx, fy
+            aux[A_U0], aux[A_UMAX] = 0.0, 0.0
             aux[A_INIT] = 1.0
 
         was_contact = aux[A_CONTACT] != 0.0
@@ -308,9 +370,32 @@ def _run(ticks: np.ndarray, X: np.ndarray, P: np.ndarray, aux: np.ndarray, k: np
         # a step of the torque at every flight tick would bias a trapezoid rule
         abody = (ax, ay)
         grav = (0.0, -g)
-        # elastic sink for the current normal force, the friction cone for slip
+        # sink regressor: with the contact law F_n = k (lambda + b ydot) d^n the depth is
+        # d = alpha u, u = (F_n / (lambda + b ydot))^(1/n) (alpha = k^(-1/n)); loading has
+        # lambda = 1; unloading (after the stance's peak of u) keeps a permanent set:
+        # d = alpha u + beta (u_max - u), lambda^(-1/n) = 1 - beta / alpha from the
+        # estimates. ydot = sink rate = -(foot velocity) = -(w + rf dr_y/dt).
         fn = fy if fy > 0.0 else 0.0
-        sink = (fn / k[K_SINK_K]) ** (1.0 / k[K_SINK_EXP]) if contact else 0.0
+        u = 0.0
+        if contact:
+            ydot = -(X[1, S_W] + rf * rdot_ax[1])
+            den = 1.0 + k[K_DAMP] * ydot
+            u_load = (fn / (den if den > 0.1 else 0.1)) ** k[K_SINK_EXP]
+            if touchdown:
+                aux[A_U0], aux[A_UMAX], aux[A_REST] = u_load, u_load, 0.0
+            elif aux[A_REST] == 0.0 and u_load < aux[A_UMAX]:
+                aux[A_REST] = 1.0
+            if aux[A_REST] == 0.0:
+                u = u_load
+                aux[A_UMAX] = u_load
+            else:
+                al = X[1, S_AL]
+                q = X[1, S_BE] / al if al > 0.0 else 0.0
+                q = 0.0 if q < 0.0 else (0.8 if q > 0.8 else q)
+                lam = (1.0 - q) ** (-1.0 / k[K_SINK_EXP])
+                den = lam + k[K_DAMP] * ydot
+                u = (fn / (den if den > 0.1 * lam else 0.1 * lam)) ** k[K_SINK_EXP] \
+                    * lam ** k[K_SINK_EXP]
         slipping = abs(fx) > k[K_SLIP_RATIO] * fn
 
         for a in range(N_AXES):
@@ -324,38 +409,54 @@ def _run(ticks: np.ndarray, X: np.ndarray, P: np.ndarray, aux: np.ndarray, k: np
                 a_com = grav[a]
                 q_com = 0.0
             q_contact = 0.0
-            if contact and not touchdown:
-                if a == 0:
-                    v = k[K_SLIP_STD] if slipping else k[K_CREEP_STD]
-                    q_contact = v * v * dt * dt
-                else:
-                    q_contact = k[K_SINK_WALK] * dt
+            if contact and not touchdown and a == 0:
+                v = k[K_SLIP_STD] if slipping else k[K_CREEP_STD]
+                q_contact = v * v * dt * dt
             if dt > 0.0:
-                _predict(x, Pa, dt, a_com, abody[a], q_com, k[K_VACC],
-                         k[K_QBIAS], q_contact)
+                if a == 0:
+                    _predict_h(x, Pa, dt, a_com, abody[a], q_com, k[K_VACC], k[K_QBIAS],
+                               q_contact)
+                else:
+                    _predict_v(x, Pa, dt, a_com, abody[a], q_com, k[K_VACC], k[K_QBIAS],
+                               q_contact)
             if touchdown:
-                # contact point frozen here: p_c = c + rf r, correlated like c, plus the
-                # encoder noise of this tick
-                x[S_P] = x[S_C] + rf * r_ax[a] + (sink if a == 1 else 0.0)
+                # contact point = the foot at this tick: p_c = c + rf r, correlated like c,
+                # plus the encoder noise of this tick
+                x[S_P] = x[S_C] + rf * r_ax[a]
                 for i in range(N_X):
                     Pa[S_P, i] = Pa[S_C, i]
                     Pa[i, S_P] = Pa[i, S_C]
                 Pa[S_P, S_P] = Pa[S_C, S_C] + rf * rf * vq_ax[a]
                 if a == 1:
-                    Pa[S_P, S_P] += (k[K_SINK_FRAC] * sink) ** 2
+                    # the soil under the new footprint may differ from the last one
+                    wf = k[K_AL_WALK_FRAC] * x[S_AL]
+                    Pa[S_AL, S_AL] += k[K_AL_WALK] + wf * wf
+                    Pa[S_BE, S_BE] += k[K_BE_WALK] + wf * wf
             # w - v_b = rb dr/dt: the two accelerometers meet through the leg rate
-            _update(x, Pa, S_W, 1.0, S_V, -1.0, rb * rdot_ax[a], rb * rb * vr_ax[a], ph)
+            if a == 0:
+                _update_h(x, Pa, S_W, 1.0, S_V, -1.0, S_W, 0.0, S_W, 0.0, rb * rdot_ax[a],
+                          rb * rb * vr_ax[a], ph)
+            else:
+                _update_v(x, Pa, S_W, 1.0, S_V, -1.0, S_W, 0.0, S_W, 0.0, rb * rdot_ax[a],
+                          rb * rb * vr_ax[a], ph)
             if contact and not touchdown:
+                # foot = p_c - sink: horizontally sink = 0; vertically
+                # sink = alpha (u - u0) + beta (u_max - u), both coefficients estimated
                 r_pos = rf * rf * vq_ax[a]
-                z_pos = rf * r_ax[a]
                 if a == 1:
-                    # foot = p_c - sink: p_c is the undeformed surface under the foot
-                    z_pos += sink
-                    r_pos += (k[K_SINK_FRAC] * sink) ** 2
-                _update(x, Pa, S_P, 1.0, S_C, -1.0, z_pos, r_pos, ph)
+                    du = u - aux[A_U0]
+                    dv = aux[A_UMAX] - u
+                    depth = abs(x[S_AL] * du) + abs(x[S_BE] * dv)
+                    r_pos += k[K_SINK_VAR] + (k[K_SINK_FRAC] * depth) ** 2
+                    _update_v(x, Pa, S_P, 1.0, S_C, -1.0, S_AL, -du, S_BE, -dv,
+                            rf * r_ax[a], r_pos, ph)
+                else:
+                    _update_h(x, Pa, S_P, 1.0, S_C, -1.0, S_P, 0.0, S_P, 0.0,
+                              rf * r_ax[a], r_pos, ph)
                 if a == 0 and not slipping:
                     # foot velocity ((M+m) w - M v_b) / m = 0 while it sticks
-                    _update(x, Pa, S_W, mt / mf, S_V, -mb / mf, 0.0, k[K_ZUPT_STD], ph)
+                    _update_h(x, Pa, S_W, mt / mf, S_V, -mb / mf, S_W, 0.0, S_W, 0.0, 0.0,
+                              k[K_ZUPT_STD], ph)
 
         for a in range(N_AXES):
             x = X[a]
@@ -369,7 +470,6 @@ def _run(ticks: np.ndarray, X: np.ndarray, P: np.ndarray, aux: np.ndarray, k: np
         aux[A_FX], aux[A_FY] = fx, fy
         for j in range(N_OUTPUT):
             aux[A_OUT + j] = out[n, j]
-
 
 class BodyEstimator:
     """Body and foot state from the sensor ticks (see the module docstring).

@@ -12,11 +12,16 @@ import numpy as np
 
 from monopod_msgs_py.samples import COL
 
-# Columns of the array built by :func:`stance_rows` (and of StanceLog.rows).
-T, BODY, FOOT = 0, slice(1, 5), slice(5, 9)
+# Columns of the array built by :func:`stance_rows` (and of StanceLog.rows), as plain ints
+# for the numba kernels and as slices for numpy.
+T = 0
+BODY_X, BODY_Y, BODY_VX, BODY_VY = 1, 2, 3, 4
+FOOT_X, FOOT_Y, FOOT_VX, FOOT_VY = 5, 6, 7, 8
 LEG_LENGTH, LEG_LENGTH_RATE, LEG_ANGLE, LEG_ANGLE_RATE = 9, 10, 11, 12
-FORCE = slice(13, 15)
+FORCE_X, FORCE_Y = 13, 14
 N_COLUMNS = 15
+BODY, FOOT, FORCE = slice(BODY_X, BODY_VY + 1), slice(FOOT_X, FOOT_VY + 1), slice(FORCE_X,
+                                                                                FORCE_Y + 1)
 
 
 def world_force(force_axial: np.ndarray, force_lateral: np.ndarray,

@@ -18,8 +18,8 @@ import numpy as np
 from numba import njit
 
 from monopod_control.decision import StrideContext, StrideDecision
-from monopod_control.equivalent import (IdentificationOptions, StrideOptions, identify,
-                                        nominal_model, stride)
+from monopod_control.equivalent import (EquivalentModel, IdentificationOptions, StrideOptions,
+                                        identify, nominal_model, stride)
 from monopod_control.touchdown import (center_of_mass, com_leg_length, desired_apex_height,
                                        predict_touchdown, slope_estimate)
 from monopod_msgs_py.robot import RobotParams
@@ -29,6 +29,7 @@ CONVERGED = 0
 MAX_ITERATIONS = 1
 STALLED = 2        # no descent possible: a bound is active or the target is unreachable
 SOLVER_STATUS = {CONVERGED: "converged", MAX_ITERATIONS: "max_iterations", STALLED: "stalled"}
+BIAS_MODES = ("hindcast", "apex_error")
 
 
 @dataclass(frozen=True)
@@ -89,9 +90,19 @@ class XmpConfig:
         Bounds of gamma_td (spec 4.3: -10 deg, 30 deg).
     stance_torque_limit_Nm : float or None
         Bound on |tau_s|; None uses the robot's actuator limit.
+    bias_mode : str
+        How the apex bias correction (spec 4.4) measures the model error:
+        ``"hindcast"`` (default): re-predict the stride just completed with the model
+        identified from its own stance, its measured touchdown height and its actual
+        commands, and take the realised apex minus that prediction; ``"apex_error"``: the
+        spec's integrator on (h_des, xdot_des) minus the realised apex. The spec's form counts
+        a change of the ground losses twice (once through k', b', once through the
+        integrator) and feeds touchdown-prediction errors into the bias; on the soft crater
+        centre that doubling drives a period-2 oscillation.
     bias_gain : float
-        Gain of the apex bias correction (spec 4.4: 1 = deadbeat on a constant model bias;
-        0 disables it).
+        Gain of the bias update (1 = deadbeat on a constant model bias; 0 disables it). In
+        hindcast mode the correction is a first-order filter of the measured bias with this
+        gain; in apex_error mode it is the integrator gain.
     bias_limit_height_m, bias_limit_speed_mps : float
         Clamp of the accumulated corrections (anti-windup while a torque bound is active).
     com_refinement : bool
@@ -113,6 +124,7 @@ class XmpConfig:
     touchdown_angle_min_rad: float = math.radians(-10.0)
     touchdown_angle_max_rad: float = math.radians(30.0)
     stance_torque_limit_Nm: float | None = None
+    bias_mode: str = "hindcast"
     bias_gain: float = 1.0
     bias_limit_height_m: float = 0.1
     bias_limit_speed_mps: float = 0.3
@@ -134,6 +146,8 @@ class XmpConfig:
                              "< pi/2")
         if self.stance_torque_limit_Nm is not None and not self.stance_torque_limit_Nm > 0.0:
             raise ValueError("stance_torque_limit_Nm must be > 0 or None")
+        if self.bias_mode not in BIAS_MODES:
+            raise ValueError(f"bias_mode must be one of {BIAS_MODES}, got {self.bias_mode!r}")
         if not 0.0 <= self.bias_gain <= 1.0:
             raise ValueError(f"bias_gain must be in [0, 1], got {self.bias_gain!r}")
         if self.bias_limit_height_m < 0.0 or self.bias_limit_speed_mps < 0.0:
@@ -225,6 +239,17 @@ def apex_from_liftoff(com: np.ndarray, robot: RobotParams, gravity_mps2: float) 
             float(com[2]))
 
 
+@dataclass(frozen=True)
+class _Decision:
+    """What the next decision needs to know about this one."""
+
+    gamma: float
+    tau: float
+    com: np.ndarray        # CoM state the stride was predicted from
+    h_des: float           # eq 24 target (without bias)
+    v_des: float
+
+
 class XmpPolicy:
     """x-MP stride decisions for one run (keeps the warm start and the bias correction).
 
@@ -244,7 +269,34 @@ class XmpPolicy:
         self.gravity = gravity_mps2
         self._bias_h = 0.0
         self._bias_v = 0.0
-        self._previous: tuple[float, float, float, float] | None = None  # gamma, tau, h_des, v_des
+        self._previous: _Decision | None = None
+
+    def _params(self, com: np.ndarray, ground_y: float, model: EquivalentModel) -> np.ndarray:
+        """Argument pack of the stride kernel after (gamma, tau), see :func:`solve_shooting`."""
+        robot, st = self.robot, self.config.stride
+        return np.array([com[1], com[2], com[3], ground_y, model.stiffness_N_per_m,
+                         model.damping_Ns_per_m, robot.body_mass_kg, robot.foot_mass_kg,
+                         robot.leg_rest_length_m, self.gravity, st.step_s, st.max_stance_s,
+                         st.min_leg_fraction])
+
+    def _update_bias(self, ctx: StrideContext, com: np.ndarray, model: EquivalentModel,
+                     apex_h: float, apex_v: float) -> None:
+        """Bias correction (spec 4.4): the coming apex is the outcome of the previous command."""
+        cfg, prev = self.config, self._previous
+        if prev is None:
+            return
+        if cfg.bias_mode == "hindcast":
+            if ctx.stance is None or ctx.grazes:
+                return
+            out = stride(prev.gamma, prev.tau,
+                         *self._params(prev.com, ctx.ground_points[-1].y, model),
+                         cfg.stride.liftoff_iterations)
+            step_h = (out[0] - apex_h) - self._bias_h
+            step_v = (out[1] - apex_v) - self._bias_v
+        else:
+            step_h, step_v = prev.h_des - apex_h, prev.v_des - apex_v
+        self._bias_h = _clip(self._bias_h + cfg.bias_gain * step_h, cfg.bias_limit_height_m)
+        self._bias_v = _clip(self._bias_v + cfg.bias_gain * step_v, cfg.bias_limit_speed_mps)
 
     def decide(self, ctx: StrideContext) -> StrideDecision:
         """gamma_td^j and tau_s^j for stride ``ctx.stride`` (spec 4.6)."""
@@ -261,36 +313,28 @@ class XmpPolicy:
                                points[-1] if points else None,
                                cfg.slope_min_dx_m, cfg.slope_limit_rad)
         com = center_of_mass(ctx.body, ctx.foot, robot)
-        gamma_prev = self._previous[0] if self._previous is not None else 0.0
+        gamma_prev = self._previous.gamma if self._previous is not None else 0.0
         if cfg.com_refinement:
             td = predict_touchdown(com, gamma_prev, last, slope, com_leg_length(robot), g)
         else:
             td = predict_touchdown(np.asarray(ctx.body, dtype=np.float64), gamma_prev, last,
                                    slope, robot.leg_rest_length_m, g)
         h_des = desired_apex_height(ctx.targets.clearance_m, td.y)          # eq 24
-        # bias correction (spec 4.4): the coming apex is the outcome of the previous command
         apex_h, apex_v = apex_from_liftoff(com, robot, g)
-        if self._previous is not None:
-            _, _, h_used, v_used = self._previous
-            self._bias_h = _clip(self._bias_h + cfg.bias_gain * (h_used - apex_h),
-                                 cfg.bias_limit_height_m)
-            self._bias_v = _clip(self._bias_v + cfg.bias_gain * (v_used - apex_v),
-                                 cfg.bias_limit_speed_mps)
+        self._update_bias(ctx, com, model, apex_h, apex_v)
         h_target = h_des + self._bias_h
         v_target = ctx.targets.speed_mps + self._bias_v
         # 2-D shooting (spec 4.3 A), warm-started from the previous stride
-        gamma0, tau0 = (self._previous[0], self._previous[1]) if self._previous else (0.0, 0.0)
+        prev = self._previous
+        gamma0, tau0 = (prev.gamma, prev.tau) if prev is not None else (0.0, 0.0)
         so, st = cfg.solver, cfg.stride
-        par = np.array([com[1], com[2], com[3], td.y, model.stiffness_N_per_m,
-                        model.damping_Ns_per_m, robot.body_mass_kg, robot.foot_mass_kg,
-                        robot.leg_rest_length_m, g, st.step_s, st.max_stance_s,
-                        st.min_leg_fraction])
         gamma, tau, res, iters, code = solve_shooting(
             gamma0, tau0, cfg.touchdown_angle_min_rad, cfg.touchdown_angle_max_rad,
             cfg.torque_limit(robot), h_target, v_target, so.height_scale_m, so.speed_scale_mps,
-            par, st.liftoff_iterations, so.max_iterations, so.tolerance, so.fd_step_angle_rad,
-            so.fd_step_torque_Nm, so.initial_damping, so.max_damping_increases)
-        self._previous = (gamma, tau, h_des, ctx.targets.speed_mps)
+            self._params(com, td.y, model), st.liftoff_iterations, so.max_iterations,
+            so.tolerance, so.fd_step_angle_rad, so.fd_step_torque_Nm, so.initial_damping,
+            so.max_damping_increases)
+        self._previous = _Decision(gamma, tau, com, h_des, ctx.targets.speed_mps)
         return StrideDecision(gamma, tau, {
             "predicted_td_x": td.x, "predicted_td_y": td.y,
             "predicted_flight_time": td.flight_time, "flagged": td.flagged,

@@ -26,7 +26,7 @@ from monopod_msgs_py.contact_rule import next_in_contact as _next_in_contact_py
 from monopod_sim.contact import final_depth, lambda_c, lambda_r
 from monopod_sim.dynamics import (COMPRESSION, FLIGHT, H_A, H_BETA, H_BRANCH, H_CELL, H_CPHI,
                                   H_IMPACT_I, H_KG, H_LAMC, H_LAMR, H_MUC, H_MUS, H_PHASE,
-                                  H_SLIPDIR, H_SPHI, H_STICK, H_T_TD, H_TAU, H_XG, H_YCMAX,
+                                  H_SLIPDIR, H_SLOW, H_SPHI, H_STICK, H_T_TD, H_TAU, H_XG, H_YCMAX,
                                   H_YE, H_YE_PREV, H_YG, N_S, RESTITUTION, S_E_DAMP, S_VX,
                                   S_VXF, S_VY, S_VYF, S_W_ABS, S_W_FRICTION, S_W_NET,
                                   S_W_NORMAL, S_W_POS, S_X, S_XF, S_Y, S_YF, STANCE,
@@ -41,6 +41,11 @@ next_in_contact = kernel(_next_in_contact_py)
 
 # Event kinds (also the codes of the event log).
 EV_TOUCHDOWN, EV_MAX_COMPRESSION, EV_IMPACT_END, EV_SLIP, EV_STICK = 1, 2, 3, 4, 5
+# "Slow slip": the foot moves slower than the stick speed but the static limit is exceeded.
+# There it sticks as soon as |F_par| <= mu_s F_n, or becomes an ordinary slip once it is
+# faster than the stick speed; watching both keeps the friction force from chattering.
+EV_STICK_LIMIT, EV_LEAVE_SLOW = 6, 7
+MAX_ACTIVE_EVENTS = 3
 N_EV_COLS = 15  # code, t, 8 mechanical states, x_g, y_g, phi, aux1, aux2
 
 # Clock / driver state (int64 vector).
@@ -107,6 +112,10 @@ def event_value(kind: int, s: np.ndarray, h: np.ndarray, p: np.ndarray, table: n
         return p[P_FEND] - f_n
     if kind == EV_SLIP:
         return abs(f_par) - h[H_MUS] * f_n
+    if kind == EV_STICK_LIMIT:
+        return h[H_MUS] * f_n - abs(f_par)
+    if kind == EV_LEAVE_SLOW:
+        return abs(v_t) - p[P_VSTICK]
     return p[P_VSTICK] - abs(v_t)  # EV_STICK
 
 
@@ -117,7 +126,14 @@ def active_events(h: np.ndarray, out: np.ndarray) -> int:
         out[0] = EV_TOUCHDOWN
         return 1
     out[0] = EV_MAX_COMPRESSION if h[H_BRANCH] == COMPRESSION else EV_IMPACT_END
-    out[1] = EV_SLIP if h[H_STICK] == 1.0 else EV_STICK
+    if h[H_STICK] == 1.0:
+        out[1] = EV_SLIP
+        return 2
+    if h[H_SLOW] == 1.0:
+        out[1] = EV_STICK_LIMIT
+        out[2] = EV_LEAVE_SLOW
+        return 3
+    out[1] = EV_STICK
     return 2
 
 
@@ -181,17 +197,20 @@ def try_stick(s: np.ndarray, h: np.ndarray, p: np.ndarray) -> None:
     booked as friction loss so the energy balance still closes.
     """
     _, _, f_n, _, f_par, v_t, _, _ = ground_force(s, h, p)
-    if abs(f_par) <= h[H_MUS] * f_n and abs(v_t) < p[P_VSTICK]:
+    slow = abs(v_t) < p[P_VSTICK]
+    h[H_SLOW] = 0.0
+    if abs(f_par) <= h[H_MUS] * f_n and slow:
         h[H_STICK] = 1.0
         s[S_VXF] -= v_t * h[H_CPHI]
         s[S_VYF] -= v_t * h[H_SPHI]
         s[S_W_FRICTION] -= 0.5 * p[P_MF] * v_t * v_t
     else:
         h[H_STICK] = 0.0
-        if abs(v_t) >= p[P_VSTICK]:
-            h[H_SLIPDIR] = 1.0 if v_t > 0.0 else -1.0
-        else:
+        if slow:
+            h[H_SLOW] = 1.0
             h[H_SLIPDIR] = 1.0 if f_par > 0.0 else -1.0
+        else:
+            h[H_SLIPDIR] = 1.0 if v_t > 0.0 else -1.0
 
 
 @kernel
@@ -236,13 +255,18 @@ def apply_event(kind: int, t: float, s: np.ndarray, h: np.ndarray, p: np.ndarray
         memory[cell, MEM_YE] = h[H_YE]
         h[H_PHASE] = FLIGHT
         h[H_STICK] = 0.0
+        h[H_SLOW] = 0.0
         return log_event(EV_IMPACT_END, t, s, h, h[H_YE], h[H_LAMR], events, c)
     if kind == EV_SLIP:
         _, _, _, _, f_par, _, _, _ = ground_force(s, h, p)
         h[H_STICK] = 0.0
+        h[H_SLOW] = 1.0
         h[H_SLIPDIR] = 1.0 if f_par > 0.0 else -1.0
         return log_event(EV_SLIP, t, s, h, f_par, 0.0, events, c)
-    try_stick(s, h, p)  # EV_STICK
+    if kind == EV_LEAVE_SLOW:
+        h[H_SLOW] = 0.0
+        return True
+    try_stick(s, h, p)  # EV_STICK, EV_STICK_LIMIT
     return log_event(EV_STICK, t, s, h, h[H_STICK], 0.0, events, c)
 
 
@@ -256,9 +280,9 @@ def integrate_interval(t: float, t_end: float, s: np.ndarray, h: np.ndarray, p: 
     ``w[0]`` is rhs(s) on return (the left-limit derivative at t_end, used by the IMU).
     """
     s_new, tmp = scratch[0], scratch[1]
-    kinds = np.zeros(2, dtype=np.int64)
-    v_old = np.zeros(2)
-    v_new = np.zeros(2)
+    kinds = np.zeros(MAX_ACTIVE_EVENTS, dtype=np.int64)
+    v_old = np.zeros(MAX_ACTIVE_EVENTS)
+    v_new = np.zeros(MAX_ACTIVE_EVENTS)
     rhs(s, h, p, w[0])
     rtol, atol = p[P_RTOL], p[P_ATOL]
     fresh = True  # event values at s must be (re)computed

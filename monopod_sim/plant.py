@@ -148,6 +148,11 @@ class Plant:
         return self._s.copy()
 
     @property
+    def hybrid(self) -> np.ndarray:
+        """Copy of the hybrid state (dynamics.H_* slots)."""
+        return self._h.copy()
+
+    @property
     def energy_J(self) -> float:
         """Current mechanical energy [J]."""
         return float(mechanical_energy(self._s, self._p))

@@ -17,6 +17,11 @@ COMMAND_MODULES = (
     "monopod_tools.cmd_scenarios",
     "monopod_tools.cmd_simulate",
     "monopod_tools.bag.cli",
+    "monopod_tools.sweep",
+    "monopod_tools.experiments",
+    "monopod_tools.animate",
+    "monopod_tools.launch",
+    "monopod_tools.contract_check",
 )
 
 

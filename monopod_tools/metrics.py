@@ -39,15 +39,14 @@ def stride_table(result: "RunResult", terrain: Terrain) -> list[dict]:
         t_td = ev[1]
         t_prev = lo[j - 2, 1] if j >= 2 and j - 2 < len(lo) else 0.0
         t_lo = lo[j - 1, 1] if j - 1 < len(lo) else np.nan
-        flight = (t >= t_prev) & (t <= t_td)
-        if not flight.any():
+        a, b = np.searchsorted(t, t_prev), np.searchsorted(t, t_td, side="right")
+        if b <= a:
             continue
-        k = np.flatnonzero(flight)[np.argmax(truth[flight, TR["y"]])]
+        k = a + int(np.argmax(truth[a:b, TR["y"]]))
         body_x, body_y = truth[k, TR["x"]], truth[k, TR["y"]]
         rel_x, rel_y = ev[4] - ev[2], ev[5] - ev[3]
         cmd = result.commands[j - 1] if j - 1 < len(result.commands) else None
-        stride_rows = (t >= t_prev) & (t <= (t_lo if np.isfinite(t_lo) else t[-1]))
-        w = truth[stride_rows]
+        w = truth[a:np.searchsorted(t, t_lo if np.isfinite(t_lo) else t[-1], side="right")]
         row = {
             "stride": j,
             "t_touchdown": t_td,

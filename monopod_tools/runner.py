@@ -15,8 +15,9 @@ from typing import Any
 
 import numpy as np
 
-from monopod_control.controller import Controller, ControllerConfig, make_controller
+from monopod_control.controller import Controller, ControllerConfig
 from monopod_control.estimator import EstimatorConfig
+from monopod_control.params import ControllerSetup, TargetChange
 from monopod_control.raibert import RaibertConfig
 from monopod_control.xmp import XmpConfig
 from monopod_msgs_py.samples import SENSOR_FIELDS, StateEstimate, StrideCommand
@@ -144,13 +145,32 @@ def initial_estimate(scenario: Scenario, plant: Plant) -> StateEstimate:
                          vy=float(s[5]), in_contact=False)
 
 
-def build_controller(scenario: Scenario, plant: Plant) -> Controller:
-    """The scenario's controller, released with the plant's initial state."""
+def as_received(sensors: np.ndarray) -> np.ndarray:
+    """Sensor ticks as a controller receives them over ROS: times rounded to the nanosecond
+    stamp (``monopod_msgs_py.convert.seconds_to_ns``, ties to even, then ``ns / 1e9``).
+
+    The plant dates tick k as ``k * dt``, which is not always the double the stamp decodes to;
+    feeding the controller the decoded times keeps headless and ROS lockstep bit-identical.
+    """
+    out = sensors.copy()
+    out[:, 0] = np.round(sensors[:, 0] * 1e9) / 1e9
+    return out
+
+
+def controller_setup(scenario: Scenario, plant: Plant) -> ControllerSetup:
+    """Everything the scenario's controller is built from, released with the plant's initial
+    state; also what ``monopod launch`` hands the controller node as ROS parameters."""
     config = controller_config(scenario)
     ground = float(plant.terrain.height(scenario.initial.x_m))
     config = dataclasses.replace(config, initial_ground_height_m=ground)
-    return make_controller(config, scenario.robot, scenario.gravity_mps2,
-                           scenario.thresholds, initial_estimate(scenario, plant))
+    changes = tuple(TargetChange(c.t_s, c.speed_mps, c.clearance_m) for c in scenario.commands)
+    return ControllerSetup(config, scenario.robot, scenario.gravity_mps2, scenario.thresholds,
+                           initial_estimate(scenario, plant), scenario.sensors.rate_hz, changes)
+
+
+def build_controller(scenario: Scenario, plant: Plant) -> Controller:
+    """The scenario's controller, released with the plant's initial state."""
+    return controller_setup(scenario, plant).build()
 
 
 def run(scenario: Scenario, open_loop: tuple[float, float] | None = None,
@@ -199,7 +219,7 @@ def run(scenario: Scenario, open_loop: tuple[float, float] | None = None,
         parts_truth.append(seg.truth)
         parts_sens.append(seg.sensors)
         parts_ev.append(seg.events)
-        new = ctrl.process(seg.sensors) if ctrl is not None else []
+        new = ctrl.process(as_received(seg.sensors)) if ctrl is not None else []
         if seg.status == "decision":
             if ctrl is None:
                 cmd = StrideCommand(float(seg.sensors[-1, 0]), plant.stride + 1,

@@ -31,7 +31,8 @@ class SyntheticHopper:
     """Simulates stride by stride; each call ends on the stride's liftoff tick.
 
     The ground is the line ``y = slope * x``; the leg reaches the commanded touchdown angle at
-    once in flight (ideal servo) and the stance is lossless with stiffness ``stiffness``.
+    once in flight (ideal servo; the foot cannot touch down before the apex) and the stance
+    is lossless with stiffness ``stiffness``.
     """
 
     def __init__(self, robot: RobotParams, gravity: float, slope: float = 0.0,
@@ -57,7 +58,7 @@ class SyntheticHopper:
         while True:
             body_p = com[:2] - small_m / total * offset
             foot_p = com[:2] + big_m / total * offset
-            if foot_p[1] <= self.slope * foot_p[0]:
+            if com[3] < 0.0 and foot_p[1] <= self.slope * foot_p[0]:   # descending only
                 break
             row = np.zeros(N_SENSOR_FIELDS)
             row[COL["t"]], row[COL["leg_angle"]], row[COL["leg_length"]] = self.t, gamma, rest

@@ -208,53 +208,78 @@ def test_config_validation():
         make(StateEstimate(0, 0, 0.3, 0, 0, False)).update(np.zeros((3, 4)))
 
 
-def _closed_loop_run(distance_m: float):
-    """The plant (monopod_sim) hopping on flat stiff Earth ground under the x-MP controller,
-    which runs this estimator; returns sensor ticks, ground truth and the release estimate."""
-    plant_mod = pytest.importorskip("monopod_sim.plant")
-    from monopod_control.controller import ControllerConfig, make_controller
-    from monopod_sim import terrain
-    from monopod_sim.params import SOIL_PRESETS, PlantParams
-
-    params = PlantParams(gravity_mps2=G)
-    ground = terrain.flat(SOIL_PRESETS["stiff"])
-    release = plant_mod.InitialState(height_m=0.32, speed_mps=0.6)
-    plant = plant_mod.Plant(params, ground, release, seed=3)
-    y0 = float(ground.height(0.0)) + release.height_m
-    initial = StateEstimate(0.0, 0.0, y0, release.speed_mps, 0.0, False)
-    ctrl = make_controller(ControllerConfig(initial_ground_height_m=float(ground.height(0.0))),
-                           params.robot, G, params.thresholds, initial)
-    cmd = ctrl.initial_command()
-    plant.set_command(cmd.touchdown_angle, cmd.stance_torque)
-    sensors, truth = [], []
-    while True:
-        seg = plant.advance(2000)
-        sensors.append(seg.sensors)
-        truth.append(seg.truth)
-        for cmd in ctrl.process(seg.sensors) if seg.sensors.shape[0] else []:
-            plant.set_command(cmd.touchdown_angle, cmd.stance_torque)
-        assert seg.status in ("decision", "done"), seg.status
-        if seg.truth.shape[0] and seg.truth[-1, 1] > distance_m:
-            return np.vstack(sensors), np.vstack(truth), initial
+# Closed-loop runs on the real plant (monopod_sim via monopod_tools.runner), default sensor
+# noise, ~20 m of hopping. Bounds on the body position error over the first 20 m [m]: the
+# target is 2 cm in x and y; where it is not reached the bound is what is reached (crater-moon,
+# see the estimator's docstring), so a regression still fails.
+PLANT_CASES = {
+    # preset: (max |x err|, max |y err|, |mean vertical drift per stride|)
+    "flat-stiff": (0.02, 0.02, 1e-4),
+    "flat-soft": (0.02, 0.02, 1e-4),
+    "fig4-mars-rough": (0.02, 0.02, 1e-4),
+    "crater-moon": (0.02, 0.06, 1e-3),
+}
+RUN_DISTANCE_M = 20.0
+RUN_DURATION_S = 36.0           # ~20.5 m at the 0.6 m/s target (0.58 m/s reached)
 
 
-def test_plant_20m_accuracy_against_ground_truth():
-    """Accuracy target on the real simulator, default sensor noise, 20 m of hopping."""
+@pytest.fixture(scope="module")
+def plant_runs():
+    pytest.importorskip("monopod_sim.plant")
+    return {}
+
+
+def _plant_run(cache: dict, preset: str):
+    """Closed-loop RunResult of a preset shortened to ~20 m (cached per module)."""
+    if preset not in cache:
+        import dataclasses
+
+        from monopod_sim import scenario
+        from monopod_tools.runner import run
+
+        sc = dataclasses.replace(scenario.load(preset), duration_s=RUN_DURATION_S)
+        cache[preset] = run(sc)
+    return cache[preset]
+
+
+def plant_errors(result, distance_m: float = RUN_DISTANCE_M):
+    """Replays the run's ticks through a fresh estimator (the same one the controller ran:
+    bit-identical) and compares with the truth up to ``distance_m``."""
     from monopod_sim.engine import TRUTH_FIELDS
 
-    ticks, truth, initial = _closed_loop_run(20.0)
     col = {name: i for i, name in enumerate(TRUTH_FIELDS)}
-    est = make(initial)
-    out = est.update(ticks)
-    err_x = np.abs(out[:, 0] - truth[:, col["x"]]).max()
-    err_y = np.abs(out[:, 1] - truth[:, col["y"]]).max()
-    err_vx = np.sqrt(np.mean((out[:, 2] - truth[:, col["vx"]]) ** 2))
-    assert truth[-1, col["x"]] > 20.0
-    assert err_x < 0.02
-    assert err_vx < 0.005
-    # vertical: unobservable in absolute terms, bounded by the ground-sink model (see the
-    # estimator's docstring); checked here against a drift bound, not the 2 cm target
-    assert err_y < 0.1
-    # foot estimate during stance: on the ground point within the same bounds
-    stance = out[:, 8] == 1.0
-    assert np.abs(out[stance, 4] - truth[stance, col["x_ft"]]).max() < 0.02
+    truth, ticks = result.truth, result.sensors
+    sc = result.scenario
+    initial = StateEstimate(0.0, truth[0, col["x"]], truth[0, col["y"]], truth[0, col["vx"]],
+                            truth[0, col["vy"]], False)
+    out = BodyEstimator(sc.robot, sc.gravity_mps2, sc.thresholds, initial).update(ticks)
+    assert truth[-1, col["x"]] > distance_m, "run too short"
+    n = int(np.argmax(truth[:, col["x"]] > distance_m))
+    err_x = out[:n, 0] - truth[:n, col["x"]]
+    err_y = out[:n, 1] - truth[:n, col["y"]]
+    contact = out[:n, 8]
+    liftoff = np.flatnonzero((contact[:-1] == 1.0) & (contact[1:] == 0.0)) + 1
+    drift = np.diff(err_y[liftoff])
+    return {"x": np.abs(err_x).max(), "y": np.abs(err_y).max(), "drift_mean": drift.mean(),
+            "drift_std": drift.std(), "strides": liftoff.size,
+            "vx_rms": np.sqrt(np.mean((out[:n, 2] - truth[:n, col["vx"]]) ** 2)),
+            "stance_foot_x": np.abs(out[:n, 4] - truth[:n, col["x_ft"]])[contact == 1.0].max()}
+
+
+@pytest.mark.parametrize("preset", list(PLANT_CASES))
+def test_plant_20m_accuracy_against_ground_truth(plant_runs, preset):
+    """Accuracy target on the real simulator, default sensor noise, 20 m of hopping, on
+    unknown soil (the estimator is given no soil parameter)."""
+    result = _plant_run(plant_runs, preset)
+    assert result.status == "completed", result.status
+    bound_x, bound_y, bound_drift = PLANT_CASES[preset]
+    e = plant_errors(result)
+    print(f"{preset}: x {e['x'] * 1e3:.2f} mm, y {e['y'] * 1e3:.2f} mm, vertical drift per "
+          f"stride {e['drift_mean'] * 1e6:.1f} +- {e['drift_std'] * 1e6:.1f} um over "
+          f"{e['strides']} strides")
+    assert e["strides"] > 50
+    assert e["x"] < bound_x
+    assert e["y"] < bound_y
+    assert abs(e["drift_mean"]) < bound_drift
+    assert e["vx_rms"] < 0.005
+    assert e["stance_foot_x"] < 0.02

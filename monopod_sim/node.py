@@ -1,0 +1,446 @@
+"""Simulator node: the plant, its sensors and its embedded motor driver on the ROS graph.
+
+Per sensor tick it publishes the three sensor topics (one shared stamp) and ``/clock``;
+decimated, the ground truth (``/monopod/ground_truth``, ``/monopod/ground_truth/terrain``)
+and RViz markers (``/monopod/markers``: body, leg, foot, the terrain around the robot and the
+footprints left in the soil). The embedded driver is the plant's own (PD servo in flight,
+constant torque in stance); the node only sets its command when a stride command arrives.
+
+Modes (docs/architecture.md):
+
+* ``lockstep`` -- at every decision tick (t0 for stride 1, then each liftoff tick) the node
+  waits for the controller's command stamped with that tick before simulating on; in between it
+  runs as fast as the graph allows. Results equal the headless runner's.
+* ``realtime`` -- paced by the wall clock at the tick rate; commands apply when they arrive.
+
+If commands stop coming (realtime: none ``command_timeout_s`` of sim time after a decision
+tick; lockstep: none within ``lockstep_timeout_s`` of wall time) the driver holds the safe
+command -- leg to neutral (gamma_td = 0), zero stance torque -- and the node warns.
+
+Run: ``python -m monopod_sim.node --ros-args -p scenario:=fig4-mars-rough -p mode:=realtime``
+(console script ``monopod_sim``). Any scenario value can be overridden by its dotted key,
+e.g. ``-p robot.body_mass_kg:=4.2``; bad values end the node at start with exit code 2.
+"""
+from __future__ import annotations
+
+import math
+import sys
+import time
+from typing import Any
+
+import numpy as np
+import rclpy
+from geometry_msgs.msg import Point, Vector3Stamped, WrenchStamped
+from nav_msgs.msg import Odometry
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.duration import Duration
+from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
+from rclpy.experimental import EventsExecutor
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import Imu, JointState
+from std_msgs.msg import ColorRGBA
+from visualization_msgs.msg import Marker, MarkerArray
+
+from monopod_msgs_py import convert, topics
+from monopod_sim import engine, scenario as scenario_mod
+from monopod_sim.plant import Plant, Segment
+from monopod_sim.scenario import Scenario, ScenarioError
+from monopod_sim.terrain import MEM_I, MEM_YE, T_Y
+
+MODES = ("lockstep", "realtime")
+EXECUTORS = {"events": EventsExecutor, "single_threaded": SingleThreadedExecutor}
+SAFE_COMMAND = (0.0, 0.0)   # gamma_td [rad], tau_s [N m]: leg to neutral, no stance torque
+# Scenario keys that are not physics: the controller's sections go to the controller node.
+NOT_OVERRIDABLE = ("name", "description", "controller", "commands")
+# Lockstep publishes at most this many ticks between two looks at incoming messages.
+LOCKSTEP_CHUNK_TICKS = 20
+MARKER_HALF_WINDOW_M = 1.5   # terrain and footprints drawn this far around the body
+ACK_TIMEOUT_S = 2.0
+TR = {name: i for i, name in enumerate(engine.TRUTH_FIELDS)}
+EXIT_OK, EXIT_RUN_FAILED, EXIT_BAD_PARAMETERS = 0, 1, 2
+
+
+def _leaves(data: dict, prefix: str = "") -> dict[str, Any]:
+    """Dotted-key leaves of a nested mapping."""
+    out = {}
+    for key, value in data.items():
+        if isinstance(value, dict):
+            out.update(_leaves(value, f"{prefix}{key}."))
+        else:
+            out[f"{prefix}{key}"] = value
+    return out
+
+
+def _nest(leaves: dict[str, Any]) -> dict:
+    out: dict = {}
+    for key, value in leaves.items():
+        *parents, last = key.split(".")
+        node = out
+        for p in parents:
+            node = node.setdefault(p, {})
+        node[last] = value
+    return out
+
+
+def _color(r: float, g: float, b: float, a: float = 1.0) -> ColorRGBA:
+    return ColorRGBA(r=r, g=g, b=b, a=a)
+
+
+class SimulatorNode(Node):
+    """Steps :class:`monopod_sim.plant.Plant` and plays the robot's driver on the graph.
+
+    Parameters (ROS)
+    ----------------
+    scenario : str
+        Scenario preset name or YAML path.
+    <section>.<key>, duration_s, seed, gravity : any
+        Override of one scenario value (``robot.body_mass_kg``, ``terrain.soil``, ...).
+    mode : str
+        ``lockstep`` or ``realtime``.
+    command_timeout_s : float
+        Realtime: sim time after a decision tick without a command before the safe command.
+    lockstep_timeout_s : float
+        Lockstep: wall time to wait for a decision tick's command before the safe command.
+    startup_timeout_s : float
+        Wall time to wait at start for the subscribers and the stride-1 command.
+    wait_for_subscribers : int
+        Matched subscriptions each sensor topic needs before the first tick (the controller,
+        plus the recorder when recording), since sensor topics are volatile.
+    max_lead_ticks : int
+        Lockstep flow control: how far the simulator may run ahead of the controller's
+        latest ``/monopod/state_estimate`` stamp (must exceed the estimate's tick spacing).
+    truth_rate_hz, marker_rate_hz : float
+        Publishing rates of ground truth and markers in sim time (decimated ticks).
+    executor : str
+        ``events`` (default) or ``single_threaded``; read by :func:`main`.
+    """
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__("monopod_sim", **kwargs)
+        p = self._declare
+        source = p("scenario", "fig4-mars-rough", "scenario preset name or YAML file")
+        self.mode = p("mode", "lockstep", "lockstep or realtime")
+        self.command_timeout_s = p("command_timeout_s", 0.05,
+                                   "realtime: sim time without a command after a decision "
+                                   "tick before holding the safe command [s]")
+        self.lockstep_timeout_s = p("lockstep_timeout_s", 2.0,
+                                    "lockstep: wall time to wait for a command [s]")
+        self.startup_timeout_s = p("startup_timeout_s", 60.0,
+                                   "wall time to wait for subscribers and stride 1 [s]")
+        self.wait_for_subscribers = p("wait_for_subscribers", 1,
+                                      "matched subscriptions per sensor topic before t0")
+        self.max_lead_ticks = p("max_lead_ticks", 60,
+                                "lockstep: ticks the simulator may run ahead of the "
+                                "controller's latest state estimate")
+        truth_rate = p("truth_rate_hz", topics.TRUTH_RATE_HZ, "ground truth rate [Hz, sim]")
+        marker_rate = p("marker_rate_hz", topics.MARKER_RATE_HZ, "marker rate [Hz, sim]")
+        p("executor", "events", "executor: events or single_threaded")
+        for name, value, rule in (
+                ("mode", self.mode, self.mode in MODES),
+                ("command_timeout_s", self.command_timeout_s, self.command_timeout_s > 0),
+                ("lockstep_timeout_s", self.lockstep_timeout_s, self.lockstep_timeout_s > 0),
+                ("startup_timeout_s", self.startup_timeout_s, self.startup_timeout_s > 0),
+                ("wait_for_subscribers", self.wait_for_subscribers,
+                 self.wait_for_subscribers >= 0),
+                ("max_lead_ticks", self.max_lead_ticks, self.max_lead_ticks > 0),
+                ("truth_rate_hz", truth_rate, truth_rate > 0),
+                ("marker_rate_hz", marker_rate, marker_rate > 0)):
+            if not rule:
+                raise ScenarioError(f"parameter {name}: invalid value {value!r}"
+                                    + (f" (one of {', '.join(MODES)})" if name == "mode" else ""))
+        self.scenario = sc = self._load_scenario(source)
+        self.plant = Plant(sc.plant_params(), sc.build_terrain(), sc.initial, seed=sc.seed)
+        self.rate_hz = sc.sensors.rate_hz
+        self.n_ticks = int(round(sc.duration_s * self.rate_hz)) + 1   # as the headless runner
+        self._truth_every = max(1, round(self.rate_hz / truth_rate))
+        self._marker_every = max(1, round(self.rate_hz / marker_rate))
+        # Built once: making ~300 Points per marker message would cost ~2 ms each time.
+        self._ground_points = [Point(x=float(x), z=float(y)) for x, y in
+                               zip(self.plant.terrain.x_m, self.plant.terrain.table[:, T_Y])]
+        noise = sc.sensors
+        self._imu_cov = convert.ImuCovariance(
+            accel_variance=(noise.accel_std_mps2 ** 2, 0.0, noise.accel_std_mps2 ** 2),
+            gyro_variance=(0.0, noise.gyro_std_radps ** 2, 0.0))
+
+        self._pubs = [self.create_publisher(cls, t.name, t.qos.profile()) for cls, t in
+                      zip((WrenchStamped, JointState, Imu), topics.SENSOR_TOPICS)]
+        self._clock_pub = self.create_publisher(Clock, topics.CLOCK.name,
+                                                topics.CLOCK.qos.profile())
+        self._truth_pub = self.create_publisher(Odometry, topics.GROUND_TRUTH.name,
+                                                topics.GROUND_TRUTH.qos.profile())
+        self._terrain_pub = self.create_publisher(
+            Vector3Stamped, topics.GROUND_TRUTH_TERRAIN.name,
+            topics.GROUND_TRUTH_TERRAIN.qos.profile())
+        self._marker_pub = self.create_publisher(MarkerArray, topics.MARKERS.name,
+                                                 topics.MARKERS.qos.profile())
+        self.create_subscription(JointState, topics.STRIDE_COMMAND.name, self._on_command,
+                                 topics.STRIDE_COMMAND.qos.profile())
+        self.create_subscription(Odometry, topics.STATE_ESTIMATE.name, self._on_estimate,
+                                 topics.STATE_ESTIMATE.qos.profile())
+        self._controller_ns = -1       # stamp of the controller's latest state estimate
+        # Commands received, by decision stamp [ns] (lockstep looks its decision tick up).
+        self._commands: dict[int, tuple[float, float]] = {}
+        self._applied_ns = -1          # stamp of the command in force (realtime)
+        self._awaiting_ns: int | None = None   # realtime: decision tick still without command
+        self._holding_safe = False
+        self.late_ticks = 0            # realtime: ticks published more than a period late
+        self.safe_holds = 0
+
+    # --- set-up ------------------------------------------------------------------------
+    def _declare(self, name: str, default: Any, description: str) -> Any:
+        return self.declare_parameter(
+            name, default, ParameterDescriptor(description=description, read_only=True)).value
+
+    def _load_scenario(self, source: str) -> Scenario:
+        """The scenario with every ``<section>.<key>`` parameter override applied."""
+        base = scenario_mod.load(source)
+        data = base.to_dict()
+        fixed = {k: data.pop(k) for k in NOT_OVERRIDABLE}
+        leaves = {}
+        for key, default in _leaves(data).items():
+            # Dynamic typing: a wrong type becomes a ScenarioError naming the key, not an
+            # rclpy type exception.
+            leaves[key] = self.declare_parameter(key, default, ParameterDescriptor(
+                description=f"scenario value {key}", dynamic_typing=True,
+                read_only=True)).value
+        # A misspelt override would otherwise be ignored silently (rclpy keeps undeclared
+        # overrides without complaint).
+        unknown = sorted(set(self._parameter_overrides) - set(self._parameters))
+        if unknown:
+            raise ScenarioError(f"parameter {unknown[0]}: unknown for monopod_sim (scenario "
+                                f"keys are <section>.<key>, e.g. robot.body_mass_kg)")
+        return scenario_mod.from_dict({**fixed, **_nest(leaves)})
+
+    def _on_command(self, msg: JointState) -> None:
+        try:
+            cmd = convert.msg_to_command(msg)
+        except ValueError as exc:
+            self.get_logger().error(f"ignoring malformed stride command: {exc}")
+            return
+        ns = convert.time_to_ns(msg.header.stamp)
+        self._commands[ns] = (cmd.touchdown_angle, cmd.stance_torque)
+        # Realtime: the newest command applies as soon as it arrives (from the next tick),
+        # but a late one for an older decision does not replace the wait for a newer one.
+        if self.mode == "realtime" and ns >= max(self._applied_ns, self._awaiting_ns or 0):
+            self._applied_ns = ns
+            self._awaiting_ns = None
+            self.plant.set_command(cmd.touchdown_angle, cmd.stance_torque)
+            if self._holding_safe:
+                self._holding_safe = False
+                self.get_logger().info(f"stride commands resumed (stride {cmd.stride}) at "
+                                       f"t={self.plant.t:.3f} s")
+
+    def _on_estimate(self, msg: Odometry) -> None:
+        self._controller_ns = max(self._controller_ns, convert.time_to_ns(msg.header.stamp))
+
+    def _hold_safe(self, why: str) -> None:
+        self.plant.set_command(*SAFE_COMMAND)
+        self._holding_safe = True
+        self.safe_holds += 1
+        self.get_logger().warning(f"{why}; holding the safe command (gamma_td=0, tau_s=0) "
+                                  f"from t={self.plant.t:.3f} s")
+
+    def _wait_until(self, executor: Executor, ready, timeout_s: float) -> bool:
+        deadline = time.monotonic() + timeout_s
+        while not ready():
+            if time.monotonic() > deadline or not rclpy.ok():
+                return False
+            executor.spin_once(timeout_sec=0.01)
+        return True
+
+    def _start(self, executor: Executor) -> None:
+        """Wait for the subscribers and the stride-1 command, then set it."""
+        if not self._wait_until(executor, lambda: min(
+                p.get_subscription_count() for p in self._pubs) >= self.wait_for_subscribers,
+                self.startup_timeout_s):
+            self.get_logger().warning(f"starting with fewer than {self.wait_for_subscribers} "
+                                      f"subscribers on the sensor topics")
+        if self._wait_until(executor, lambda: 0 in self._commands, self.startup_timeout_s):
+            self.plant.set_command(*self._commands[0])
+            self._applied_ns = 0
+        else:
+            self._hold_safe(f"no stride-1 command within {self.startup_timeout_s:g} s of start")
+
+    # --- publishing --------------------------------------------------------------------
+    def _publish(self, seg: Segment, first_tick: int) -> None:
+        """Sensor messages and /clock of every tick of ``seg``; truth and markers decimated."""
+        robot = self.scenario.robot
+        tr = seg.truth
+        # The sensor's effort entries: the torque the driver held over the interval ending at
+        # the tick (causal, what a current sensor reads) and the leg spring force.
+        length = np.hypot(tr[:, TR["x_ft"]] - tr[:, TR["x"]], tr[:, TR["y_ft"]] - tr[:, TR["y"]])
+        spring = robot.leg_stiffness_N_per_m * (robot.leg_rest_length_m - length)
+        tau = tr[:, TR["tau"]]
+        for i, row in enumerate(seg.sensors):
+            for pub, msg in zip(self._pubs, convert.tick_to_msgs(
+                    row, (tau[i], spring[i]), self._imu_cov)):
+                pub.publish(msg)
+            t = float(row[0])
+            self._clock_pub.publish(convert.clock_msg(t))
+            tick = first_tick + i
+            if tick % self._truth_every == 0:
+                x, y, vx, vy = (float(tr[i, TR[k]]) for k in ("x", "y", "vx", "vy"))
+                self._truth_pub.publish(convert.body_state_to_odometry(t, x, y, vx, vy))
+                self._terrain_pub.publish(convert.terrain_to_msg(t, float(tr[i, TR["slope"]])))
+            if tick % self._marker_every == 0:
+                self._marker_pub.publish(self._markers(t, tr[i]))
+
+    def _markers(self, t: float, truth: np.ndarray) -> MarkerArray:
+        stamp = convert.seconds_to_time(t)
+        body = Point(x=float(truth[TR["x"]]), z=float(truth[TR["y"]]))
+        foot = Point(x=float(truth[TR["x_ft"]]), z=float(truth[TR["y_ft"]]))
+
+        def marker(ident: int, kind: int, scale: float, color: ColorRGBA) -> Marker:
+            m = Marker(id=ident, type=kind, action=Marker.ADD, color=color)
+            m.header.stamp = stamp
+            m.header.frame_id = topics.FRAME_ODOM
+            m.ns = "monopod"
+            m.pose.orientation.w = 1.0
+            m.scale.x = m.scale.y = m.scale.z = scale
+            return m
+
+        body_m = marker(0, Marker.SPHERE, 0.08, _color(0.2, 0.4, 0.9))
+        body_m.pose.position = body
+        leg = marker(1, Marker.LINE_LIST, 0.015, _color(0.3, 0.3, 0.3))
+        leg.points = [body, foot]
+        foot_m = marker(2, Marker.SPHERE, 0.03, _color(0.9, 0.3, 0.1))
+        foot_m.pose.position = foot
+        terrain = self.plant.terrain
+        lo, hi = np.searchsorted(terrain.x_m, [body.x - MARKER_HALF_WINDOW_M,
+                                               body.x + MARKER_HALF_WINDOW_M])
+        xs, ys = terrain.x_m[lo:hi], terrain.table[lo:hi, T_Y]
+        ground = marker(3, Marker.LINE_STRIP, 0.01, _color(0.55, 0.4, 0.25))
+        ground.points = self._ground_points[lo:hi]
+        # Footprints: cells with impacts, drawn at their permanent depth (terrain memory).
+        mem = terrain.memory[lo:hi]
+        hit = mem[:, MEM_I] > 0
+        prints = marker(4, Marker.CUBE_LIST, terrain.dx_m, _color(0.9, 0.8, 0.1))
+        prints.points = [Point(x=float(x), z=float(y - ye))
+                         for x, y, ye in zip(xs[hit], ys[hit], mem[hit, MEM_YE])]
+        return MarkerArray(markers=[body_m, leg, foot_m, ground, prints])
+
+    # --- the run -----------------------------------------------------------------------
+    def run(self, executor: Executor) -> int:
+        """Simulate the whole scenario; exit code (0 done, 1 the robot failed)."""
+        # Load the compiled kernels before t0 (a realtime run must not stall in its first tick).
+        Plant(self.plant.params, self.plant.terrain.copy(), self.scenario.initial).advance(1)
+        self._start(executor)
+        wall0 = time.monotonic()
+        self.get_logger().info(f"running {self.scenario.name} in {self.mode} mode for "
+                               f"{self.scenario.duration_s:g} s")
+        status = (self._run_lockstep if self.mode == "lockstep" else self._run_realtime)(executor)
+        wall = time.monotonic() - wall0
+        for pub in self._pubs:
+            pub.wait_for_all_acked(Duration(seconds=ACK_TIMEOUT_S))
+        t_end = self.plant.t
+        summary = (f"t={t_end:.3f} s after {wall:.2f} s wall ({t_end / max(wall, 1e-9):.2f}x "
+                   f"real time), {self.plant.stride} liftoffs, {self.safe_holds} safe holds")
+        if self.mode == "realtime":
+            summary += f", {self.late_ticks} of {self.plant.tick + 1} ticks late"
+        if status in ("done", "decision"):
+            self.get_logger().info(f"finished: {summary}")
+            return EXIT_OK
+        if status == "interrupted":
+            self.get_logger().info(f"interrupted: {summary}")
+            return EXIT_OK
+        self.get_logger().error(f"run ended by {status} at t={t_end:.3f} s "
+                                f"(x={self.plant.state[0]:.3f} m): {summary}")
+        return EXIT_RUN_FAILED
+
+    def _lead_ok(self, tick: int) -> bool:
+        """Whether tick ``tick`` may be published without outrunning the controller."""
+        period_ns = 1e9 / self.rate_hz
+        return (tick * period_ns - self._controller_ns <= self.max_lead_ticks * period_ns
+                or not self.count_publishers(topics.STATE_ESTIMATE.name))
+
+    def _run_lockstep(self, executor: Executor) -> str:
+        done, status = 0, "done"
+        while done < self.n_ticks:
+            if not rclpy.ok():
+                return "interrupted"
+            # Flow control: the sensor writers keep only the contract's 100 ticks, and a
+            # receiver starved of CPU loses what falls out of them, so the lead over the
+            # controller (its state estimate stamps show its progress) stays below that.
+            if not self._wait_until(executor, lambda: self._lead_ok(done),
+                                    self.lockstep_timeout_s):
+                self.get_logger().warning(
+                    f"controller more than {self.max_lead_ticks} ticks behind for "
+                    f"{self.lockstep_timeout_s:g} s at t={self.plant.t:.3f} s; going on")
+            seg = self.plant.advance(min(self.n_ticks - done, LOCKSTEP_CHUNK_TICKS))
+            self._publish(seg, done)
+            done += seg.sensors.shape[0]
+            status = seg.status
+            executor.spin_once(timeout_sec=0)
+            if status == "decision":
+                ns = convert.seconds_to_ns(float(seg.sensors[-1, 0]))
+                if self._wait_until(executor, lambda: ns in self._commands,
+                                    self.lockstep_timeout_s):
+                    self.plant.set_command(*self._commands.pop(ns))
+                else:
+                    self._hold_safe(f"no stride command for the decision tick "
+                                    f"t={ns / 1e9:.3f} s within {self.lockstep_timeout_s:g} s")
+            elif status != "done":
+                return status
+        return status
+
+    def _run_realtime(self, executor: Executor) -> str:
+        period_ns = round(1e9 / self.rate_hz)
+        timeout_ns = convert.seconds_to_ns(self.command_timeout_s)
+        start = time.monotonic_ns()
+        for tick in range(self.n_ticks):
+            due = start + tick * period_ns
+            # Sleep in the executor until the tick is due, so commands apply as they arrive.
+            while (wait := due - time.monotonic_ns()) > 0:
+                executor.spin_once(timeout_sec=wait / 1e9)
+            if not rclpy.ok():
+                return "interrupted"
+            if time.monotonic_ns() - due > period_ns:
+                self.late_ticks += 1
+            t_ns = tick * period_ns
+            if (self._awaiting_ns is not None and not self._holding_safe
+                    and t_ns - self._awaiting_ns >= timeout_ns):
+                self._hold_safe(f"no stride command within {self.command_timeout_s:g} s of "
+                                f"sim time after the decision tick t={self._awaiting_ns / 1e9:.3f} s")
+            seg = self.plant.advance(1)
+            self._publish(seg, tick)
+            if seg.status == "decision":
+                self._awaiting_ns = convert.seconds_to_ns(float(seg.sensors[-1, 0]))
+            elif seg.status != "done":
+                return seg.status
+        return "done"
+
+
+def main(args: list[str] | None = None) -> int:
+    """Console script ``monopod_sim``: 0 done, 1 the robot failed, 2 bad parameters."""
+    rclpy.init(args=sys.argv if args is None else args)
+    node = None
+    executor = None
+    code = EXIT_OK
+    try:
+        try:
+            node = SimulatorNode()
+            kind = node.get_parameter("executor").value
+            if kind not in EXECUTORS:
+                raise ScenarioError(f"parameter executor: one of {', '.join(EXECUTORS)}, "
+                                    f"got {kind!r}")
+        except (ValueError, rclpy.exceptions.ParameterException) as exc:
+            # ScenarioError is a ValueError; so is a plant that cannot start (foot in ground).
+            print(f"monopod_sim: {exc}", file=sys.stderr)
+            return EXIT_BAD_PARAMETERS
+        executor = EXECUTORS[kind]()
+        executor.add_node(node)
+        code = node.run(executor)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if executor is not None:
+            executor.shutdown()
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())

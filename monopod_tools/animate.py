@@ -1,0 +1,131 @@
+"""``monopod animate RUN_DIR | trajectory.npz``: the run as a GIF (or MP4) of terrain,
+footprints, body and leg.
+
+A run directory (``monopod run --out DIR``) holds ``trajectory.npz`` and ``scenario.yaml``; the
+scenario rebuilds the terrain. GIFs are written with Pillow; MP4 needs imageio-ffmpeg.
+"""
+from __future__ import annotations
+
+import argparse
+import importlib.util
+from pathlib import Path
+
+import numpy as np
+
+from monopod_sim import engine
+from monopod_sim import scenario as scenario_mod
+
+TR = {name: i for i, name in enumerate(engine.TRUTH_FIELDS)}
+VIEW_M = 1.6  # width of the window that follows the body
+TOUCHDOWN_X, TOUCHDOWN_Y = 10, 11  # event columns of the ground contact point
+
+
+class AnimateError(ValueError):
+    """Unusable input or output (reported on one line by the CLI)."""
+
+
+def load_run(source: str | Path) -> tuple[np.ndarray, np.ndarray, scenario_mod.Scenario]:
+    """(truth, events, scenario) of a run directory or its ``trajectory.npz``."""
+    path = Path(source)
+    npz = path / "trajectory.npz" if path.is_dir() else path
+    if not npz.is_file() or npz.suffix != ".npz":
+        raise AnimateError(f"{source}: expected a run directory or a trajectory.npz")
+    scen = npz.parent / "scenario.yaml"
+    if not scen.is_file():
+        raise AnimateError(f"{scen}: missing (needed for the terrain)")
+    with np.load(npz) as data:
+        if list(data["truth_fields"]) != list(engine.TRUTH_FIELDS):
+            raise AnimateError(f"{npz}: truth columns differ from this version's")
+        return data["truth"], data["events"], scenario_mod.load(scen)
+
+
+def frame_rows(t: np.ndarray, fps: float) -> np.ndarray:
+    """Row index of each frame, real time at ``fps``."""
+    return np.searchsorted(t, np.arange(t[0], t[-1], 1.0 / fps))
+
+
+def animate(source: str | Path, out: str | Path, fps: float = 25.0, dpi: int = 80) -> Path:
+    """Render a run to ``out`` (.gif, or .mp4 with imageio-ffmpeg).
+
+    Parameters
+    ----------
+    source : str or Path
+        Run directory or trajectory.npz (with scenario.yaml beside it).
+    out : str or Path
+        Output file; the extension picks the format.
+    fps : float
+        Frames per second of real (simulated) time.
+    dpi : int
+        Resolution of the 8 x 3.6 inch frames.
+    """
+    out = Path(out)
+    if out.suffix not in (".gif", ".mp4"):
+        raise AnimateError(f"{out}: output must be .gif or .mp4")
+    if out.suffix == ".mp4" and importlib.util.find_spec("imageio_ffmpeg") is None:
+        raise AnimateError("MP4 needs imageio-ffmpeg (pip install imageio-ffmpeg); "
+                           "or write a .gif")
+    if not fps > 0:
+        raise AnimateError(f"fps must be > 0, got {fps}")
+    truth, events, sc = load_run(source)
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from PIL import Image
+
+    terrain = sc.build_terrain()
+    xs = terrain.x_m
+    td = events[events[:, 0] == engine.EV_TOUCHDOWN]
+    t = truth[:, TR["t"]]
+    fig, ax = plt.subplots(figsize=(8, 3.6), dpi=dpi)
+    ax.plot(xs, terrain.height(xs), color="saddlebrown", lw=1.5)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    prints, = ax.plot([], [], "v", color="k", ms=4)
+    leg, = ax.plot([], [], "-", color="tab:gray", lw=2)
+    body, = ax.plot([], [], "o", color="tab:blue", ms=12)
+    label = ax.text(0.01, 0.95, "", transform=ax.transAxes, va="top", fontsize=8)
+    fig.tight_layout()
+    frames = []
+    y_mid = float(np.median(truth[:, TR["y"]]))
+    for k in frame_rows(t, fps):
+        x, y = truth[k, TR["x"]], truth[k, TR["y"]]
+        seen = td[td[:, 1] <= t[k]]
+        prints.set_data(seen[:, TOUCHDOWN_X], seen[:, TOUCHDOWN_Y])
+        leg.set_data([x, truth[k, TR["x_ft"]]], [y, truth[k, TR["y_ft"]]])
+        body.set_data([x], [y])
+        label.set_text(f"{sc.name}  t = {t[k]:5.2f} s  vx = {truth[k, TR['vx']]:.2f} m/s")
+        ax.set_xlim(x - VIEW_M / 2, x + VIEW_M / 2)
+        ax.set_ylim(y_mid - 0.45, y_mid + 0.2)
+        fig.canvas.draw()
+        frames.append(np.asarray(fig.canvas.buffer_rgba())[..., :3].copy())
+    plt.close(fig)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    if out.suffix == ".gif":
+        images = [Image.fromarray(f).quantize(colors=64) for f in frames]
+        images[0].save(out, save_all=True, append_images=images[1:],
+                       duration=int(round(1000 / fps)), loop=0, optimize=True)
+    else:
+        import imageio.v2 as imageio
+        imageio.mimwrite(out, frames, fps=fps)
+    return out
+
+
+def _cli(args: argparse.Namespace) -> int:
+    from monopod_tools.cli import UsageError
+    src = Path(args.source)
+    out = args.out or str((src if src.is_dir() else src.parent) / "run.gif")
+    try:
+        print(f"wrote {animate(src, out, args.fps)}")
+    except AnimateError as exc:
+        raise UsageError(str(exc)) from None
+    return 0
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add the ``animate`` subcommand."""
+    p = sub.add_parser("animate", help="animate a run: terrain, footprints, body, leg")
+    p.add_argument("source", help="run directory (monopod run --out) or trajectory.npz")
+    p.add_argument("--out", help="output .gif or .mp4 (default: SOURCE_DIR/run.gif)")
+    p.add_argument("--fps", type=float, default=25.0, help="frames per simulated second")
+    p.set_defaults(func=_cli)

@@ -1,0 +1,190 @@
+"""``monopod launch``: the node graph (simulator, controller, recorder) as separate processes.
+
+Writes into ``--out``: ``scenario.yaml`` (the run), ``monopod_sim.params.yaml`` and
+``monopod_control.params.yaml`` (``--ros-args --params-file``; the controller's setup is built
+exactly as the headless runner builds it, :func:`monopod_tools.runner.controller_setup`), the
+bag (``bag/``) and the ROS logs (``log/``). Every process gets the parent's environment (the
+venv's library path) plus loopback-only DDS and a fresh ``ROS_DOMAIN_ID``, so concurrent graphs
+never see each other. The graph ends when the simulator exits, or on Ctrl-C: simulator first,
+then controller, recorder last with SIGINT so that the bag is closed properly.
+
+On a real ROS 2 install ``launch/monopod.launch.py`` starts the same nodes.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import random
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import yaml
+
+from monopod_control.params import to_parameters
+from monopod_sim import scenario as scenario_mod
+from monopod_sim.plant import Plant
+from monopod_tools.cli import UsageError
+from monopod_tools.runner import controller_setup, open_loop_command
+
+SIM_MODULE, CONTROL_MODULE, RECORD_MODULE = (
+    "monopod_sim.node", "monopod_control.node", "monopod_tools.record_node")
+SIM_NODE, CONTROL_NODE = "monopod_sim", "monopod_control"
+# Domains launch picks from; 0 (the default everyone shares) is avoided on purpose.
+DOMAIN_RANGE = (100, 199)
+STOP_TIMEOUT_S = 15.0
+
+
+@dataclass
+class GraphFiles:
+    """Files ``monopod launch`` writes before starting the nodes."""
+
+    out: Path
+    scenario: Path
+    sim_params: Path
+    control_params: Path
+    bag: Path
+    log_dir: Path
+
+
+def write_params(sc: scenario_mod.Scenario, out: str | Path, mode: str = "lockstep",
+                 record: bool = True, **sim_parameters: object) -> GraphFiles:
+    """Write the scenario and both nodes' params files into ``out``.
+
+    ``sim_parameters`` adds or overrides simulator parameters (``command_timeout_s``, ...).
+    """
+    if open_loop_command(sc) is not None:
+        raise UsageError("open-loop scenarios have no controller node; use monopod simulate")
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    files = GraphFiles(out, out / "scenario.yaml", out / f"{SIM_NODE}.params.yaml",
+                       out / f"{CONTROL_NODE}.params.yaml", out / "bag", out / "log")
+    files.scenario.write_text(sc.to_yaml())
+    # The plant only supplies the release state and the ground under it, as in the runner.
+    plant = Plant(sc.plant_params(), sc.build_terrain(), sc.initial, seed=sc.seed)
+    control = to_parameters(controller_setup(sc, plant))
+    sim = {"scenario": str(files.scenario.resolve()), "mode": mode,
+           "wait_for_subscribers": 2 if record else 1, **sim_parameters}
+    for path, node, values in ((files.sim_params, SIM_NODE, sim),
+                               (files.control_params, CONTROL_NODE, control)):
+        path.write_text(yaml.safe_dump({node: {"ros__parameters": values}}, sort_keys=False))
+    return files
+
+
+def graph_env(domain_id: int, log_dir: str | Path) -> dict[str, str]:
+    """The parent's environment with loopback-only DDS in domain ``domain_id``."""
+    env = dict(os.environ)
+    env.update(ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_DOMAIN_ID=str(domain_id),
+               ROS_LOG_DIR=str(log_dir))
+    return env
+
+
+def node_command(module: str, *ros_args: str) -> list[str]:
+    """Command line starting a node module with this interpreter."""
+    return [sys.executable, "-m", module, "--ros-args", *ros_args]
+
+
+@dataclass
+class Graph:
+    """The running processes of one graph (simulator, controller, optional recorder)."""
+
+    files: GraphFiles
+    env: dict[str, str]
+    processes: dict[str, subprocess.Popen] = field(default_factory=dict)
+
+    def start(self, record: bool, **popen: object) -> None:
+        """Start recorder and controller, then the simulator (it waits for subscribers)."""
+        f = self.files
+        commands = {}
+        if record:
+            commands["recorder"] = node_command(RECORD_MODULE, "-p", f"output:={f.bag}")
+        commands["controller"] = node_command(CONTROL_MODULE, "--params-file",
+                                              str(f.control_params))
+        commands["simulator"] = node_command(SIM_MODULE, "--params-file", str(f.sim_params))
+        for name, cmd in commands.items():
+            # Own session: a terminal's Ctrl-C reaches only us, and we stop the nodes in order.
+            self.processes[name] = subprocess.Popen(cmd, env=self.env, start_new_session=True,
+                                                    **popen)
+
+    def wait(self, timeout_s: float | None = None) -> int:
+        """Wait for the simulator to exit; its exit code."""
+        return self.processes["simulator"].wait(timeout_s)
+
+    def stop(self) -> dict[str, int]:
+        """SIGINT each process still running (simulator, controller, recorder); exit codes."""
+        codes = {}
+        for name in ("simulator", "controller", "recorder"):
+            proc = self.processes.get(name)
+            if proc is None:
+                continue
+            if proc.poll() is None:
+                proc.send_signal(signal.SIGINT)
+                try:
+                    proc.wait(STOP_TIMEOUT_S)
+                except subprocess.TimeoutExpired:
+                    proc.kill()
+                    proc.wait()
+            codes[name] = proc.returncode
+        return codes
+
+
+def launch(sc: scenario_mod.Scenario, out: str | Path, mode: str = "lockstep",
+           record: bool = True, domain_id: int | None = None) -> tuple[Graph, dict[str, int]]:
+    """Run a whole graph until the simulator exits (or Ctrl-C); the graph and exit codes."""
+    files = write_params(sc, out, mode, record)
+    domain = domain_id if domain_id is not None else random.randint(*DOMAIN_RANGE)
+    graph = Graph(files, graph_env(domain, files.log_dir))
+    files.log_dir.mkdir(exist_ok=True)
+    print(f"monopod launch: {sc.name} ({mode}, {sc.duration_s:g} s) in ROS_DOMAIN_ID={domain}, "
+          f"files in {files.out}", flush=True)
+    try:
+        graph.start(record)
+        graph.wait()
+    except KeyboardInterrupt:
+        print("monopod launch: interrupted, stopping the graph", file=sys.stderr)
+    finally:
+        codes = graph.stop()
+    return graph, codes
+
+
+def _report(graph: Graph, codes: dict[str, int], record: bool) -> None:
+    print("exit codes: " + ", ".join(f"{k} {v}" for k, v in codes.items()))
+    if record and (graph.files.bag / "metadata.yaml").is_file():
+        from monopod_tools.bag import BagReader
+        with BagReader(graph.files.bag) as bag:
+            counts = ", ".join(f"{name} {info.message_count}"
+                               for name, info in sorted(bag.topics.items()))
+            print(f"bag {graph.files.bag}: {bag.message_count} messages ({counts})")
+
+
+def _run(args: argparse.Namespace) -> int:
+    sc = scenario_mod.load(args.scenario)
+    if args.duration is not None:
+        if not args.duration > 0:
+            raise UsageError(f"--duration must be > 0, got {args.duration}")
+        sc = sc.replace(duration_s=args.duration)
+    if args.domain_id is not None and not 0 <= args.domain_id <= 232:
+        raise UsageError(f"--domain-id must be in 0..232, got {args.domain_id}")
+    record = not args.no_record
+    start = time.monotonic()
+    graph, codes = launch(sc, args.out, args.mode, record, args.domain_id)
+    print(f"graph ran {time.monotonic() - start:.1f} s wall")
+    _report(graph, codes, record)
+    return codes.get("simulator", 1)
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add ``launch``."""
+    p = sub.add_parser("launch", help="run simulator, controller and recorder as a ROS 2 graph")
+    p.add_argument("scenario", help="scenario YAML file or preset name")
+    p.add_argument("--mode", choices=["lockstep", "realtime"], default="lockstep",
+                   help="lockstep: wait for each command (deterministic); realtime: wall clock")
+    p.add_argument("--duration", type=float, help="override duration_s [s]")
+    p.add_argument("--out", default="out/launch", help="params files, bag and logs go here")
+    p.add_argument("--no-record", action="store_true", help="do not start the recorder")
+    p.add_argument("--domain-id", type=int,
+                   help=f"ROS_DOMAIN_ID (default: random in {DOMAIN_RANGE[0]}..{DOMAIN_RANGE[1]})")
+    p.set_defaults(func=_run)

@@ -1,0 +1,270 @@
+"""Figures laid out like the paper's panels (Figs 4, 6, 7, 8, 9), drawn with matplotlib's Agg.
+
+Every figure is drawn from plain arrays or tables (:func:`run_series`, the stride table, the
+sweep table) so that the CSV an experiment writes next to a PNG holds exactly what is drawn.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import TYPE_CHECKING, Mapping, Sequence
+
+import matplotlib
+
+matplotlib.use("Agg")  # headless: CI, sweeps on workers, no display
+import matplotlib.pyplot as plt  # noqa: E402  (after the backend choice)
+import numpy as np  # noqa: E402
+
+from monopod_sim import engine  # noqa: E402
+from monopod_sim.terrain import Terrain  # noqa: E402
+
+if TYPE_CHECKING:
+    from monopod_tools.runner import RunResult
+
+TR = {name: i for i, name in enumerate(engine.TRUTH_FIELDS)}
+DPI = 100  # small PNGs (docs/figures budget < 300 kB each)
+UPHILL_DEG = 1.0  # |terrain slope| above which a stride counts as up- or downhill (Fig 7)
+
+
+def run_series(result: "RunResult", terrain: Terrain | None = None) -> dict[str, np.ndarray]:
+    """Time series of one run: what Figs 4, 6 and 7 draw.
+
+    Parameters
+    ----------
+    result : RunResult
+        A finished run.
+    terrain : Terrain, optional
+        The run's terrain; rebuilt (undeformed) from the scenario if omitted.
+
+    Returns
+    -------
+    dict of numpy.ndarray
+        ``t`` [s], ``x`` body [m], ``y`` body height [m], ``vx`` forward velocity [m/s],
+        ``ground`` undeformed terrain height under the body [m], ``height_over_ground`` [m],
+        ``leg_angle`` gamma [rad] (foot ahead of hip > 0), ``tau`` motor torque [N m] and
+        ``stance`` (1 in stance).
+    """
+    terrain = terrain if terrain is not None else result.scenario.build_terrain()
+    tr = result.truth
+    x, y = tr[:, TR["x"]], tr[:, TR["y"]]
+    ground = np.asarray(terrain.height(x), dtype=float)
+    return {
+        "t": tr[:, TR["t"]], "x": x, "y": y, "vx": tr[:, TR["vx"]], "ground": ground,
+        "height_over_ground": y - ground,
+        "leg_angle": np.arctan2(tr[:, TR["x_ft"]] - x, -(tr[:, TR["y_ft"]] - y)),
+        "tau": tr[:, TR["tau"]], "stance": (tr[:, TR["phase"]] > 0).astype(float),
+    }
+
+
+def slope_class(slope_rad: np.ndarray) -> np.ndarray:
+    """``uphill``, ``downhill`` or ``flat`` for terrain slopes under the touchdown points."""
+    deg = np.degrees(np.asarray(slope_rad, dtype=float))
+    return np.where(deg > UPHILL_DEG, "uphill", np.where(deg < -UPHILL_DEG, "downhill", "flat"))
+
+
+def _command_line(ax: plt.Axes, value: float | None, label: str) -> None:
+    if value is not None:
+        ax.axhline(value, color="k", ls="--", lw=0.8, label=label)
+
+
+def _velocity_panel(ax: plt.Axes, s: Mapping[str, np.ndarray], key: str,
+                    speed_cmd: float | None) -> None:
+    ax.plot(s[key], s["vx"], lw=0.8, label="body")
+    _command_line(ax, speed_cmd, "command")
+    ax.set_ylabel("forward velocity [m/s]")
+
+
+def _height_panel(ax: plt.Axes, s: Mapping[str, np.ndarray], key: str,
+                  clearance_cmd: float | None) -> None:
+    ax.plot(s[key], s["y"], lw=0.8, label="body")
+    ax.plot(s[key], s["ground"], color="saddlebrown", lw=1.0, label="terrain")
+    if clearance_cmd is not None:
+        ax.plot(s[key], s["ground"] + clearance_cmd, "k--", lw=0.8, label="terrain + clearance")
+    ax.set_ylabel("body height [m]")
+
+
+def _targets(result: "RunResult") -> tuple[float | None, float | None]:
+    ctrl = result.scenario.controller
+    return ctrl.get("speed_mps"), ctrl.get("clearance_m")
+
+
+def _save(fig: plt.Figure, path: Path) -> Path:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=DPI)
+    plt.close(fig)
+    return path
+
+
+def plot_run(result: "RunResult", out_dir: str | Path, against: str = "x",
+             filename: str = "fig4_panels.png") -> Path:
+    """Fig 4 panels of one run: (a) forward velocity, (b) body height with the terrain.
+
+    Parameters
+    ----------
+    result : RunResult
+        The run.
+    out_dir : str or Path
+        Directory for the PNG.
+    against : {"x", "t"}
+        Abscissa: body position or time.
+    filename : str
+        Name of the PNG.
+
+    Returns
+    -------
+    Path
+        The PNG written.
+    """
+    if against not in ("x", "t"):
+        raise ValueError(f"against must be 'x' or 't', got {against!r}")
+    s = run_series(result)
+    speed_cmd, clearance_cmd = _targets(result)
+    fig, (ax_v, ax_h) = plt.subplots(2, 1, figsize=(7, 5.5), sharex=True)
+    _velocity_panel(ax_v, s, against, speed_cmd)
+    ax_v.set_title(f"(a) forward velocity - {result.scenario.name}", fontsize=9)
+    _height_panel(ax_h, s, against, clearance_cmd)
+    ax_h.set_title("(b) main body height", fontsize=9)
+    ax_h.set_xlabel("x [m]" if against == "x" else "t [s]")
+    for ax in (ax_v, ax_h):
+        ax.legend(fontsize=7, loc="lower right")
+        ax.grid(alpha=0.3)
+    fig.tight_layout()
+    return _save(fig, Path(out_dir) / filename)
+
+
+def plot_fig6(results: Mapping[str, "RunResult"], path: Path) -> Path:
+    """Fig 6: one row per gravity; (a, c, e) forward velocity, (b, d, f) height over ground.
+
+    Parameters
+    ----------
+    results : mapping of str to RunResult
+        Runs keyed by a row label (e.g. ``Earth (9.81 m/s^2)``), drawn top to bottom.
+    path : Path
+        PNG to write.
+    """
+    fig, axes = plt.subplots(len(results), 2, figsize=(10, 2.6 * len(results)), sharex=True,
+                             squeeze=False)
+    letters = "abcdefghij"
+    for i, (label, result) in enumerate(results.items()):
+        s = run_series(result)
+        speed_cmd, clearance_cmd = _targets(result)
+        ax_v, ax_h = axes[i]
+        _velocity_panel(ax_v, s, "x", speed_cmd)
+        ax_h.plot(s["x"], s["height_over_ground"], lw=0.8, label="body over ground")
+        _command_line(ax_h, clearance_cmd, "clearance command")
+        ax_h.set_ylabel("height over ground [m]")
+        ax_v.set_title(f"({letters[2 * i]}) forward velocity - {label}"
+                       f"{'' if result.status == 'completed' else ' [' + result.status + ']'}",
+                       fontsize=9)
+        ax_h.set_title(f"({letters[2 * i + 1]}) main body height - {label}", fontsize=9)
+        for ax in (ax_v, ax_h):
+            _shade_crater(ax, result)
+            ax.grid(alpha=0.3)
+    axes[0, 0].legend(fontsize=7, loc="lower right")
+    axes[0, 1].legend(fontsize=7, loc="lower right")
+    for ax in axes[-1]:
+        ax.set_xlabel("x [m]")
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def _shade_crater(ax: plt.Axes, result: "RunResult") -> None:
+    spec = result.scenario.terrain
+    if spec.kind == "crater":
+        half = spec.width_m / 2
+        ax.axvspan(spec.centre_x_m - half, spec.centre_x_m + half, color="tan", alpha=0.2, lw=0)
+
+
+def plot_fig7(results: Mapping[str, "RunResult"], path: Path) -> Path:
+    """Fig 7: one row per gravity; (a, c, e) leg angle, (b, d, f) commanded stance torques.
+
+    Leg-angle panels draw gamma(x) with the touchdown angles as markers; torque panels draw
+    each stride's constant stance torque at its touchdown x. Markers are coloured by the
+    terrain slope at touchdown (:func:`slope_class`).
+    """
+    colours = {"uphill": "tab:red", "downhill": "tab:blue", "flat": "0.4"}
+    fig, axes = plt.subplots(len(results), 2, figsize=(10, 2.6 * len(results)), sharex=True,
+                             squeeze=False)
+    letters = "abcdefghij"
+    for i, (label, result) in enumerate(results.items()):
+        s = run_series(result)
+        rows = result.strides
+        x_td = np.array([r["touchdown_x_actual"] for r in rows])
+        gamma_td = np.degrees([r["gamma_td_commanded"] for r in rows])
+        tau = np.array([r["tau_s"] for r in rows])
+        cls = slope_class(np.array([r["slope_true_rad"] for r in rows]))
+        ax_g, ax_t = axes[i]
+        ax_g.plot(s["x"], np.degrees(s["leg_angle"]), lw=0.6, color="0.6", label="gamma")
+        ax_t.axhline(0.0, color="k", lw=0.5)
+        for name, colour in colours.items():
+            sel = cls == name
+            ax_g.plot(x_td[sel], gamma_td[sel], "o", ms=3, color=colour,
+                      label=f"gamma_td, {name}")
+            ax_t.plot(x_td[sel], tau[sel], "s", ms=3, color=colour, label=name)
+        ax_g.set_ylabel("leg angle [deg]")
+        ax_t.set_ylabel("stance torque [N m]")
+        ax_g.set_title(f"({letters[2 * i]}) leg angle response - {label}", fontsize=9)
+        ax_t.set_title(f"({letters[2 * i + 1]}) commanded stance torques - {label}", fontsize=9)
+        for ax in (ax_g, ax_t):
+            _shade_crater(ax, result)
+            ax.grid(alpha=0.3)
+    axes[0, 0].legend(fontsize=6, loc="upper left", ncol=2)
+    axes[0, 1].legend(fontsize=6, loc="lower left")
+    for ax in axes[-1]:
+        ax.set_xlabel("x [m]")
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def plot_gravity_sweep(g: Sequence[float], value: Sequence[float], ylabel: str, title: str,
+                       bodies: Mapping[str, float], path: Path, fit_line: bool = False,
+                       failed_g: Sequence[float] = ()) -> Path:
+    """Figs 8 and 9: a quantity against gravity, named bodies marked.
+
+    Parameters
+    ----------
+    g, value : sequence of float
+        Gravity [m/s^2] and the quantity of the runs that crossed the crater.
+    ylabel, title : str
+        Axis label and title.
+    bodies : mapping of str to float
+        Named bodies' gravities, drawn as labelled vertical lines.
+    path : Path
+        PNG to write.
+    fit_line : bool
+        Draw the least-squares line (Fig 8: W linear in g) with its R^2.
+    failed_g : sequence of float
+        Gravities whose runs did not cross the crater, marked on the axis.
+    """
+    g, value = np.asarray(g, float), np.asarray(value, float)
+    fig, ax = plt.subplots(figsize=(6.5, 4.2))
+    ax.plot(g, value, "o-", ms=4, lw=1.0, label="simulation")
+    if fit_line and g.size >= 2:
+        slope, intercept, r2 = linear_fit(g, value)
+        gg = np.linspace(g.min(), g.max(), 2)
+        ax.plot(gg, intercept + slope * gg, "k--", lw=0.8,
+                label=f"fit {intercept:.2f} + {slope:.2f} g  (R$^2$ = {r2:.3f})")
+    if len(failed_g):
+        ax.plot(failed_g, np.full(len(failed_g), np.nanmin(value) if value.size else 0.0), "rx",
+                ms=7, label="did not cross the crater")
+    top = ax.get_ylim()[1]
+    for name, gb in sorted(bodies.items(), key=lambda kv: kv[1]):
+        if g.size and g.min() <= gb <= g.max():
+            ax.axvline(gb, color="0.75", lw=0.6, zorder=0)
+            ax.text(gb, top, f" {name}", rotation=90, va="top", ha="right", fontsize=7,
+                    color="0.35")
+    ax.set_xlabel("acceleration of gravity g [m/s$^2$]")
+    ax.set_ylabel(ylabel)
+    ax.set_title(title, fontsize=9)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, loc="best")
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def linear_fit(x: np.ndarray, y: np.ndarray) -> tuple[float, float, float]:
+    """Least-squares line: (slope, intercept, R^2)."""
+    slope, intercept = np.polyfit(x, y, 1)
+    resid = y - (intercept + slope * x)
+    total = np.sum((y - y.mean()) ** 2)
+    r2 = float(1.0 - np.sum(resid ** 2) / total) if total > 0 else 1.0
+    return float(slope), float(intercept), r2

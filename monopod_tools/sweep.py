@@ -1,0 +1,367 @@
+"""``monopod sweep SPEC``: a grid of runs over scenario fields, one table row per run.
+
+A SPEC is a YAML file::
+
+    base: crater-earth            # preset name or scenario file (relative to the SPEC)
+    set: {duration_s: 18.0}       # optional fixed overrides, dotted paths
+    grid:                         # cartesian product; a list or {start, stop, num}
+      gravity: {start: 0.5, stop: 12.0, num: 24}
+      terrain.soil: [stiff, soft]
+    window_m: [0.0, 8.0]          # optional: work and CoT over body x in [from, to]
+    out: results.csv              # optional default table (.csv or .parquet), relative to SPEC
+
+Runs are keyed by a hash of their full scenario (and window): rows are appended to the table as
+runs finish, and a rerun skips every key already in it, so an interrupted sweep resumes where it
+stopped. Runs go to a Dask cluster: a LocalCluster on loopback with one single-threaded worker
+process per core by default, or an existing scheduler (``--scheduler``); ``--workers 1`` runs
+in this process.
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import hashlib
+import io
+import itertools
+import json
+import math
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable, Iterable, Iterator
+
+import numpy as np
+import yaml
+
+from monopod_sim import scenario as scenario_mod
+from monopod_sim.scenario import Scenario, ScenarioError
+
+KEY_COLUMN = "run_key"
+# Per-run figures after the grid columns, in table order.
+RESULT_COLUMNS = (
+    "status", "g_mps2", "sim_s", "wall_s", "strides", "distance_m", "x_max_m",
+    "mean_speed_mps", "work_abs_J", "work_pos_J", "work_net_J", "cot_abs", "cot_pos",
+    "energy_balance_residual_J", "max_abs_speed_error_mps", "max_abs_clearance_error_m",
+)
+WINDOW_COLUMNS = ("crossed", "window_d_m", "window_t_s", "window_work_abs_J",
+                  "window_work_pos_J", "window_cot_abs", "window_cot_pos")
+PARTIAL_SUFFIX = ".partial.csv"  # journal of a Parquet table until the sweep completes
+
+
+@dataclass(frozen=True)
+class SweepSpec:
+    """A parsed SPEC (see the module docstring)."""
+
+    base: Scenario
+    overrides: dict[str, Any]
+    grid: dict[str, list[Any]]
+    window_m: tuple[float, float] | None
+    out: Path
+
+    def columns(self) -> list[str]:
+        """The result table's columns."""
+        return [KEY_COLUMN, *self.grid, *RESULT_COLUMNS,
+                *(WINDOW_COLUMNS if self.window_m else ())]
+
+
+def _axis(name: str, value: Any) -> list[Any]:
+    if isinstance(value, dict):
+        if set(value) != {"start", "stop", "num"}:
+            raise ScenarioError(f"grid.{name}: a range needs exactly start, stop, num")
+        num = value["num"]
+        if not isinstance(num, int) or num < 1:
+            raise ScenarioError(f"grid.{name}.num: expected a positive integer, got {num!r}")
+        # Rounded so that grid values (and so run keys) do not depend on float noise.
+        return [round(float(v), 9) for v in np.linspace(value["start"], value["stop"], num)]
+    if isinstance(value, list) and value:
+        for v in value:
+            if not isinstance(v, (int, float, str, bool)):
+                raise ScenarioError(f"grid.{name}: values must be scalars, got {v!r}")
+        return list(value)
+    raise ScenarioError(f"grid.{name}: expected a non-empty list or {{start, stop, num}}")
+
+
+def load_spec(path: str | Path) -> SweepSpec:
+    """Parse and validate a SPEC file; every grid point is checked before anything runs."""
+    path = Path(path)
+    if not path.is_file():
+        raise ScenarioError(f"sweep spec {str(path)!r}: no such file")
+    try:
+        data = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as exc:
+        raise ScenarioError(f"sweep spec {path}: invalid YAML ({exc})".replace("\n", " ")) \
+            from None
+    if not isinstance(data, dict):
+        raise ScenarioError(f"sweep spec {path}: expected a mapping")
+    unknown = sorted(set(data) - {"base", "set", "grid", "window_m", "out"})
+    if unknown:
+        raise ScenarioError(f"{unknown[0]}: unknown key; allowed: base, set, grid, window_m, out")
+    if "base" not in data or "grid" not in data:
+        raise ScenarioError("sweep spec needs base and grid")
+    base_src = str(data["base"])
+    if base_src not in scenario_mod.preset_names() and not Path(base_src).is_absolute():
+        base_src = str(path.parent / base_src)
+    if not isinstance(data["grid"], dict) or not data["grid"]:
+        raise ScenarioError("grid: expected a mapping of dotted paths to values")
+    overrides = data.get("set") or {}
+    if not isinstance(overrides, dict):
+        raise ScenarioError("set: expected a mapping of dotted paths to values")
+    window = data.get("window_m")
+    if window is not None:
+        if (not isinstance(window, list) or len(window) != 2
+                or not all(isinstance(v, (int, float)) for v in window)
+                or not window[0] < window[1]):
+            raise ScenarioError(f"window_m: expected [x_from, x_to] with x_from < x_to, "
+                                f"got {window!r}")
+        window = (float(window[0]), float(window[1]))
+    spec = SweepSpec(base=scenario_mod.load(base_src), overrides=dict(overrides),
+                     grid={str(k): _axis(str(k), v) for k, v in data["grid"].items()},
+                     window_m=window, out=path.parent / str(data.get("out", "results.csv")))
+    points(spec)
+    return spec
+
+
+def with_fields(sc: Scenario, values: dict[str, Any]) -> Scenario:
+    """A copy of ``sc`` with fields set by dotted path (``terrain.soil``, ``gravity``, ...)."""
+    data = sc.to_dict()
+    for dotted, value in values.items():
+        node = data
+        parts = dotted.split(".")
+        for part in parts[:-1]:
+            child = node.get(part) if isinstance(node, dict) else None
+            if child is None:
+                child = node[part] = {}  # e.g. controller.xmp.*: validated by from_dict
+            if not isinstance(child, dict):
+                raise ScenarioError(f"{dotted}: {part} is not a section")
+            node = child
+        node[parts[-1]] = value
+    return scenario_mod.from_dict(data)
+
+
+def points(spec: SweepSpec) -> list[tuple[dict[str, Any], Scenario]]:
+    """Every grid point (grid values, scenario), in grid order."""
+    base = with_fields(spec.base, spec.overrides)
+    out = []
+    for combo in itertools.product(*spec.grid.values()):
+        values = dict(zip(spec.grid, combo))
+        out.append((values, with_fields(base, values)))
+    return out
+
+
+def run_key(sc: Scenario, window_m: tuple[float, float] | None) -> str:
+    """Hash of everything that determines a row."""
+    blob = json.dumps({"scenario": sc.to_dict(), "window_m": window_m}, sort_keys=True)
+    return hashlib.sha256(blob.encode()).hexdigest()[:20]
+
+
+def crossing(result: Any, x_from: float, x_to: float) -> dict[str, Any]:
+    """Work and CoT (eq 25) while the body moves from ``x_from`` to ``x_to``.
+
+    Counted from the first tick with body x >= x_from to the first with x >= x_to, so every
+    gravity is charged for the same distance d = x_to - x_from (to within one tick).
+    """
+    from monopod_tools.metrics import TR
+    tr = result.truth
+    x = tr[:, TR["x"]]
+    i0, i1 = np.flatnonzero(x >= x_from), np.flatnonzero(x >= x_to)
+    if not (i0.size and i1.size):
+        return {"crossed": False, **{k: math.nan for k in WINDOW_COLUMNS[1:]}}
+    i0, i1 = int(i0[0]), int(i1[0])
+    d = float(x[i1] - x[i0])
+    weight = result.scenario.robot.total_mass_kg * result.scenario.gravity_mps2
+    w_abs = float(tr[i1, TR["W_abs"]] - tr[i0, TR["W_abs"]])
+    w_pos = float(tr[i1, TR["W_pos"]] - tr[i0, TR["W_pos"]])
+    return {"crossed": True, "window_d_m": d, "window_t_s": float(tr[i1, 0] - tr[i0, 0]),
+            "window_work_abs_J": w_abs, "window_work_pos_J": w_pos,
+            "window_cot_abs": w_abs / (weight * d), "window_cot_pos": w_pos / (weight * d)}
+
+
+def run_point(scenario_data: dict, window_m: tuple[float, float] | None) -> dict[str, Any]:
+    """Run one scenario (given as :meth:`Scenario.to_dict`) and return its result figures.
+
+    Module-level so that Dask can ship it to worker processes.
+    """
+    from monopod_tools.metrics import TR
+    from monopod_tools.runner import run
+    result = run(scenario_mod.from_dict(scenario_data))
+    s = result.summary
+    tracking = s.get("tracking_after_stride_8", {})
+    row = {
+        "status": result.status, "g_mps2": result.scenario.gravity_mps2,
+        "sim_s": s["duration_s"], "wall_s": s["wall_s"], "strides": s["strides"],
+        "distance_m": s["distance_m"], "x_max_m": float(result.truth[:, TR["x"]].max()),
+        "mean_speed_mps": s["mean_speed_mps"], "work_abs_J": s["actuator_work_abs_J"],
+        "work_pos_J": s["actuator_work_positive_J"], "work_net_J": s["actuator_work_net_J"],
+        "cot_abs": s["cot_abs"], "cot_pos": s["cot_positive"],
+        "energy_balance_residual_J": s["energy_balance_residual_J"],
+        "max_abs_speed_error_mps": tracking.get("max_abs_speed_error_mps"),
+        "max_abs_clearance_error_m": tracking.get("max_abs_clearance_error_m"),
+    }
+    if window_m is not None:
+        row.update(crossing(result, *window_m))
+    return row
+
+
+class ResultTable:
+    """The append-only CSV a sweep writes as runs finish (the table itself, or the journal
+    of a Parquet table)."""
+
+    def __init__(self, path: Path, columns: list[str]):
+        self.path, self.columns = path, columns
+        self.journal = path if path.suffix == ".csv" else Path(str(path) + PARTIAL_SUFFIX)
+        if path.suffix not in (".csv", ".parquet"):
+            raise ScenarioError(f"sweep output {path}: extension must be .csv or .parquet")
+
+    def done_keys(self) -> set[str]:
+        """Keys of the runs already in the table (journal and, for Parquet, the file)."""
+        keys = {row[KEY_COLUMN] for row in self._journal_rows()}
+        if self.path.suffix == ".parquet" and self.path.is_file():
+            import pandas as pd
+            keys |= set(pd.read_parquet(self.path, columns=[KEY_COLUMN])[KEY_COLUMN])
+        return keys
+
+    def _journal_rows(self) -> list[dict[str, str]]:
+        if not self.journal.is_file() or self.journal.stat().st_size == 0:
+            return []
+        with self.journal.open(newline="") as f:
+            reader = csv.reader(f)
+            header = next(reader)
+            if header != self.columns:
+                raise ScenarioError(f"{self.journal}: its columns are not this sweep's "
+                                    f"(another spec?); choose another --out")
+            # A row cut short by a kill mid-write is dropped (that run is redone).
+            return [dict(zip(header, r)) for r in reader if len(r) == len(header)]
+
+    def append(self, row: dict[str, Any]) -> None:
+        """Write one finished run (one write call, flushed, so a kill loses at most it)."""
+        buf = io.StringIO()
+        writer = csv.writer(buf, lineterminator="\n")
+        new = not self.journal.is_file() or self.journal.stat().st_size == 0
+        if new:
+            self.journal.parent.mkdir(parents=True, exist_ok=True)
+            writer.writerow(self.columns)
+        writer.writerow(["" if row.get(c) is None else row[c] for c in self.columns])
+        with self.journal.open("a", newline="") as f:
+            f.write(buf.getvalue())
+            f.flush()
+
+    def finish(self) -> "Any":
+        """The complete table as a DataFrame; a Parquet table absorbs its journal."""
+        import pandas as pd
+        frames = []
+        if self.journal.is_file() and self.journal.stat().st_size:
+            frames.append(pd.read_csv(self.journal))
+        if self.path.suffix == ".parquet":
+            if self.path.is_file():
+                frames.insert(0, pd.read_parquet(self.path))
+            table = pd.concat(frames, ignore_index=True) if frames else pd.DataFrame(
+                columns=self.columns)
+            table.to_parquet(self.path, index=False)
+            self.journal.unlink(missing_ok=True)
+            return table
+        return frames[0] if frames else pd.DataFrame(columns=self.columns)
+
+
+def _serial(jobs: list[tuple[str, dict]], window: Any) -> Iterator[tuple[str, dict]]:
+    for key, data in jobs:
+        # Looked up at call time so tests can interpose on run_point.
+        yield key, globals()["run_point"](data, window)
+
+
+def _dask(jobs: list[tuple[str, dict]], window: Any, workers: int | None,
+          scheduler: str | None) -> Iterator[tuple[str, dict]]:
+    from distributed import Client, LocalCluster, as_completed
+    if scheduler:
+        client, cluster = Client(scheduler), None
+    else:
+        cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
+                               processes=True, host="127.0.0.1", dashboard_address=None)
+        client = Client(cluster)
+    try:
+        futures = {client.submit(run_point, data, window, key=f"monopod-run-{key}",
+                                 pure=False): key for key, data in jobs}
+        for future in as_completed(futures):
+            yield futures[future], future.result()
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+def run_sweep(spec: SweepSpec, out: str | Path | None = None, workers: int | None = None,
+              scheduler: str | None = None, progress: bool = True,
+              on_row: Callable[[dict], None] | None = None) -> Any:
+    """Run every grid point not yet in the table and return the full table.
+
+    Parameters
+    ----------
+    spec : SweepSpec
+        The sweep.
+    out : str or Path, optional
+        Result table (.csv or .parquet); default ``spec.out``.
+    workers : int, optional
+        Local worker processes (default: all cores); 1 runs in this process.
+    scheduler : str, optional
+        Address of an existing Dask scheduler (overrides ``workers``).
+    progress : bool
+        Show a tqdm progress bar.
+    on_row : callable, optional
+        Called with each finished row (after it is written).
+
+    Returns
+    -------
+    pandas.DataFrame
+        One row per grid point run so far, in completion order.
+    """
+    from tqdm import tqdm
+    table = ResultTable(Path(out) if out is not None else spec.out, spec.columns())
+    done = table.done_keys()
+    todo: dict[str, tuple[dict, Scenario]] = {}
+    for values, sc in points(spec):
+        key = run_key(sc, spec.window_m)
+        if key not in done:
+            todo.setdefault(key, (values, sc))
+    n_all = len(done) + len(todo)
+    jobs = [(key, sc.to_dict()) for key, (_, sc) in todo.items()]
+    results: Iterable[tuple[str, dict]]
+    if scheduler is None and workers == 1:
+        results = _serial(jobs, spec.window_m)
+    else:
+        results = _dask(jobs, spec.window_m, workers, scheduler) if jobs else ()
+    with tqdm(total=n_all, initial=n_all - len(todo), unit="run", desc="sweep",
+              disable=not progress) as bar:
+        for key, figures in results:
+            row = {KEY_COLUMN: key, **todo[key][0], **figures}
+            table.append(row)
+            if on_row is not None:
+                on_row(row)
+            bar.update()
+    return table.finish()
+
+
+def _cli(args: argparse.Namespace) -> int:
+    from monopod_tools.cli import UsageError
+    if args.workers is not None and args.workers < 1:
+        raise UsageError(f"--workers must be >= 1, got {args.workers}")
+    spec = load_spec(args.spec)
+    table = run_sweep(spec, args.out, args.workers, args.scheduler, not args.no_progress)
+    out = Path(args.out) if args.out else spec.out
+    failed = table[table["status"] != "completed"]
+    print(f"wrote {out}: {len(table)} runs, {len(failed)} not completed")
+    for _, row in failed.iterrows():
+        grid = ", ".join(f"{k}={row[k]}" for k in spec.grid)
+        print(f"  {grid}: {row['status']} at x = {row['x_max_m']:.2f} m")
+    return 0 if failed.empty else 1
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add the ``sweep`` subcommand."""
+    p = sub.add_parser("sweep", help="run a grid of scenarios (resumable) into one table")
+    p.add_argument("spec", help="sweep SPEC YAML (base scenario, grid of dotted fields)")
+    p.add_argument("--out", help="result table .csv or .parquet (default: the SPEC's out)")
+    p.add_argument("--workers", type=int, help="local worker processes (default: all cores; "
+                                               "1 = in this process)")
+    p.add_argument("--scheduler", metavar="ADDRESS",
+                   help="run on an existing Dask cluster (e.g. tcp://10.0.0.5:8786)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cli)
