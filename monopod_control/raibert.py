@@ -2,8 +2,10 @@
 
 Raibert's speed controller places the foot at the neutral point ``xdot Ts / 2`` ahead of the
 hip plus a correction ``k_x (xdot - xdot_des)``; the touchdown angle follows from the leg rest
-length. Hopping height is not regulated: a hip-only monopod has no thrust actuator, so the
-stance torque is a constant that replaces the leg thrust of Raibert's hopper. Same interface as
+length. A hip-only monopod has no thrust actuator, so the stance torque replaces the leg thrust of
+Raibert's hopper: a nominal constant plus Raibert-style proportional height feedback on the
+apex the current flight will reach (with zero gain it is the fixed-thrust variant, which on
+its own lets the hop decay or grow until the robot falls). Same interface as
 :class:`monopod_control.xmp.XmpPolicy`, for comparison runs.
 """
 from __future__ import annotations
@@ -12,7 +14,7 @@ import math
 from dataclasses import dataclass
 
 from monopod_control.decision import StrideContext, StrideDecision
-from monopod_control.touchdown import center_of_mass
+from monopod_control.touchdown import apex_from_liftoff, center_of_mass
 from monopod_msgs_py.robot import RobotParams
 
 
@@ -25,19 +27,23 @@ class RaibertConfig:
     speed_gain_s : float
         k_x [m per m/s]: foot placed further ahead when faster than desired.
     stance_torque_Nm : float
-        Constant stance torque (negative does positive work).
+        Nominal stance torque (negative does positive work).
+    height_gain_Nm_per_m : float
+        Added stance torque per metre of apex height above the desired one (positive: a
+        hop that is too high gets less positive work).
     touchdown_angle_min_rad, touchdown_angle_max_rad : float
         Bounds of the commanded touchdown angle.
     """
 
     speed_gain_s: float = 0.05
     stance_torque_Nm: float = -1.5
+    height_gain_Nm_per_m: float = 30.0
     touchdown_angle_min_rad: float = math.radians(-10.0)
     touchdown_angle_max_rad: float = math.radians(30.0)
 
     def __post_init__(self) -> None:
-        if self.speed_gain_s < 0.0:
-            raise ValueError(f"speed_gain_s must be >= 0, got {self.speed_gain_s!r}")
+        if self.speed_gain_s < 0.0 or self.height_gain_Nm_per_m < 0.0:
+            raise ValueError("speed_gain_s and height_gain_Nm_per_m must be >= 0")
         if not (-0.5 * math.pi < self.touchdown_angle_min_rad < self.touchdown_angle_max_rad
                 < 0.5 * math.pi):
             raise ValueError("need -pi/2 < touchdown_angle_min_rad < touchdown_angle_max_rad "
@@ -54,7 +60,7 @@ class RaibertPolicy:
     robot : RobotParams
         Robot estimate (L, masses, k for the nominal stance time).
     gravity_mps2 : float
-        g (unused by the law itself; kept for the common policy constructor).
+        g.
     """
 
     def __init__(self, config: RaibertConfig, robot: RobotParams, gravity_mps2: float) -> None:
@@ -72,10 +78,17 @@ class RaibertPolicy:
             stance_time = math.pi * math.sqrt(robot.body_mass_kg / robot.leg_stiffness_N_per_m)
         else:
             stance_time = ctx.stance.duration
-        speed = float(center_of_mass(ctx.body, ctx.foot, robot)[2])
+        com = center_of_mass(ctx.body, ctx.foot, robot)
+        speed = float(com[2])
         offset = 0.5 * speed * stance_time + cfg.speed_gain_s * (speed - ctx.targets.speed_mps)
         ratio = min(max(offset / robot.leg_rest_length_m, -1.0), 1.0)
         gamma = min(max(math.asin(ratio), cfg.touchdown_angle_min_rad),
                     cfg.touchdown_angle_max_rad)
-        return StrideDecision(gamma, cfg.stance_torque_Nm,
-                              {"stance_time_used": stance_time, "foot_offset": offset})
+        # height: the apex of this flight above the ground last touched (no prediction)
+        ground = ctx.ground_points[-1] if ctx.ground_points else ctx.initial_ground
+        apex_h, _ = apex_from_liftoff(com, robot, self.gravity)
+        error = apex_h - ground.y - ctx.targets.clearance_m
+        limit = robot.torque_limit_Nm
+        tau = min(max(cfg.stance_torque_Nm + cfg.height_gain_Nm_per_m * error, -limit), limit)
+        return StrideDecision(gamma, tau, {"stance_time_used": stance_time,
+                                           "foot_offset": offset, "apex_error": error})

@@ -139,6 +139,18 @@ def predict_touchdown(com: np.ndarray, leg_angle: float, ground: GroundPoint,
     return TouchdownPrediction(x_td, y_td, t_flight, flagged)
 
 
+def apex_from_liftoff(com: np.ndarray, robot: RobotParams,
+                      gravity_mps2: float) -> tuple[float, float]:
+    """Apex (body height, forward speed) the flight starting at ``com`` will reach (spec 4.4).
+
+    ``h = y_cm + max(vy_cm, 0)^2 / (2 g) + m L / (M + m)``, ``v = vx_cm``.
+    """
+    vy = max(float(com[3]), 0.0)
+    return (float(com[1]) + vy * vy / (2.0 * gravity_mps2)
+            + robot.foot_mass_kg * robot.leg_rest_length_m / robot.total_mass_kg,
+            float(com[2]))
+
+
 def desired_apex_height(clearance_m: float, ground_y: float) -> float:
     """Desired body apex height h_des = dh_cl,des + y_gnd,td^j (eq 24) [m]."""
     return clearance_m + ground_y

@@ -3,7 +3,8 @@
 At the liftoff of stride j-1: identify the equivalent model from the stance just ended
 (:func:`monopod_control.equivalent.identify`), predict the touchdown ground point
 (:mod:`monopod_control.touchdown`, eqs 18-23), set h_des by eq 24, update the bias
-correction from the apex the coming flight is already bound to reach, and solve
+correction (the apex the coming flight is already bound to reach against what the model
+says the completed stride should have produced), and solve
 ``predict(gamma_td, tau_s) = (h*, xdot*)`` by bounded 2-D shooting warm-started from the
 previous stride. The shooting solver is a numba-compiled projected Levenberg-Marquardt
 iteration around :func:`monopod_control.equivalent.stride`, so a decision costs a few tens of
@@ -20,8 +21,8 @@ from numba import njit
 from monopod_control.decision import StrideContext, StrideDecision
 from monopod_control.equivalent import (EquivalentModel, IdentificationOptions, StrideOptions,
                                         identify, nominal_model, stride)
-from monopod_control.touchdown import (center_of_mass, com_leg_length, desired_apex_height,
-                                       predict_touchdown, slope_estimate)
+from monopod_control.touchdown import (apex_from_liftoff, center_of_mass, com_leg_length,
+                                       desired_apex_height, predict_touchdown, slope_estimate)
 from monopod_msgs_py.robot import RobotParams
 
 # Exit codes of the shooting solver.
@@ -102,7 +103,10 @@ class XmpConfig:
     bias_gain : float
         Gain of the bias update (1 = deadbeat on a constant model bias; 0 disables it). In
         hindcast mode the correction is a first-order filter of the measured bias with this
-        gain; in apex_error mode it is the integrator gain.
+        gain; in apex_error mode it is the integrator gain. 0.5: the hindcast bias is a
+        structural model error that changes slowly (soil transitions), and halving the
+        per-stride reaction keeps one disturbed stride (a graze, a footprint rim) from
+        throwing the next command; 1.0 let the Earth and Moon crater runs oscillate.
     bias_limit_height_m, bias_limit_speed_mps : float
         Clamp of the accumulated corrections (anti-windup while a torque bound is active).
     com_refinement : bool
@@ -125,7 +129,7 @@ class XmpConfig:
     touchdown_angle_max_rad: float = math.radians(30.0)
     stance_torque_limit_Nm: float | None = None
     bias_mode: str = "hindcast"
-    bias_gain: float = 1.0
+    bias_gain: float = 0.5
     bias_limit_height_m: float = 0.1
     bias_limit_speed_mps: float = 0.3
     com_refinement: bool = True
@@ -226,17 +230,6 @@ def solve_shooting(gamma0, tau0, gamma_min, gamma_max, tau_max, h_target, v_targ
     if code == MAX_ITERATIONS and math.sqrt(cost) < tolerance:
         code = CONVERGED
     return g, t, math.sqrt(cost), it, code
-
-
-def apex_from_liftoff(com: np.ndarray, robot: RobotParams, gravity_mps2: float) -> tuple[float, float]:
-    """Apex (body height, forward speed) the flight starting at ``com`` will reach (spec 4.4).
-
-    ``h = y_cm + max(vy_cm, 0)^2 / (2 g) + m L / (M + m)``, ``v = vx_cm``.
-    """
-    vy = max(float(com[3]), 0.0)
-    return (float(com[1]) + vy * vy / (2.0 * gravity_mps2)
-            + robot.foot_mass_kg * robot.leg_rest_length_m / robot.total_mass_kg,
-            float(com[2]))
 
 
 @dataclass(frozen=True)

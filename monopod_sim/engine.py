@@ -26,11 +26,12 @@ from monopod_msgs_py.contact_rule import next_in_contact as _next_in_contact_py
 from monopod_sim.contact import final_depth, lambda_c, lambda_r
 from monopod_sim.dynamics import (COMPRESSION, FLIGHT, H_A, H_BETA, H_BRANCH, H_CELL, H_CPHI,
                                   H_IMPACT_I, H_KG, H_LAMC, H_LAMR, H_MUC, H_MUS, H_PHASE,
-                                  H_SLIPDIR, H_SLOW, H_SPHI, H_STICK, H_T_TD, H_TAU, H_XG, H_YCMAX,
-                                  H_YE, H_YE_PREV, H_YG, N_S, RESTITUTION, S_E_DAMP, S_VX,
-                                  S_VXF, S_VY, S_VYF, S_W_ABS, S_W_FRICTION, S_W_NET,
-                                  S_W_NORMAL, S_W_POS, S_X, S_XF, S_Y, S_YF, STANCE,
-                                  ground_force, leg_geometry, mechanical_energy, rhs)
+                                  H_REENTRY, H_SLIPDIR, H_SLOW, H_SPHI, H_STICK, H_T_TD,
+                                  H_TAU, H_XG, H_YCMAX, H_YE, H_YE_PREV, H_YG, N_S,
+                                  RESTITUTION, S_E_DAMP, S_VX, S_VXF, S_VY, S_VYF, S_W_ABS,
+                                  S_W_FRICTION, S_W_NET, S_W_NORMAL, S_W_POS, S_X, S_XF, S_Y,
+                                  S_YF, STANCE, ground_force, leg_geometry, mechanical_energy,
+                                  rhs)
 from monopod_sim.integrator import dense, new_work, next_step_size, prepare_dense, step
 from monopod_sim.params import (P_ATOL, P_DT, P_FALL_H, P_FEND, P_G, P_KD, P_KP, P_L,
                                 P_LO_THR, P_MAX_STANCE, P_MF, P_N, P_QA, P_QL, P_RTOL, P_SACC,
@@ -45,6 +46,11 @@ EV_TOUCHDOWN, EV_MAX_COMPRESSION, EV_IMPACT_END, EV_SLIP, EV_STICK = 1, 2, 3, 4,
 # There it sticks as soon as |F_par| <= mu_s F_n, or becomes an ordinary slip once it is
 # faster than the stick speed; watching both keeps the friction force from chattering.
 EV_STICK_LIMIT, EV_LEAVE_SLOW = 6, 7
+# An impact that ends (F_n below the section-5 threshold) with the foot still under the
+# surface: the next touchdown is where the foot comes back to that release depth, unless it
+# first clears the surface, after which it is the surface again. Without this a foot that
+# never leaves the ground (standing, a bounce that only unloads the leg) sinks forever.
+EV_SURFACE_CLEAR = 8
 MAX_ACTIVE_EVENTS = 3
 N_EV_COLS = 15  # code, t, 8 mechanical states, x_g, y_g, phi, aux1, aux2
 
@@ -104,7 +110,9 @@ def event_value(kind: int, s: np.ndarray, h: np.ndarray, p: np.ndarray, table: n
                 x0: float, dx: float, memory: np.ndarray) -> float:
     """Event function, oriented so that the event fires when it rises through zero."""
     if kind == EV_TOUCHDOWN:
-        return touchdown_gap(s, table, x0, dx, memory)
+        return touchdown_gap(s, table, x0, dx, memory) - h[H_REENTRY]
+    if kind == EV_SURFACE_CLEAR:
+        return -touchdown_gap(s, table, x0, dx, memory)
     _, _, f_n, _, f_par, v_t, _, ydot_g = ground_force(s, h, p)
     if kind == EV_MAX_COMPRESSION:
         return -ydot_g
@@ -124,6 +132,9 @@ def active_events(h: np.ndarray, out: np.ndarray) -> int:
     """Event kinds watched in the current hybrid mode, into ``out``; returns their number."""
     if h[H_PHASE] == FLIGHT:
         out[0] = EV_TOUCHDOWN
+        if h[H_REENTRY] > 0.0:
+            out[1] = EV_SURFACE_CLEAR
+            return 2
         return 1
     out[0] = EV_MAX_COMPRESSION if h[H_BRANCH] == COMPRESSION else EV_IMPACT_END
     if h[H_STICK] == 1.0:
@@ -240,6 +251,7 @@ def apply_event(kind: int, t: float, s: np.ndarray, h: np.ndarray, p: np.ndarray
         h[H_LAMR] = max(lambda_r(i, h[H_A], h[H_BETA]), h[H_LAMC])
         h[H_YE] = h[H_YE_PREV]
         h[H_T_TD] = t
+        h[H_REENTRY] = 0.0
         try_stick(s, h, p)
         return log_event(EV_TOUCHDOWN, t, s, h, i, h[H_YE_PREV], events, c)
     if kind == EV_MAX_COMPRESSION:
@@ -256,6 +268,7 @@ def apply_event(kind: int, t: float, s: np.ndarray, h: np.ndarray, p: np.ndarray
         h[H_PHASE] = FLIGHT
         h[H_STICK] = 0.0
         h[H_SLOW] = 0.0
+        h[H_REENTRY] = max(0.0, touchdown_gap(s, table, x0, dx, memory))
         return log_event(EV_IMPACT_END, t, s, h, h[H_YE], h[H_LAMR], events, c)
     if kind == EV_SLIP:
         _, _, _, _, f_par, _, _, _ = ground_force(s, h, p)
@@ -265,6 +278,9 @@ def apply_event(kind: int, t: float, s: np.ndarray, h: np.ndarray, p: np.ndarray
         return log_event(EV_SLIP, t, s, h, f_par, 0.0, events, c)
     if kind == EV_LEAVE_SLOW:
         h[H_SLOW] = 0.0
+        return True
+    if kind == EV_SURFACE_CLEAR:
+        h[H_REENTRY] = 0.0
         return True
     try_stick(s, h, p)  # EV_STICK, EV_STICK_LIMIT
     return log_event(EV_STICK, t, s, h, h[H_STICK], 0.0, events, c)

@@ -23,7 +23,6 @@ e.g. ``-p robot.body_mass_kg:=4.2``; bad values end the node at start with exit 
 """
 from __future__ import annotations
 
-import math
 import sys
 import time
 from typing import Any

@@ -31,7 +31,8 @@ REFERENCE_RTOL = 1e-10
 REFERENCE_ATOL = 1e-12
 MAX_EVENTS = 100_000
 EVENT_KINDS = (engine.EV_TOUCHDOWN, engine.EV_MAX_COMPRESSION, engine.EV_IMPACT_END,
-               engine.EV_SLIP, engine.EV_STICK)
+               engine.EV_SLIP, engine.EV_STICK, engine.EV_STICK_LIMIT, engine.EV_LEAVE_SLOW,
+               engine.EV_SURFACE_CLEAR)
 
 
 @dataclass
@@ -94,7 +95,7 @@ def simulate(plant: Plant, n_ticks: int, method: str = REFERENCE_METHOD,
     no_noise, no_bias = np.zeros(engine.N_Z), np.zeros(3)
     acc = np.empty(N_S)
     truth = np.empty((n_ticks, engine.N_TRUTH))
-    kinds = np.zeros(2, dtype=np.int64)
+    kinds = np.zeros(engine.MAX_ACTIVE_EVENTS, dtype=np.int64)
     n_rhs = 0
 
     def fun(_t: float, y: np.ndarray) -> np.ndarray:

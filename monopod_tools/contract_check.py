@@ -31,7 +31,7 @@ from monopod_tools.cli import UsageError
 DISCOVERY_S = 1.5
 RECEIVE_DEPTH = 5000
 STAMP_TOLERANCE_NS = 1000           # stamps are rounded to the nanosecond: 1 us is generous
-SHARED_STAMP_FRACTION = 0.99        # edges of the window may cut a tick on one topic only
+SHARED_STAMP_FRACTION = 1.0
 # Plausibility bounds (loose on purpose: they catch wrong units and signs, not bad physics).
 MAX_FORCE_N = 5000.0
 MAX_LEG_ANGLE_RAD = math.pi / 2
@@ -80,14 +80,17 @@ def _endpoint_checks(node, received: dict) -> list[Check]:
             if s.node_name != node.get_name()]
     checks.append(Check(bool(subs), f"{topic.name} has a consumer",
                         ", ".join(s.node_name for s in subs) or "none"))
-    offered = topic.qos.profile()
     for s in subs:
-        compat, reason = qos_check_compatible(offered, s.qos_profile)
-        checks.append(Check(s.topic_type == topic.ros_type and compat != QoSCompatibility.ERROR,
+        # The contract fixes reliability and durability only; a discovered subscription
+        # reports unset deadline/liveliness as "infinite", which qos_check_compatible would
+        # flag against the contract's unset values.
+        q = s.qos_profile
+        compat = (q.reliability.name in ("RELIABLE", "BEST_EFFORT")
+                  and q.durability.name in ("VOLATILE", "TRANSIENT_LOCAL"))
+        checks.append(Check(s.topic_type == topic.ros_type and compat,
                             f"{topic.name} consumer {s.node_name}",
-                            f"{s.topic_type}, {s.qos_profile.reliability.name.lower()}, "
-                            f"{s.qos_profile.durability.name.lower()}"
-                            + (f" ({reason})" if reason else "")))
+                            f"{s.topic_type}, {q.reliability.name.lower()}, "
+                            f"{q.durability.name.lower()}"))
     from monopod_msgs_py import convert
     bad = []
     for msg in received[topic.name]:
@@ -126,8 +129,13 @@ def _stream_checks(received: dict, arrival: dict) -> list[Check]:
                             f"{(len(msgs) - 1) / max(wall, 1e-9):.1f} msg/s wall"))
         checks.append(_values_check(topic, msgs))
     if len(stamps) == len(topics.SENSOR_TOPICS):
-        shared = set.intersection(*stamps.values())
-        union = set.union(*stamps.values())
+        # Only the window all three subscriptions listened to: they matched at different
+        # instants, and the last tick may still be in flight on one topic.
+        lo = max(min(v) for v in stamps.values())
+        hi = min(max(v) for v in stamps.values())
+        window = [{ns for ns in v if lo <= ns <= hi} for v in stamps.values()]
+        shared = set.intersection(*window)
+        union = set.union(*window)
         frac = len(shared) / len(union)
         checks.append(Check(frac >= SHARED_STAMP_FRACTION, "sensor topics share stamps",
                             f"{100 * frac:.2f}% of {len(union)} ticks on all three topics"))

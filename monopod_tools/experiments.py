@@ -187,12 +187,12 @@ def gravity_sweep(out_dir: Path, workers: int | None = None, scheduler: str | No
 def work_table(sweep: "pd.DataFrame") -> "pd.DataFrame":
     """Figs 8-9 data: g, body, status, crossed, d and W (both notions), CoT (eq 25)."""
     bodies = {round(g, 6): name for name, g in named_bodies().items()}
-    out = sweep.rename(columns={"g_mps2": "g", "window_d_m": "d_m",
-                                "window_work_abs_J": "work_abs_J",
-                                "window_work_pos_J": "work_pos_J",
-                                "window_cot_abs": "cot_abs", "window_cot_pos": "cot_pos"})
-    out = out[["g", "status", "crossed", "x_max_m", "d_m", "work_abs_J", "work_pos_J",
-               "cot_abs", "cot_pos"]].copy()
+    names = {"g_mps2": "g", "status": "status", "crossed": "crossed", "x_max_m": "x_max_m",
+             "window_d_m": "d_m", "window_work_abs_J": "work_abs_J",
+             "window_work_pos_J": "work_pos_J", "window_cot_abs": "cot_abs",
+             "window_cot_pos": "cot_pos"}
+    # Selected before renaming: the sweep's whole-run work columns share the short names.
+    out = sweep[list(names)].rename(columns=names)
     out.insert(1, "body", [bodies.get(round(g, 6), "") for g in out["g"]])
     out["crossed"] = out["crossed"].astype(str).str.lower() == "true"
     return out

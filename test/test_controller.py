@@ -152,6 +152,6 @@ def test_set_targets_applies_to_next_decision():
 def test_raibert_selectable():
     ctrl, commands, _, _, _ = closed_loop(4, config=ControllerConfig(algorithm="raibert"))
     assert all(d["algorithm"] == "raibert" for d in ctrl.stride_log)
-    assert all(c.stance_torque == ControllerConfig().raibert.stance_torque_Nm for c in commands)
+    assert all(abs(c.stance_torque) <= ROBOT.torque_limit_Nm for c in commands)
     with pytest.raises(ValueError):
         ControllerConfig(algorithm="mpc")

@@ -11,10 +11,10 @@ from monopod_control.equivalent import (OK, IdentificationOptions, StrideOptions
                                         nominal_model, predict, EquivalentModel)
 from monopod_control.raibert import RaibertConfig, RaibertPolicy
 from monopod_control.stance_log import N_COLUMNS, StanceLog
-from monopod_control.touchdown import (GroundPoint, com_leg_length, desired_apex_height,
-                                       ground_point, predict_touchdown, slope_estimate)
-from monopod_control.xmp import (XmpConfig, XmpPolicy, actuator_work, apex_from_liftoff,
-                                 cost_of_transport)
+from monopod_control.touchdown import (GroundPoint, apex_from_liftoff, center_of_mass,
+                                       com_leg_length, desired_apex_height, ground_point,
+                                       predict_touchdown, slope_estimate)
+from monopod_control.xmp import XmpConfig, XmpPolicy, actuator_work, cost_of_transport
 from monopod_msgs_py.robot import RobotParams
 
 ROBOT = RobotParams()
@@ -177,7 +177,6 @@ def test_shooting_hits_apex_targets(gravity):
     d = policy.decide(release_context())
     assert d.log["solver_status"] == "converged"
     ctx = release_context()
-    from monopod_control.touchdown import center_of_mass
     com = center_of_mass(ctx.body, ctx.foot, ROBOT)
     p = predict(d.touchdown_angle, d.stance_torque, com, 0.0, nominal_model(ROBOT), ROBOT,
                 gravity, STRIDE)
@@ -206,7 +205,7 @@ def test_faster_target_needs_more_torque_and_smaller_angle():
 
 def test_bias_correction_is_deadbeat_on_apex_error():
     """Spec 4.4 mode: the second decision corrects by exactly the apex miss of the first."""
-    policy = XmpPolicy(XmpConfig(bias_mode="apex_error"), ROBOT, MARS)
+    policy = XmpPolicy(XmpConfig(bias_mode="apex_error", bias_gain=1.0), ROBOT, MARS)
     policy.decide(release_context())
     # at the next liftoff the coming apex is 1 cm low and 0.02 m/s slow
     com_target_y = 0.30 - ROBOT.foot_mass_kg * ROBOT.leg_rest_length_m / ROBOT.total_mass_kg
@@ -265,6 +264,8 @@ def test_raibert_neutral_point_and_speed_correction():
         math.asin(0.5 * 0.6 * ts / ROBOT.leg_rest_length_m))
     too_fast = policy.decide(release_context(speed=0.4))    # moving faster than desired
     assert too_fast.touchdown_angle > at_target.touchdown_angle
-    assert at_target.stance_torque == RaibertConfig().stance_torque_Nm
+    assert at_target.stance_torque == RaibertConfig().stance_torque_Nm   # apex on target
+    low = policy.decide(release_context(clearance=0.34))                 # hop too low
+    assert low.stance_torque < at_target.stance_torque                  # more positive work
     with pytest.raises(ValueError):
         RaibertPolicy(RaibertConfig(stance_torque_Nm=-20.0), ROBOT, MARS)
