@@ -26,6 +26,8 @@ setup(
             "monopod = monopod_tools.cli:main",
             "monopod_record = monopod_tools.record_node:main",
             "monopod_play = monopod_tools.play_node:main",
+            "monopod_sim = monopod_sim.node:main",
+            "monopod_control = monopod_control.node:main",
         ],
     },
 )
