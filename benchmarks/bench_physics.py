@@ -23,7 +23,7 @@ from monopod_tools.runner import run
 
 REPEATS = 5
 TARGET_RT = 1000.0
-OPEN_LOOP_COMMAND = (0.10, -1.2)  # gamma_td [rad], tau_s [N m]: a steady Mars hop
+OPEN_LOOP_COMMAND = (0.08, -1.0)  # gamma_td [rad], tau_s [N m]: hops ~24 s before falling
 ACCURACY_TICKS = 1000
 BASELINES = (("RK45", 1e-9, 1e-11), ("LSODA", 1e-9, 1e-11))
 POSITION = [engine.TRUTH_FIELDS.index("x"), engine.TRUTH_FIELDS.index("y")]

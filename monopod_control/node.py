@@ -29,7 +29,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import Imu, JointState
 
-from monopod_control.params import default_parameters, from_parameters
+from monopod_control.params import TargetSchedule, default_parameters, from_parameters
 from monopod_msgs_py import convert, topics
 from monopod_msgs_py.samples import COL, N_SENSOR_FIELDS, StrideCommand
 
@@ -108,8 +108,7 @@ class ControllerNode(Node):
         self._period_ns = round(1e9 / rate)
         self._rate_hz = rate
         self._estimate_every = max(1, round(rate / estimate_rate))
-        self._changes = sorted(self.setup.target_changes, key=lambda c: c.t_s)
-        self._change_ticks = [round(c.t_s * rate) for c in self._changes]
+        self._schedule = TargetSchedule(self.setup)
         self._row = np.empty(N_SENSOR_FIELDS)
         # Messages of ticks not yet complete, by stamp [ns]: [foot_force, joint_states, imu].
         self._pending: dict[int, list] = {}
@@ -174,9 +173,7 @@ class ControllerNode(Node):
     def _process(self, row: np.ndarray) -> None:
         tick = round(row[0] * self._rate_hz)
         # Same rule as the headless runner: a change dated tick k applies before tick k.
-        while self._change_ticks and self._change_ticks[0] <= tick:
-            change = self._changes.pop(0)
-            self._change_ticks.pop(0)
+        for change in self._schedule.due(tick):
             self.controller.set_targets(speed_mps=change.speed_mps,
                                         clearance_m=change.clearance_m)
         for cmd in self.controller.process(row[np.newaxis, :]):

@@ -58,6 +58,30 @@ class ControllerSetup:
                                self.initial)
 
 
+class TargetSchedule:
+    """A setup's target changes by sensor tick: a change dated ``t_s`` applies before tick
+    ``round(t_s * sensor_rate_hz)`` (the controller node's and the replay's rule).
+
+    Parameters
+    ----------
+    setup : ControllerSetup
+        Supplies the changes and the tick rate.
+    """
+
+    def __init__(self, setup: ControllerSetup) -> None:
+        self._changes = sorted(setup.target_changes, key=lambda c: c.t_s)
+        self.ticks: tuple[int, ...] = tuple(round(c.t_s * setup.sensor_rate_hz)
+                                            for c in self._changes)
+        self._next = 0
+
+    def due(self, tick: int) -> list[TargetChange]:
+        """The changes not yet returned that apply before tick ``tick``, in order."""
+        start = self._next
+        while self._next < len(self.ticks) and self.ticks[self._next] <= tick:
+            self._next += 1
+        return self._changes[start:self._next]
+
+
 def _field_kinds(cls: type) -> dict[str, tuple[type, bool]]:
     """Field name -> (base type, optional) from the resolved annotations of ``cls``."""
     kinds = {}

@@ -13,6 +13,7 @@ On a real ROS 2 install ``launch/monopod.launch.py`` starts the same nodes.
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import random
 import signal
@@ -21,10 +22,12 @@ import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Sequence
 
 import yaml
 
 from monopod_control.params import to_parameters
+from monopod_msgs_py import topics as contract
 from monopod_sim import scenario as scenario_mod
 from monopod_sim.plant import Plant
 from monopod_tools.cli import UsageError
@@ -95,12 +98,18 @@ class Graph:
     env: dict[str, str]
     processes: dict[str, subprocess.Popen] = field(default_factory=dict)
 
-    def start(self, record: bool, **popen: object) -> None:
-        """Start recorder and controller, then the simulator (it waits for subscribers)."""
+    def start(self, record: bool, record_topics: Sequence[str] = (), **popen: object) -> None:
+        """Start recorder and controller, then the simulator (it waits for subscribers).
+
+        ``record_topics`` limits the recording to these topics (default: all of the contract).
+        """
         f = self.files
         commands = {}
         if record:
-            commands["recorder"] = node_command(RECORD_MODULE, "-p", f"output:={f.bag}")
+            topic_args = ("-p", "topics:=" + json.dumps(list(record_topics))) \
+                if record_topics else ()
+            commands["recorder"] = node_command(RECORD_MODULE, "-p", f"output:={f.bag}",
+                                                *topic_args)
         commands["controller"] = node_command(CONTROL_MODULE, "--params-file",
                                               str(f.control_params))
         commands["simulator"] = node_command(SIM_MODULE, "--params-file", str(f.sim_params))
@@ -132,8 +141,12 @@ class Graph:
 
 
 def launch(sc: scenario_mod.Scenario, out: str | Path, mode: str = "lockstep",
-           record: bool = True, domain_id: int | None = None) -> tuple[Graph, dict[str, int]]:
-    """Run a whole graph until the simulator exits (or Ctrl-C); the graph and exit codes."""
+           record: bool = True, domain_id: int | None = None,
+           record_topics: Sequence[str] = ()) -> tuple[Graph, dict[str, int]]:
+    """Run a whole graph until the simulator exits (or Ctrl-C); the graph and exit codes.
+
+    ``record_topics`` limits the recording (default: every contract topic).
+    """
     files = write_params(sc, out, mode, record)
     domain = domain_id if domain_id is not None else random.randint(*DOMAIN_RANGE)
     graph = Graph(files, graph_env(domain, files.log_dir))
@@ -141,7 +154,7 @@ def launch(sc: scenario_mod.Scenario, out: str | Path, mode: str = "lockstep",
     print(f"monopod launch: {sc.name} ({mode}, {sc.duration_s:g} s) in ROS_DOMAIN_ID={domain}, "
           f"files in {files.out}", flush=True)
     try:
-        graph.start(record)
+        graph.start(record, record_topics)
         graph.wait()
     except KeyboardInterrupt:
         print("monopod launch: interrupted, stopping the graph", file=sys.stderr)
@@ -169,8 +182,14 @@ def _run(args: argparse.Namespace) -> int:
     if args.domain_id is not None and not 0 <= args.domain_id <= 232:
         raise UsageError(f"--domain-id must be in 0..232, got {args.domain_id}")
     record = not args.no_record
+    missing = [t.name for t in contract.SENSOR_TOPICS
+               if args.record_topics and t.name not in args.record_topics]
+    if missing:
+        # The simulator counts the recorder among the sensor subscribers it waits for.
+        raise UsageError(f"--record-topics must include the sensor topics; missing "
+                         f"{', '.join(missing)}")
     start = time.monotonic()
-    graph, codes = launch(sc, args.out, args.mode, record, args.domain_id)
+    graph, codes = launch(sc, args.out, args.mode, record, args.domain_id, args.record_topics)
     print(f"graph ran {time.monotonic() - start:.1f} s wall")
     _report(graph, codes, record)
     return codes.get("simulator", 1)
@@ -185,6 +204,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--duration", type=float, help="override duration_s [s]")
     p.add_argument("--out", default="out/launch", help="params files, bag and logs go here")
     p.add_argument("--no-record", action="store_true", help="do not start the recorder")
+    p.add_argument("--record-topics", nargs="+", default=[], metavar="TOPIC",
+                   help="record only these topics (default: every contract topic); the "
+                        "sensor topics must be among them, the simulator waits for their "
+                        "recorder subscription")
     p.add_argument("--domain-id", type=int,
                    help=f"ROS_DOMAIN_ID (default: random in {DOMAIN_RANGE[0]}..{DOMAIN_RANGE[1]})")
     p.set_defaults(func=_run)

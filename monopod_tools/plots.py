@@ -21,7 +21,7 @@ if TYPE_CHECKING:
     from monopod_tools.runner import RunResult
 
 TR = {name: i for i, name in enumerate(engine.TRUTH_FIELDS)}
-DPI = 100  # small PNGs (docs/figures budget < 300 kB each)
+DPI = 80  # small PNGs (docs/figures budget < 300 kB each)
 UPHILL_DEG = 1.0  # |terrain slope| above which a stride counts as up- or downhill (Fig 7)
 
 

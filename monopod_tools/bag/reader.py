@@ -178,7 +178,8 @@ class BagReader:
     # -- messages ------------------------------------------------------------------------------
 
     def raw_messages(self, topics: Iterable[str] | None = None, start_ns: int | None = None,
-                     end_ns: int | None = None) -> Iterator[BagMessage]:
+                     end_ns: int | None = None, log_time_order: bool = True,
+                     ) -> Iterator[BagMessage]:
         """Messages in log-time order, optionally filtered.
 
         Parameters
@@ -187,6 +188,10 @@ class BagReader:
             Only these topics (unknown names raise BagError).
         start_ns, end_ns : int, optional
             Half-open log-time window ``[start_ns, end_ns)``.
+        log_time_order : bool
+            False yields them in file order instead, about three times faster (the MCAP
+            library merges chunks through a heap otherwise); each topic is still in order
+            when the recorder wrote it in order.
         """
         wanted = None if topics is None else list(topics)
         if wanted is not None:
@@ -195,7 +200,8 @@ class BagReader:
                 raise BagError(f"{self.path}: no topic {', '.join(missing)} in the bag")
         try:
             for _, channel, message in self._reader.iter_messages(
-                    topics=wanted, start_time=start_ns, end_time=end_ns):
+                    topics=wanted, start_time=start_ns, end_time=end_ns,
+                    log_time_order=log_time_order):
                 yield BagMessage(channel.topic, self._types[channel.id], message.log_time,
                                  message.publish_time, message.data)
         except _DAMAGE as exc:

@@ -1,0 +1,81 @@
+"""Regenerate the golden bags: the paper's scenarios recorded from the real node graph in lockstep.
+
+For each scenario this runs ``monopod launch PRESET --mode lockstep --duration S`` (simulator,
+controller and recorder as separate processes over loopback DDS) into a scratch directory,
+then stores
+
+* ``bags/<preset>/`` -- the bag (rosbag2 directory: ``metadata.yaml`` + ``<preset>_0.mcap``,
+  zstd chunks), every contract topic except ``/monopod/markers`` (RViz only, and half the size);
+* ``bags/<preset>.yaml`` -- the scenario file the simulator ran (the preset with the duration
+  set), which ``monopod bag plot`` and the replay tests read.
+
+A golden bag is accepted only if its stride commands equal the headless runner's for the same
+scenario (lockstep must be exact). Usage::
+
+    .venv/bin/python bags/make_golden.py [PRESET ...] [--domain-id N]
+"""
+from __future__ import annotations
+
+import argparse
+import shutil
+import sys
+import tempfile
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from monopod_msgs_py import topics  # noqa: E402
+from monopod_sim import scenario as scenario_mod  # noqa: E402
+from monopod_tools import launch, runner  # noqa: E402
+from monopod_tools.bag import BagReader, recover  # noqa: E402
+from monopod_tools.replay import compare_commands, recorded_commands  # noqa: E402
+
+BAGS_DIR = Path(__file__).resolve().parent
+# Durations: Fig 4 settles within ~8 strides and then tracks; the crater runs cross the
+# crater (x = 2..6 m) at 0.45-0.6 m/s and end a little past its far rim.
+GOLDEN_S: dict[str, float] = {"fig4-mars-rough": 10.0, "crater-earth": 11.0,
+                              "crater-mars": 11.0, "crater-moon": 11.0}
+RECORDED = [t.name for t in topics.ALL_TOPICS if t is not topics.MARKERS]
+
+
+def make(preset: str, domain_id: int, scratch: Path) -> Path:
+    """Record one golden bag; its directory."""
+    sc = scenario_mod.load(preset).replace(duration_s=GOLDEN_S[preset])
+    graph, codes = launch.launch(sc, scratch / preset, "lockstep", record=True,
+                                 domain_id=domain_id, record_topics=RECORDED)
+    if set(codes.values()) != {0}:
+        raise SystemExit(f"{preset}: graph failed, exit codes {codes}")
+    with BagReader(graph.files.bag) as reader:
+        mismatch = compare_commands(runner.run(sc).commands, recorded_commands(reader))
+    if mismatch:
+        raise SystemExit(f"{preset}: lockstep bag differs from the headless run: {mismatch}")
+    dest = BAGS_DIR / preset
+    if dest.exists():
+        shutil.rmtree(dest)
+    # recover() of a complete bag is a faithful copy that also names the MCAP file after dest.
+    recover(graph.files.bag, dest)
+    shutil.copyfile(graph.files.scenario, BAGS_DIR / f"{preset}.yaml")
+    return dest
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("presets", nargs="*", metavar="PRESET",
+                        help=f"default: all of {', '.join(GOLDEN_S)}")
+    parser.add_argument("--domain-id", type=int, default=62, help="ROS_DOMAIN_ID of the graphs")
+    args = parser.parse_args()
+    # (argparse rejects a list default together with choices, hence the explicit check)
+    unknown = sorted(set(args.presets) - set(GOLDEN_S))
+    if unknown:
+        parser.error(f"not a golden scenario: {', '.join(unknown)}")
+    args.presets = args.presets or list(GOLDEN_S)
+    with tempfile.TemporaryDirectory(prefix="monopod-golden-") as tmp:
+        for preset in args.presets:
+            dest = make(preset, args.domain_id, Path(tmp))
+            size = sum(f.stat().st_size for f in dest.iterdir())
+            print(f"{dest}: {size / 1e6:.2f} MB", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,155 @@
+"""Replay a bag's sensor ticks through the controller core and compare stride commands.
+
+The controller is a pure function of its setup and the sensor ticks it is fed
+(docs/architecture.md), so a recorded run is a regression test: rebuild the controller from the
+scenario exactly as ``monopod launch`` does (:func:`setup_for_scenario`), feed it the bag's
+ticks (:func:`sensor_ticks`) and the commands must equal the recorded ones
+(:func:`compare_commands`). Target changes apply by tick as in the controller node.
+"""
+from __future__ import annotations
+
+import struct
+from pathlib import Path
+
+import numpy as np
+
+from monopod_control.params import ControllerSetup, TargetSchedule
+from monopod_msgs_py import convert, topics
+from monopod_msgs_py.samples import COL, N_SENSOR_FIELDS, StrideCommand
+from monopod_sim import scenario as scenario_mod
+from monopod_sim.plant import Plant
+from monopod_tools.bag import BagError, BagReader, cdr
+from monopod_tools.runner import controller_setup
+
+SENSOR_NAMES = tuple(t.name for t in topics.SENSOR_TOPICS)
+# Sensor-tick columns each topic's CDR reader fills, in the order it returns them after the stamp.
+_COLUMNS = {
+    topics.FOOT_FORCE.name: (cdr.wrench, ("force_axial", "force_lateral")),
+    topics.JOINT_STATES.name: (cdr.joint_states, ("leg_angle", "leg_length", "leg_angle_rate",
+                                                  "leg_length_rate")),
+    topics.IMU.name: (cdr.imu, ("accel_x", "accel_z", "gyro_y")),
+}
+_SLOT = {name: i for i, name in enumerate(SENSOR_NAMES)}
+
+
+def setup_for_scenario(sc: scenario_mod.Scenario) -> ControllerSetup:
+    """The controller setup ``monopod launch`` hands the controller node for ``sc``."""
+    # The plant only supplies the release state and the ground under it (as in launch).
+    plant = Plant(sc.plant_params(), sc.build_terrain(), sc.initial, seed=sc.seed)
+    return controller_setup(sc, plant)
+
+
+def scenario_path(bag: str | Path) -> Path | None:
+    """The scenario file stored with a bag: ``<bag>.yaml`` next to it (golden bags) or
+    ``scenario.yaml`` in its parent directory (``monopod launch`` output); None if neither."""
+    bag = Path(bag)
+    for candidate in (bag.with_name(bag.name + ".yaml"), bag.parent / "scenario.yaml"):
+        if candidate.is_file():
+            return candidate
+    return None
+
+
+def sensor_ticks(reader: BagReader) -> np.ndarray:
+    """Every complete sensor tick of a bag as rows of ``SENSOR_FIELDS``, in stamp order.
+
+    A tick missing one of its three messages raises BagError (the controller would see a
+    different stream than the recorded one), except at the end of the bag, where a recorder
+    stopped mid-tick: those ticks are dropped.
+    """
+    rows: dict[int, np.ndarray] = {}
+    seen: dict[int, int] = {}
+    try:
+        # Rows are keyed by stamp, so file order will do.
+        for m in reader.raw_messages(SENSOR_NAMES, log_time_order=False):
+            decode, columns = _COLUMNS[m.topic]
+            ns, *values = decode(m.data)
+            row = rows.get(ns)
+            if row is None:
+                row = rows[ns] = np.empty(N_SENSOR_FIELDS)
+                row[COL["t"]] = ns / convert.NS_PER_S    # as convert.msgs_to_tick dates it
+            for name, value in zip(columns, values):
+                row[COL[name]] = value
+            seen[ns] = seen.get(ns, 0) | 1 << _SLOT[m.topic]
+    except (cdr.CdrError, struct.error) as exc:
+        raise BagError(f"{reader.path}: malformed sensor message ({exc})") from None
+    stamps = sorted(rows)
+    complete = [ns for ns in stamps if seen[ns] == 0b111]
+    if not complete:
+        raise BagError(f"{reader.path}: no complete sensor tick (needs {', '.join(SENSOR_NAMES)})")
+    holes = [ns for ns in stamps if ns < complete[-1] and seen[ns] != 0b111]
+    if holes:
+        missing = [name for name in SENSOR_NAMES if not seen[holes[0]] >> _SLOT[name] & 1]
+        raise BagError(f"{reader.path}: {len(holes)} incomplete sensor ticks, the first at "
+                       f"t={holes[0] / 1e9:.3f} s (no {', '.join(missing)})")
+    return np.array([rows[ns] for ns in complete])
+
+
+def recorded_commands(reader: BagReader) -> list[StrideCommand]:
+    """The stride commands of a bag, in order of decision time."""
+    try:
+        cmds = [convert.msg_to_command(reader.decode(m))
+                for m in reader.raw_messages([topics.STRIDE_COMMAND.name])]
+    except ValueError as exc:
+        raise BagError(f"{reader.path}: malformed stride command ({exc})") from None
+    return sorted(cmds, key=lambda c: c.t)
+
+
+def replay(setup: ControllerSetup, ticks: np.ndarray) -> list[StrideCommand]:
+    """Stride commands a controller of ``setup`` issues for ``ticks``, stride 1's first.
+
+    Ticks go in batches that end before each target change (the controller node applies a
+    change dated tick k before tick k); within a batch the controller is bit-identical to
+    one-tick-at-a-time feeding.
+    """
+    controller = setup.build()
+    commands = [controller.initial_command()]
+    schedule = TargetSchedule(setup)
+    tick_index = np.round(ticks[:, COL["t"]] * setup.sensor_rate_hz).astype(np.int64)
+    bounds = np.searchsorted(tick_index, schedule.ticks, side="left")
+    start = 0
+    for end in [*bounds.tolist(), len(ticks)]:
+        commands += controller.process(ticks[start:end])
+        start = end
+        if end < len(ticks):
+            for change in schedule.due(int(tick_index[end])):
+                controller.set_targets(speed_mps=change.speed_mps,
+                                       clearance_m=change.clearance_m)
+    return commands
+
+
+_COMMAND_FIELDS = ("t", "touchdown_angle", "stance_torque")
+
+
+def compare_commands(expected: list[StrideCommand], actual: list[StrideCommand],
+                     tol: float = 1e-9) -> str | None:
+    """None if the command sequences agree (stride indices exactly, values to ``tol``),
+    else a one-line description of the first difference."""
+    for i, (want, got) in enumerate(zip(expected, actual)):
+        if want.stride != got.stride:
+            return (f"command {i + 1}: stride index {got.stride} != recorded {want.stride} "
+                    f"(t={want.t:.3f} s)")
+        for name in _COMMAND_FIELDS:
+            a, b = getattr(want, name), getattr(got, name)
+            if not abs(a - b) <= tol:
+                return (f"first differing stride {want.stride} (t={want.t:.3f} s): {name} "
+                        f"{b!r} != recorded {a!r} (diff {b - a:.3e}, tol {tol:g})")
+    if len(expected) != len(actual):
+        return (f"{len(actual)} commands != recorded {len(expected)} (the first "
+                f"{min(len(expected), len(actual))} agree)")
+    return None
+
+
+def replay_bag(bag: str | Path, setup: ControllerSetup | None = None) -> tuple[
+        list[StrideCommand], list[StrideCommand]]:
+    """(recorded, replayed) stride commands of a bag; the setup defaults to the one built
+    from the bag's scenario file (:func:`scenario_path`)."""
+    if setup is None:
+        path = scenario_path(bag)
+        if path is None:
+            raise BagError(f"{bag}: no scenario file next to the bag ({Path(bag).name}.yaml "
+                           "or scenario.yaml)")
+        setup = setup_for_scenario(scenario_mod.load(path))
+    with BagReader(bag) as reader:
+        ticks = sensor_ticks(reader)
+        recorded = recorded_commands(reader)
+    return recorded, replay(setup, ticks)
