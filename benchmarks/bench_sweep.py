@@ -12,7 +12,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from distributed import Client, LocalCluster
+from distributed import Client
 
 from monopod_tools import experiments, sweep
 
@@ -25,8 +25,7 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         tmp_path = Path(tmp)
         t0 = time.perf_counter()
-        with LocalCluster(n_workers=workers, threads_per_worker=1, host="127.0.0.1",
-                          dashboard_address=None) as cluster, Client(cluster) as client:
+        with sweep.local_cluster(workers) as cluster, Client(cluster) as client:
             warm = tmp_path / "warm.yaml"
             warm.write_text("base: crater-earth\nset: {duration_s: 0.5}\n"
                             f"grid: {{gravity: {[1.0 + i for i in range(workers)]}}}\n")

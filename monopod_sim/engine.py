@@ -33,8 +33,8 @@ from monopod_sim.dynamics import (COMPRESSION, FLIGHT, H_A, H_BETA, H_BRANCH, H_
                                   S_YF, STANCE, ground_force, leg_geometry, mechanical_energy,
                                   rhs)
 from monopod_sim.integrator import dense, new_work, next_step_size, prepare_dense, step
-from monopod_sim.params import (P_ATOL, P_DT, P_FALL_H, P_FEND, P_G, P_KD, P_KP, P_L,
-                                P_LO_THR, P_MAX_STANCE, P_MF, P_N, P_QA, P_QL, P_RTOL, P_SACC,
+from monopod_sim.params import (P_ATOL, P_FALL_H, P_FEND, P_G, P_KD, P_KP, P_L,
+                                P_LO_THR, P_MAX_STANCE, P_MF, P_N, P_QA, P_QL, P_RATE, P_RTOL, P_SACC,
                                 P_SAR, P_SF, P_SGYR, P_SLR, P_TAUMAX, P_TD_THR, P_VSTICK)
 from monopod_sim.terrain import MEM_I, MEM_LAM, MEM_YE, T_A, T_BETA, T_KG, T_MUC, T_MUS, T_Y
 
@@ -208,7 +208,7 @@ def try_stick(s: np.ndarray, h: np.ndarray, p: np.ndarray) -> None:
     booked as friction loss so the energy balance still closes.
     """
     _, _, f_n, _, f_par, v_t, _, _ = ground_force(s, h, p)
-    slow = abs(v_t) < p[P_VSTICK]
+    slow = abs(v_t) <= p[P_VSTICK]
     h[H_SLOW] = 0.0
     if abs(f_par) <= h[H_MUS] * f_n and slow:
         h[H_STICK] = 1.0
@@ -358,6 +358,13 @@ def integrate_interval(t: float, t_end: float, s: np.ndarray, h: np.ndarray, p: 
 
 
 @kernel
+def tick_time(tick: int, p: np.ndarray) -> float:
+    """Time of sensor tick ``tick`` [s]: k / rate, which round-trips exactly through a
+    nanosecond ROS stamp (k * (1 / rate) does not)."""
+    return tick / p[P_RATE]
+
+
+@kernel
 def quantize(value: float, resolution: float) -> float:
     """Encoder reading with the given resolution (0 = exact)."""
     if resolution <= 0.0:
@@ -463,11 +470,10 @@ def advance(s: np.ndarray, h: np.ndarray, c: np.ndarray, last_row: np.ndarray,
     w = new_work()
     scratch = np.empty((2, N_S))
     rhs(s, h, p, w[0])
-    period = p[P_DT]
     c[C_N_SENS] = 0
     c[C_N_EV] = 0
     while True:
-        t = c[C_TICK] * period
+        t = tick_time(c[C_TICK], p)
         if c[C_SAMPLED] == 0:
             j = c[C_N_SENS]
             if j >= n_ticks:
@@ -488,7 +494,7 @@ def advance(s: np.ndarray, h: np.ndarray, c: np.ndarray, last_row: np.ndarray,
                 if stop_on_decision:
                     return ST_DECISION
         h[H_TAU] = driver_torque(last_row, c[C_IN_CONTACT] == 1, cmd, p)
-        status = integrate_interval(t, (c[C_TICK] + 1) * period, s, h, p, table, x0, dx,
+        status = integrate_interval(t, tick_time(c[C_TICK] + 1, p), s, h, p, table, x0, dx,
                                     memory, dt_try, w, events_out, c, scratch)
         if status != ST_DONE:
             return status

@@ -184,7 +184,7 @@ class IntegratorParams:
 # Slots of the flat parameter vector passed to the numba kernels.
 P_M, P_MF, P_L, P_K, P_B, P_G, P_TAUMAX = 0, 1, 2, 3, 4, 5, 6
 P_N, P_CA, P_FEND, P_VSTICK, P_CELL = 7, 8, 9, 10, 11
-P_KP, P_KD, P_TD_THR, P_LO_THR, P_DT = 12, 13, 14, 15, 16
+P_KP, P_KD, P_TD_THR, P_LO_THR, P_RATE = 12, 13, 14, 15, 16
 P_RTOL, P_ATOL, P_FALL_H, P_MAX_STANCE = 17, 18, 19, 20
 P_SF, P_QA, P_QL, P_SAR, P_SLR, P_SACC, P_SGYR = 21, 22, 23, 24, 25, 26, 27
 N_P = 28
@@ -212,8 +212,8 @@ class PlantParams:
             r.leg_damping_Ns_per_m, self.gravity_mps2, r.torque_limit_Nm)
         p[[P_N, P_CA, P_FEND, P_VSTICK, P_CELL]] = (
             c.n, c.c_a, c.impact_end_force_N, c.stick_speed_mps, c.cell_size_m)
-        p[[P_KP, P_KD, P_TD_THR, P_LO_THR, P_DT]] = (
-            d.kp_Nm_per_rad, d.kd_Nms_per_rad, th.touchdown_N, th.liftoff_N, 1.0 / s.rate_hz)
+        p[[P_KP, P_KD, P_TD_THR, P_LO_THR, P_RATE]] = (
+            d.kp_Nm_per_rad, d.kd_Nms_per_rad, th.touchdown_N, th.liftoff_N, s.rate_hz)
         p[[P_RTOL, P_ATOL, P_FALL_H, P_MAX_STANCE]] = (
             it.rtol, it.atol, it.fall_height_m, it.max_stance_s)
         p[[P_SF, P_QA, P_QL, P_SAR, P_SLR, P_SACC, P_SGYR]] = (

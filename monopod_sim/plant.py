@@ -135,7 +135,7 @@ class Plant:
     @property
     def t(self) -> float:
         """Simulated time of the current tick [s]."""
-        return self.tick * float(self._p[engine.P_DT])
+        return float(engine.tick_time(self.tick, self._p))
 
     @property
     def stride(self) -> int:

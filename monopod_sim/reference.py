@@ -23,7 +23,7 @@ from scipy.integrate._ivp.ivp import OdeResult
 from monopod_msgs_py.samples import N_SENSOR_FIELDS
 from monopod_sim import engine
 from monopod_sim.dynamics import H_TAU, N_S, rhs
-from monopod_sim.params import P_DT, P_LO_THR, P_TD_THR
+from monopod_sim.params import P_LO_THR, P_TD_THR
 from monopod_sim.plant import Plant
 
 REFERENCE_METHOD = "Radau"
@@ -88,7 +88,6 @@ def simulate(plant: Plant, n_ticks: int, method: str = REFERENCE_METHOD,
     table, x0, dx, memory = terrain.table, terrain.x0_m, terrain.dx_m, terrain.memory
     s, h = plant.state, plant.hybrid
     cmd = np.array(plant.command)
-    period = p[P_DT]
     clock = np.zeros(engine.N_C, dtype=np.int64)
     events = np.empty((MAX_EVENTS, engine.N_EV_COLS))
     row = np.zeros(N_SENSOR_FIELDS)
@@ -122,13 +121,13 @@ def simulate(plant: Plant, n_ticks: int, method: str = REFERENCE_METHOD,
     in_contact = False
     wall0 = time.perf_counter()
     for k in range(n_ticks):
-        t = k * period
+        t = engine.tick_time(k, p)
         rhs(s, h, p, acc)
         engine.sample_sensors(t, s, h, p, acc, no_noise, no_bias, row)
         engine.log_truth(t, s, h, p, table, x0, dx, truth[k])
         in_contact = engine.next_in_contact(in_contact, row[1], p[P_TD_THR], p[P_LO_THR])
         h[H_TAU] = engine.driver_torque(row, in_contact, cmd, p)
-        t_end = (k + 1) * period
+        t_end = engine.tick_time(k + 1, p)
         while t_end - t > engine.MIN_STEP_S:
             n_k = engine.active_events(h, kinds)
             watched = [int(kinds[j]) for j in range(n_k)]

@@ -268,3 +268,57 @@ def linear_fit(x: np.ndarray, y: np.ndarray) -> tuple[float, float, float]:
     total = np.sum((y - y.mean()) ** 2)
     r2 = float(1.0 - np.sum(resid ** 2) / total) if total > 0 else 1.0
     return float(slope), float(intercept), r2
+
+
+def plot_bag_series(s: Mapping[str, np.ndarray], commands: Mapping[str, np.ndarray],
+                    title: str, targets: tuple[float | None, float | None],
+                    height_label: str, path: str | Path) -> Path:
+    """The Fig 4/6/7 panels of a recorded run against time (``monopod bag plot``).
+
+    Parameters
+    ----------
+    s : mapping of str to numpy.ndarray
+        Body series (:func:`monopod_tools.bag.plot.bag_series`): ``t``, ``vx``, ``height``
+        and, when recorded, ``t_estimate``, ``vx_estimate``; sensor series ``t_sensor``,
+        ``leg_angle`` [rad].
+    commands : mapping of str to numpy.ndarray
+        Stride commands: ``t`` (decision times), ``touchdown_angle`` [rad],
+        ``stance_torque`` [N m]; each holds until the next decision.
+    title : str
+        Figure title (bag and scenario names).
+    targets : (float or None, float or None)
+        Speed and clearance targets drawn as dashed lines.
+    height_label : str
+        What ``height`` is (over the ground, or absolute when the terrain is unknown).
+    path : str or Path
+        PNG to write.
+    """
+    speed_cmd, clearance_cmd = targets
+    fig, (ax_v, ax_h, ax_g, ax_t) = plt.subplots(4, 1, figsize=(7, 8.5), sharex=True)
+    ax_v.plot(s["t"], s["vx"], lw=0.8, label="body")
+    if "vx_estimate" in s:
+        ax_v.plot(s["t_estimate"], s["vx_estimate"], lw=0.6, alpha=0.8, label="estimate")
+    _command_line(ax_v, speed_cmd, "command")
+    ax_v.set_ylabel("forward velocity [m/s]")
+    ax_v.set_title("(a) forward velocity", fontsize=9)
+    ax_h.plot(s["t"], s["height"], lw=0.8, label="body")
+    _command_line(ax_h, clearance_cmd, "clearance command")
+    ax_h.set_ylabel(height_label)
+    ax_h.set_title("(b) main body height", fontsize=9)
+    ax_g.plot(s["t_sensor"], np.degrees(s["leg_angle"]), lw=0.6, color="0.5", label="gamma")
+    ax_g.step(commands["t"], np.degrees(commands["touchdown_angle"]), where="post", lw=0.8,
+              label="gamma_td commanded")
+    ax_g.set_ylabel("leg angle [deg]")
+    ax_g.set_title("(c) leg angle response", fontsize=9)
+    ax_t.axhline(0.0, color="k", lw=0.5)
+    ax_t.step(commands["t"], commands["stance_torque"], where="post", lw=0.8,
+              label="tau_s commanded")
+    ax_t.set_ylabel("stance torque [N m]")
+    ax_t.set_title("(d) commanded stance torque", fontsize=9)
+    ax_t.set_xlabel("t [s]")
+    for ax in (ax_v, ax_h, ax_g, ax_t):
+        ax.legend(fontsize=7, loc="lower right")
+        ax.grid(alpha=0.3)
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    return _save(fig, Path(path))

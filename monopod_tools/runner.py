@@ -149,8 +149,9 @@ def as_received(sensors: np.ndarray) -> np.ndarray:
     """Sensor ticks as a controller receives them over ROS: times rounded to the nanosecond
     stamp (``monopod_msgs_py.convert.seconds_to_ns``, ties to even, then ``ns / 1e9``).
 
-    The plant dates tick k as ``k * dt``, which is not always the double the stamp decodes to;
-    feeding the controller the decoded times keeps headless and ROS lockstep bit-identical.
+    The plant dates tick k as ``k / rate``; when the period is not a whole number of
+    nanoseconds that is not the double the stamp decodes to, so feeding the controller the
+    decoded times keeps headless and ROS lockstep bit-identical at any rate.
     """
     out = sensors.copy()
     out[:, 0] = np.round(sensors[:, 0] * 1e9) / 1e9

@@ -240,6 +240,8 @@ class ResultTable:
         if new:
             self.journal.parent.mkdir(parents=True, exist_ok=True)
             writer.writerow(self.columns)
+        elif not self.journal.read_bytes().endswith(b"\n"):
+            buf.write("\n")  # close a row cut short by a kill, so it stays a separate bad row
         writer.writerow(["" if row.get(c) is None else row[c] for c in self.columns])
         with self.journal.open("a", newline="") as f:
             f.write(buf.getvalue())
@@ -249,8 +251,14 @@ class ResultTable:
         """The complete table as a DataFrame; a Parquet table absorbs its journal."""
         import pandas as pd
         frames = []
-        if self.journal.is_file() and self.journal.stat().st_size:
-            frames.append(pd.read_csv(self.journal))
+        rows = self._journal_rows()
+        if rows:
+            buf = io.StringIO()
+            writer = csv.DictWriter(buf, self.columns, lineterminator="\n")
+            writer.writeheader()
+            writer.writerows(rows)
+            buf.seek(0)
+            frames.append(pd.read_csv(buf))
         if self.path.suffix == ".parquet":
             if self.path.is_file():
                 frames.insert(0, pd.read_parquet(self.path))
@@ -262,6 +270,15 @@ class ResultTable:
         return frames[0] if frames else pd.DataFrame(columns=self.columns)
 
 
+def local_cluster(workers: int | None = None) -> Any:
+    """A Dask LocalCluster on loopback only: one single-threaded worker process per core
+    (the kernels hold the GIL) and no dashboard; its health endpoint takes a free port."""
+    from distributed import LocalCluster
+    return LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
+                        processes=True, host="127.0.0.1", dashboard_address="127.0.0.1:0",
+                        scheduler_kwargs={"dashboard": False})
+
+
 def _serial(jobs: list[tuple[str, dict]], window: Any) -> Iterator[tuple[str, dict]]:
     for key, data in jobs:
         # Looked up at call time so tests can interpose on run_point.
@@ -270,12 +287,11 @@ def _serial(jobs: list[tuple[str, dict]], window: Any) -> Iterator[tuple[str, di
 
 def _dask(jobs: list[tuple[str, dict]], window: Any, workers: int | None,
           scheduler: str | None) -> Iterator[tuple[str, dict]]:
-    from distributed import Client, LocalCluster, as_completed
+    from distributed import Client, as_completed
     if scheduler:
         client, cluster = Client(scheduler), None
     else:
-        cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
-                               processes=True, host="127.0.0.1", dashboard_address=None)
+        cluster = local_cluster(workers)
         client = Client(cluster)
     try:
         futures = {client.submit(run_point, data, window, key=f"monopod-run-{key}",

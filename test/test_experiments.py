@@ -153,7 +153,7 @@ def test_sweep_resumes_without_redoing_runs(tmp_path, monkeypatch):
     with pytest.raises(KeyboardInterrupt):
         sweep.run_sweep(spec, out, workers=1, progress=False)
     assert len(pd.read_csv(out)) == 2
-    with out.open("a") as f:  # a row cut short by the kill
+    with out.open("a") as f:  # a row cut short by a kill: dropped, that run redone
         f.write("deadbeef,3.0,compl")
     redone = []
 
@@ -172,12 +172,10 @@ def test_sweep_resumes_without_redoing_runs(tmp_path, monkeypatch):
 
 
 def test_sweep_on_dask_local_cluster_matches_serial(tmp_path):
-    from distributed import LocalCluster
     spec = _tiny_spec(tmp_path, grid="gravity: [1.622, 9.81]")
     serial = sweep.run_sweep(spec, tmp_path / "serial.csv", workers=1, progress=False)
     local = sweep.run_sweep(spec, tmp_path / "local.parquet", workers=2, progress=False)
-    with LocalCluster(n_workers=1, threads_per_worker=1, host="127.0.0.1",
-                      dashboard_address=None) as cluster:
+    with sweep.local_cluster(1) as cluster:
         assert cluster.scheduler_address.startswith("tcp://127.0.0.1:")
         remote = sweep.run_sweep(spec, tmp_path / "remote.csv",
                                  scheduler=cluster.scheduler_address, progress=False)

@@ -1,4 +1,4 @@
-"""``monopod bag info|recover``, ``monopod record`` and ``monopod play``."""
+"""``monopod bag info|recover|plot``, ``monopod record`` and ``monopod play``."""
 from __future__ import annotations
 
 import argparse
@@ -19,6 +19,13 @@ def _recover(args: argparse.Namespace) -> int:
     return 0
 
 
+def _plot(args: argparse.Namespace) -> int:
+    # Imported on use: plotting loads matplotlib, the plant and the controller, which the
+    # other bag commands do not need.
+    from monopod_tools.bag.plot import plot_main
+    return plot_main(args)
+
+
 def _passthrough(main):
     return lambda args: main(args.rest)
 
@@ -36,6 +43,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("bag")
     p.add_argument("--out", help="new bag directory (default BAG_recovered)")
     p.set_defaults(func=_recover)
+    p = bag_sub.add_parser("plot", help="forward velocity, body height, leg angle and commanded "
+                                        "torque of a recorded run (the paper's Fig 4/6/7 panels)")
+    p.add_argument("bag")
+    p.add_argument("--out", help="PNG to write (default BAG.png next to the bag)")
+    p.add_argument("--scenario", help="scenario file for the ground under the body (default: "
+                                      "BAG.yaml or scenario.yaml next to the bag)")
+    p.set_defaults(func=_plot)
     from monopod_tools.play_node import play_main
     from monopod_tools.record_node import record_main
     for name, main, text in (("record", record_main, "record contract topics into a bag"),
