@@ -9,8 +9,8 @@ then stores
 * ``bags/<preset>.yaml`` -- the scenario file the simulator ran (the preset with the duration
   set), which ``monopod bag plot`` and the replay tests read.
 
-A golden bag is accepted only if its stride commands equal the headless runner's for the same
-scenario (lockstep must be exact). Usage::
+A golden bag is accepted only if it holds every sensor tick and its stride commands equal the
+headless runner's for the same scenario (lockstep must be exact). Usage::
 
     .venv/bin/python bags/make_golden.py [PRESET ...] [--domain-id N]
 """
@@ -28,7 +28,7 @@ from monopod_msgs_py import topics  # noqa: E402
 from monopod_sim import scenario as scenario_mod  # noqa: E402
 from monopod_tools import launch, runner  # noqa: E402
 from monopod_tools.bag import BagReader, recover  # noqa: E402
-from monopod_tools.replay import compare_commands, recorded_commands  # noqa: E402
+from monopod_tools.replay import compare_commands, recorded_commands, sensor_ticks  # noqa: E402,E501
 
 BAGS_DIR = Path(__file__).resolve().parent
 # Durations: Fig 4 settles within ~8 strides and then tracks; the crater runs cross the
@@ -46,7 +46,11 @@ def make(preset: str, domain_id: int, scratch: Path) -> Path:
     if set(codes.values()) != {0}:
         raise SystemExit(f"{preset}: graph failed, exit codes {codes}")
     with BagReader(graph.files.bag) as reader:
+        n_ticks = len(sensor_ticks(reader))   # raises on a tick the recorder lost
         mismatch = compare_commands(runner.run(sc).commands, recorded_commands(reader))
+    expected = round(sc.duration_s * sc.sensors.rate_hz) + 1
+    if n_ticks != expected:
+        raise SystemExit(f"{preset}: bag holds {n_ticks} of {expected} sensor ticks")
     if mismatch:
         raise SystemExit(f"{preset}: lockstep bag differs from the headless run: {mismatch}")
     dest = BAGS_DIR / preset

@@ -48,7 +48,8 @@ class ControllerConfig:
     algorithm : str
         ``"xmp"`` or ``"raibert"`` (baseline).
     xmp : XmpConfig
-        x-MP parameters; also the targets and flight servo gains in force for either policy.
+        x-MP parameters; also the targets in force for either policy. (The flight servo
+        gains belong to the robot's motor driver: the scenario's ``driver`` section.)
     raibert : RaibertConfig
         Baseline parameters.
     estimator : EstimatorConfig or None
@@ -56,6 +57,14 @@ class ControllerConfig:
     initial_ground_height_m : float
         Height of the ground under the release point in the estimate's world frame, the
         touchdown reference of stride 1 (no touchdown has been measured yet).
+    max_speed_step_mps, max_clearance_step_m : float
+        A new target is approached by at most this much per stride: the equivalent model is
+        identified around the current gait, and one stride's energy change is limited by the
+        torque limit, so a step from 0.3 to 0.9 m/s in one stride would make the robot fall.
+    min_foot_clearance_m : float
+        The clearance target is held at or above leg length + this: a body apex lower than
+        the leg is long leaves no room for the swinging foot, so no flight phase reaches it
+        (a request for less is clamped, and the log shows both values).
     min_stance_s : float
         A contact shorter than this is a graze, not a stance (e.g. the foot clipping the rim
         of its own footprint while it swings forward after liftoff): its liftoff re-issues
@@ -68,17 +77,17 @@ class ControllerConfig:
     estimator: EstimatorConfig | None = None
     initial_ground_height_m: float = 0.0
     min_stance_s: float = 0.015
+    max_speed_step_mps: float = 0.1
+    max_clearance_step_m: float = 0.02
+    min_foot_clearance_m: float = 0.01
 
     def __post_init__(self) -> None:
         if self.algorithm not in ALGORITHMS:
             raise ValueError(f"algorithm must be one of {ALGORITHMS}, got {self.algorithm!r}")
         if self.min_stance_s < 0.0:
             raise ValueError(f"min_stance_s must be >= 0, got {self.min_stance_s!r}")
-
-    @property
-    def flight_gains(self) -> tuple[float, float]:
-        """(K_p [N*m/rad], K_d [N*m*s/rad]) of the flight servo for the motor driver."""
-        return self.xmp.flight_kp_Nm_per_rad, self.xmp.flight_kd_Nms_per_rad
+        if not (self.max_speed_step_mps > 0.0 and self.max_clearance_step_m > 0.0):
+            raise ValueError("max_speed_step_mps and max_clearance_step_m must be > 0")
 
 
 def make_policy(config: ControllerConfig, robot: RobotParams,
@@ -119,6 +128,7 @@ class Controller:
             robot, gravity_mps2, thresholds, initial, config.estimator)
         self._policy = make_policy(config, robot, gravity_mps2)
         self._targets = Targets(config.xmp.speed_target_mps, config.xmp.clearance_target_m)
+        self._active_targets = self._targets  # what the policy aims at, ramped toward _targets
         self._initial = initial
         self._initial_command: StrideCommand | None = None
         self._estimate = initial
@@ -213,9 +223,21 @@ class Controller:
         self._stride += 1
         return self._decide(self._stride, t, est[EST_BODY].copy(), est[EST_FOOT].copy(), log)
 
+    def _ramped_targets(self) -> Targets:
+        """The active targets moved one bounded step toward the commanded ones."""
+        def toward(now: float, goal: float, step: float) -> float:
+            return now + min(step, max(-step, goal - now))
+        cfg, now, goal = self.config, self._active_targets, self._targets
+        lowest = self.robot.leg_rest_length_m + cfg.min_foot_clearance_m
+        return Targets(toward(now.speed_mps, goal.speed_mps, cfg.max_speed_step_mps),
+                       toward(now.clearance_m, max(goal.clearance_m, lowest),
+                              cfg.max_clearance_step_m))
+
     def _decide(self, stride: int, t: float, body: np.ndarray, foot: np.ndarray,
                 stance: StanceLog | None) -> StrideCommand:
-        ctx = StrideContext(stride, t, body, foot, self._targets, tuple(self._ground_points),
+        self._active_targets = self._ramped_targets()
+        ctx = StrideContext(stride, t, body, foot, self._active_targets,
+                            tuple(self._ground_points),
                             GroundPoint(self._initial.x, self.config.initial_ground_height_m),
                             stance, self._grazes)
         decision = self._policy.decide(ctx)
@@ -223,7 +245,10 @@ class Controller:
         self.stride_log.append({
             "stride": stride, "t_decision": t, "algorithm": self.config.algorithm,
             "gamma_td": decision.touchdown_angle, "tau_s": decision.stance_torque,
-            "speed_target": self._targets.speed_mps, "clearance_target": self._targets.clearance_m,
+            "speed_target": self._active_targets.speed_mps,
+            "clearance_target": self._active_targets.clearance_m,
+            "speed_command": self._targets.speed_mps,
+            "clearance_command": self._targets.clearance_m,
             "measured_td_x": measured.x if measured else float("nan"),
             "measured_td_y": measured.y if measured else float("nan"),
             "stance_duration": stance.duration if stance is not None else float("nan"),

@@ -83,10 +83,6 @@ class XmpConfig:
         xdot_des [m/s] (paper section 5: 0.6).
     clearance_target_m : float
         dh_cl,des [m] (eq 24; paper: 0.32).
-    flight_kp_Nm_per_rad, flight_kd_Nms_per_rad : float
-        Flight PD servo gains (spec 4.5). The servo runs in the robot's motor driver; they
-        live here because the controller owns the servo design: swing inertia
-        ``mu L^2 ~ 0.040 kg m^2`` critically damped at 60 rad/s.
     touchdown_angle_min_rad, touchdown_angle_max_rad : float
         Bounds of gamma_td (spec 4.3: -10 deg, 30 deg).
     stance_torque_limit_Nm : float or None
@@ -123,8 +119,6 @@ class XmpConfig:
 
     speed_target_mps: float = 0.6
     clearance_target_m: float = 0.32
-    flight_kp_Nm_per_rad: float = 144.0
-    flight_kd_Nms_per_rad: float = 4.8
     touchdown_angle_min_rad: float = math.radians(-10.0)
     touchdown_angle_max_rad: float = math.radians(30.0)
     stance_torque_limit_Nm: float | None = None
@@ -142,8 +136,6 @@ class XmpConfig:
     def __post_init__(self) -> None:
         if not self.clearance_target_m > 0.0:
             raise ValueError(f"clearance_target_m must be > 0, got {self.clearance_target_m!r}")
-        if self.flight_kp_Nm_per_rad <= 0.0 or self.flight_kd_Nms_per_rad < 0.0:
-            raise ValueError("flight gains need kp > 0, kd >= 0")
         if not (-0.5 * math.pi < self.touchdown_angle_min_rad < self.touchdown_angle_max_rad
                 < 0.5 * math.pi):
             raise ValueError("need -pi/2 < touchdown_angle_min_rad < touchdown_angle_max_rad "

@@ -95,6 +95,11 @@ class QosSpec:
 SENSOR_QOS = QosSpec(reliability="reliable", durability="volatile", depth=100)
 # A controller (or driver) that starts late still gets the command in force.
 COMMAND_QOS = QosSpec(reliability="reliable", durability="transient_local", depth=10)
+# History a sensor *writer* should keep (depth is not part of QoS matching, so this is a
+# recommendation, not contract): a second of ticks, so that a reliable reader starved of CPU
+# (a recorder on a loaded machine) catches up instead of losing the samples a KEEP_LAST writer
+# drops first.
+SENSOR_WRITER_DEPTH = 1000
 DIAGNOSTIC_QOS = QosSpec(reliability="reliable", durability="volatile", depth=100)
 VIZ_QOS = QosSpec(reliability="reliable", durability="volatile", depth=10)
 # Matches rclcpp/rclpy's ClockQoS, which the time source subscribes with.

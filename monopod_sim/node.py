@@ -57,11 +57,6 @@ NOT_OVERRIDABLE = ("name", "description", "controller", "commands")
 LOCKSTEP_CHUNK_TICKS = 20
 MARKER_HALF_WINDOW_M = 1.5   # terrain and footprints drawn this far around the body
 ACK_TIMEOUT_S = 2.0
-# Sensor writer history. Lockstep flow control keeps the simulator within max_lead_ticks of the
-# controller, but not of a recorder: a recorder starved of CPU for more than the contract's
-# 100 ticks lost samples (reliable KEEP_LAST writers drop the oldest unacknowledged sample).
-# A second of ticks covers that; depth is not part of QoS matching.
-SENSOR_WRITER_DEPTH = 1000
 TR = {name: i for i, name in enumerate(engine.TRUTH_FIELDS)}
 EXIT_OK, EXIT_RUN_FAILED, EXIT_BAD_PARAMETERS = 0, 1, 2
 
@@ -168,8 +163,10 @@ class SimulatorNode(Node):
             accel_variance=(noise.accel_std_mps2 ** 2, 0.0, noise.accel_std_mps2 ** 2),
             gyro_variance=(0.0, noise.gyro_std_radps ** 2, 0.0))
 
+        # Lockstep flow control keeps the simulator close to the controller, not to a
+        # recorder: the deeper writer history covers a recorder that falls behind.
         self._pubs = [self.create_publisher(
-            cls, t.name, dataclasses.replace(t.qos, depth=SENSOR_WRITER_DEPTH).profile())
+            cls, t.name, dataclasses.replace(t.qos, depth=topics.SENSOR_WRITER_DEPTH).profile())
             for cls, t in zip((WrenchStamped, JointState, Imu), topics.SENSOR_TOPICS)]
         self._clock_pub = self.create_publisher(Clock, topics.CLOCK.name,
                                                 topics.CLOCK.qos.profile())

@@ -2,8 +2,10 @@
 
 Stride j is flight j (from liftoff j-1, or the release, to touchdown j) followed by stance j.
 Its command was decided at liftoff j-1. ``apex_clearance`` is the body's apex height in
-flight j above the terrain under the body at that instant; ``apex_forward_speed`` is the body's
-forward speed there.
+flight j above the terrain under the body at that instant. ``apex_forward_speed`` is the
+forward speed of the centre of mass in flight j, which is constant in flight (all internal forces
+cancel) and is what x-MP regulates; the body's own speed at the apex (``apex_body_speed``) is
+lower while the flight servo still swings the leg forward (by ~0.05 m/s on Earth).
 """
 from __future__ import annotations
 
@@ -34,6 +36,7 @@ def stride_table(result: "RunResult", terrain: Terrain) -> list[dict]:
     td = _events(result, engine.EV_TOUCHDOWN)
     lo = _events(result, engine.EV_IMPACT_END)
     ctrl = {row["stride"]: row for row in result.controller_log}
+    m_body, m_foot = result.scenario.robot.body_mass_kg, result.scenario.robot.foot_mass_kg
     rows = []
     for j, ev in enumerate(td, start=1):
         t_td = ev[1]
@@ -59,7 +62,9 @@ def stride_table(result: "RunResult", terrain: Terrain) -> list[dict]:
             "apex_t": truth[k, TR["t"]],
             "apex_height": body_y,
             "apex_clearance": body_y - float(terrain.height(body_x)),
-            "apex_forward_speed": truth[k, TR["vx"]],
+            "apex_forward_speed": (m_body * truth[k, TR["vx"]] + m_foot * truth[k, TR["vx_ft"]])
+            / (m_body + m_foot),
+            "apex_body_speed": truth[k, TR["vx"]],
             "stance_duration": t_lo - t_td,
             "work_abs": w[-1, TR["W_abs"]] - w[0, TR["W_abs"]],
             "work_pos": w[-1, TR["W_pos"]] - w[0, TR["W_pos"]],

@@ -26,7 +26,7 @@ from monopod_tools.bag import BagError, BagWriter
 from monopod_tools.bag.writer import DEFAULT_CHUNK_SIZE
 
 
-_RECORD_DEPTH = 1000
+_RECORD_DEPTH = 10_000
 _STAMP_TYPES = ("std_msgs/Header", "builtin_interfaces/Time")
 _LE = struct.Struct("<iI")
 _BE = struct.Struct(">iI")

@@ -2,10 +2,10 @@ rosbag2_bagfile_information:
   version: 9
   storage_identifier: mcap
   duration:
-    nanoseconds: 16267040908
+    nanoseconds: 8634774513
   starting_time:
-    nanoseconds_since_epoch: 1797171258385603658
-  message_count: 43006
+    nanoseconds_since_epoch: 1797171455160842538
+  message_count: 43043
   topics_with_message_count:
   - topic_metadata:
       name: /monopod/foot_force
@@ -28,7 +28,7 @@ rosbag2_bagfile_information:
           nsec: 0
         avoid_ros_namespace_conventions: false
       type_description_hash: RIHS01_8dc3deaf06b2ab281f9f9a742a8961c328ca7cec16e3fd6586d3a5c83fa78f77
-    message_count: 9999
+    message_count: 10001
   - topic_metadata:
       name: /monopod/joint_states
       type: sensor_msgs/msg/JointState
@@ -50,7 +50,7 @@ rosbag2_bagfile_information:
           nsec: 0
         avoid_ros_namespace_conventions: false
       type_description_hash: RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
-    message_count: 9998
+    message_count: 10001
   - topic_metadata:
       name: /monopod/imu
       type: sensor_msgs/msg/Imu
@@ -72,7 +72,7 @@ rosbag2_bagfile_information:
           nsec: 0
         avoid_ros_namespace_conventions: false
       type_description_hash: RIHS01_7d9a00ff131080897a5ec7e26e315954b8eae3353c3f995c55faf71574000b5b
-    message_count: 9999
+    message_count: 10001
   - topic_metadata:
       name: /monopod/stride_command
       type: sensor_msgs/msg/JointState
@@ -138,7 +138,7 @@ rosbag2_bagfile_information:
           nsec: 0
         avoid_ros_namespace_conventions: false
       type_description_hash: RIHS01_3cc97dc7fb7502f8714462c526d369e35b603cfc34d946e3f2eda2766dfec6e0
-    message_count: 1000
+    message_count: 1001
   - topic_metadata:
       name: /monopod/ground_truth/terrain
       type: geometry_msgs/msg/Vector3Stamped
@@ -160,7 +160,7 @@ rosbag2_bagfile_information:
           nsec: 0
         avoid_ros_namespace_conventions: false
       type_description_hash: RIHS01_d4829622288cbb443886e7ea94ea5671a3b1be6bab4ad04224432a65f7d7887a
-    message_count: 1000
+    message_count: 1001
   - topic_metadata:
       name: /clock
       type: rosgraph_msgs/msg/Clock
@@ -182,7 +182,7 @@ rosbag2_bagfile_information:
           nsec: 0
         avoid_ros_namespace_conventions: false
       type_description_hash: RIHS01_692f7a66e93a3c83e71765d033b60349ba68023a8c689a79e48078bcb5c58564
-    message_count: 9973
+    message_count: 10001
   compression_format: ''
   compression_mode: ''
   relative_file_paths:
@@ -190,10 +190,10 @@ rosbag2_bagfile_information:
   files:
   - path: fig4-mars-rough_0.mcap
     starting_time:
-      nanoseconds_since_epoch: 1797171258385603658
+      nanoseconds_since_epoch: 1797171455160842538
     duration:
-      nanoseconds: 16267040908
-    message_count: 43006
+      nanoseconds: 8634774513
+    message_count: 43043
   custom_data:
     compression: zstd
   ros_distro: jazzy
