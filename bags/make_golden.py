@@ -27,8 +27,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from monopod_msgs_py import topics  # noqa: E402
 from monopod_sim import scenario as scenario_mod  # noqa: E402
 from monopod_tools import launch, runner  # noqa: E402
-from monopod_tools.bag import BagReader, recover  # noqa: E402
-from monopod_tools.replay import compare_commands, recorded_commands, sensor_ticks  # noqa: E402,E501
+from monopod_tools.bag import BagError, BagReader, recover  # noqa: E402
+from monopod_tools.replay import (compare_commands, recorded_commands,  # noqa: E402
+                                   sensor_ticks)
 
 BAGS_DIR = Path(__file__).resolve().parent
 # Durations: Fig 4 settles within ~8 strides and then tracks; the crater runs cross the
@@ -38,27 +39,43 @@ GOLDEN_S: dict[str, float] = {"fig4-mars-rough": 10.0, "crater-earth": 11.0,
 RECORDED = [t.name for t in topics.ALL_TOPICS if t is not topics.MARKERS]
 
 
-def make(preset: str, domain_id: int, scratch: Path) -> Path:
-    """Record one golden bag; its directory."""
-    sc = scenario_mod.load(preset).replace(duration_s=GOLDEN_S[preset])
-    graph, codes = launch.launch(sc, scratch / preset, "lockstep", record=True,
-                                 domain_id=domain_id, record_topics=RECORDED)
+def record(sc: scenario_mod.Scenario, domain_id: int, out: Path) -> tuple[Path | None, str]:
+    """One lockstep recording of ``sc`` into ``out``: (bag, "") if it is complete and exact,
+    else (None, why)."""
+    graph, codes = launch.launch(sc, out, "lockstep", record=True, domain_id=domain_id,
+                                 record_topics=RECORDED)
     if set(codes.values()) != {0}:
-        raise SystemExit(f"{preset}: graph failed, exit codes {codes}")
-    with BagReader(graph.files.bag) as reader:
-        n_ticks = len(sensor_ticks(reader))   # raises on a tick the recorder lost
-        mismatch = compare_commands(runner.run(sc).commands, recorded_commands(reader))
+        return None, f"graph failed, exit codes {codes}"
     expected = round(sc.duration_s * sc.sensors.rate_hz) + 1
+    try:
+        with BagReader(graph.files.bag) as reader:
+            n_ticks = len(sensor_ticks(reader))
+            mismatch = compare_commands(runner.run(sc).commands, recorded_commands(reader))
+    except BagError as exc:          # a tick the recorder lost in the middle of the run
+        return None, str(exc)
     if n_ticks != expected:
-        raise SystemExit(f"{preset}: bag holds {n_ticks} of {expected} sensor ticks")
+        return None, f"bag holds {n_ticks} of {expected} sensor ticks"
     if mismatch:
-        raise SystemExit(f"{preset}: lockstep bag differs from the headless run: {mismatch}")
+        return None, f"lockstep bag differs from the headless run: {mismatch}"
+    return graph.files.bag, ""
+
+
+def make(preset: str, domain_id: int, scratch: Path, attempts: int = 3) -> Path:
+    """Record one golden bag (retrying a recording that lost messages); its directory."""
+    sc = scenario_mod.load(preset).replace(duration_s=GOLDEN_S[preset])
+    for attempt in range(1, attempts + 1):
+        bag, why = record(sc, domain_id, scratch / f"{preset}-{attempt}")
+        if bag is not None:
+            break
+        print(f"{preset}: attempt {attempt} rejected: {why}", file=sys.stderr, flush=True)
+    else:
+        raise SystemExit(f"{preset}: no acceptable recording in {attempts} attempts")
     dest = BAGS_DIR / preset
     if dest.exists():
         shutil.rmtree(dest)
     # recover() of a complete bag is a faithful copy that also names the MCAP file after dest.
-    recover(graph.files.bag, dest)
-    shutil.copyfile(graph.files.scenario, BAGS_DIR / f"{preset}.yaml")
+    recover(bag, dest)
+    shutil.copyfile(bag.parent / "scenario.yaml", BAGS_DIR / f"{preset}.yaml")
     return dest
 
 

@@ -25,8 +25,8 @@ N_MECH = 8  # components under error control; the integrals follow them
 # Hybrid state.
 (H_PHASE, H_BRANCH, H_STICK, H_SLIPDIR, H_XG, H_YG, H_CPHI, H_SPHI, H_YE_PREV, H_YE,
  H_LAMC, H_LAMR, H_KG, H_MUS, H_MUC, H_A, H_BETA, H_YCMAX, H_CELL, H_IMPACT_I, H_TAU,
- H_T_TD, H_SLOW, H_REENTRY) = range(24)
-N_H = 24
+ H_T_TD, H_SLOW, H_REENTRY, H_IN_HOLE) = range(25)
+N_H = 25
 FLIGHT, STANCE = 0.0, 1.0
 COMPRESSION, RESTITUTION = 0.0, 1.0
 

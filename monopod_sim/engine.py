@@ -26,7 +26,7 @@ from monopod_msgs_py.contact_rule import next_in_contact as _next_in_contact_py
 from monopod_sim.contact import final_depth, lambda_c, lambda_r
 from monopod_sim.dynamics import (COMPRESSION, FLIGHT, H_A, H_BETA, H_BRANCH, H_CELL, H_CPHI,
                                   H_IMPACT_I, H_KG, H_LAMC, H_LAMR, H_MUC, H_MUS, H_PHASE,
-                                  H_REENTRY, H_SLIPDIR, H_SLOW, H_SPHI, H_STICK, H_T_TD,
+                                  H_IN_HOLE, H_REENTRY, H_SLIPDIR, H_SLOW, H_SPHI, H_STICK, H_T_TD,
                                   H_TAU, H_XG, H_YCMAX, H_YE, H_YE_PREV, H_YG, N_S,
                                   RESTITUTION, S_E_DAMP, S_VX, S_VXF, S_VY, S_VYF, S_W_ABS,
                                   S_W_FRICTION, S_W_NET, S_W_NORMAL, S_W_POS, S_X, S_XF, S_Y,
@@ -106,13 +106,24 @@ def touchdown_gap(s: np.ndarray, table: np.ndarray, x0: float, dx: float,
 
 
 @kernel
+def hole_gap(s: np.ndarray, h: np.ndarray, table: np.ndarray, x0: float, dx: float,
+             memory: np.ndarray) -> float:
+    """Penetration of the foot below the bottom of the footprint it just left."""
+    y, tan_phi, _ = surface(s[S_XF], table, x0, dx)
+    cphi = 1.0 / math.sqrt(1.0 + tan_phi * tan_phi)
+    return -cphi * (s[S_YF] - y) - memory[int(h[H_CELL]), MEM_YE]
+
+
+@kernel
 def event_value(kind: int, s: np.ndarray, h: np.ndarray, p: np.ndarray, table: np.ndarray,
                 x0: float, dx: float, memory: np.ndarray) -> float:
     """Event function, oriented so that the event fires when it rises through zero."""
     if kind == EV_TOUCHDOWN:
-        return touchdown_gap(s, table, x0, dx, memory) - h[H_REENTRY]
+        if h[H_IN_HOLE] == 1.0:
+            return hole_gap(s, h, table, x0, dx, memory) - h[H_REENTRY]
+        return touchdown_gap(s, table, x0, dx, memory)
     if kind == EV_SURFACE_CLEAR:
-        return -touchdown_gap(s, table, x0, dx, memory)
+        return -(hole_gap(s, h, table, x0, dx, memory) + memory[int(h[H_CELL]), MEM_YE])
     _, _, f_n, _, f_par, v_t, _, ydot_g = ground_force(s, h, p)
     if kind == EV_MAX_COMPRESSION:
         return -ydot_g
@@ -132,7 +143,7 @@ def active_events(h: np.ndarray, out: np.ndarray) -> int:
     """Event kinds watched in the current hybrid mode, into ``out``; returns their number."""
     if h[H_PHASE] == FLIGHT:
         out[0] = EV_TOUCHDOWN
-        if h[H_REENTRY] > 0.0:
+        if h[H_IN_HOLE] == 1.0:
             out[1] = EV_SURFACE_CLEAR
             return 2
         return 1
@@ -231,6 +242,8 @@ def apply_event(kind: int, t: float, s: np.ndarray, h: np.ndarray, p: np.ndarray
     """Switch the hybrid mode for a fired event and log it; False if the log overflowed."""
     if kind == EV_TOUCHDOWN:
         y, tan_phi, cell = surface(s[S_XF], table, x0, dx)
+        if h[H_IN_HOLE] == 1.0:
+            cell = int(h[H_CELL])  # still inside its footprint: lands on its bottom
         cphi = 1.0 / math.sqrt(1.0 + tan_phi * tan_phi)
         i = int(memory[cell, MEM_I]) + 1
         h[H_PHASE] = STANCE
@@ -252,6 +265,7 @@ def apply_event(kind: int, t: float, s: np.ndarray, h: np.ndarray, p: np.ndarray
         h[H_YE] = h[H_YE_PREV]
         h[H_T_TD] = t
         h[H_REENTRY] = 0.0
+        h[H_IN_HOLE] = 0.0
         try_stick(s, h, p)
         return log_event(EV_TOUCHDOWN, t, s, h, i, h[H_YE_PREV], events, c)
     if kind == EV_MAX_COMPRESSION:
@@ -268,7 +282,12 @@ def apply_event(kind: int, t: float, s: np.ndarray, h: np.ndarray, p: np.ndarray
         h[H_PHASE] = FLIGHT
         h[H_STICK] = 0.0
         h[H_SLOW] = 0.0
-        h[H_REENTRY] = max(0.0, touchdown_gap(s, table, x0, dx, memory))
+        # Until the foot rises above the undeformed surface it is inside its own footprint:
+        # it can land again only on the footprint's bottom (at the depth it left from, if it
+        # left below it), not on the rim of a neighbouring cell (no bulldozing, assumption ii).
+        gap = hole_gap(s, h, table, x0, dx, memory)
+        h[H_IN_HOLE] = 1.0 if gap + memory[cell, MEM_YE] > 0.0 else 0.0
+        h[H_REENTRY] = max(0.0, gap) if h[H_IN_HOLE] == 1.0 else 0.0
         return log_event(EV_IMPACT_END, t, s, h, h[H_YE], h[H_LAMR], events, c)
     if kind == EV_SLIP:
         _, _, _, _, f_par, _, _, _ = ground_force(s, h, p)
@@ -281,6 +300,7 @@ def apply_event(kind: int, t: float, s: np.ndarray, h: np.ndarray, p: np.ndarray
         return True
     if kind == EV_SURFACE_CLEAR:
         h[H_REENTRY] = 0.0
+        h[H_IN_HOLE] = 0.0
         return True
     try_stick(s, h, p)  # EV_STICK, EV_STICK_LIMIT
     return log_event(EV_STICK, t, s, h, h[H_STICK], 0.0, events, c)

@@ -4,32 +4,46 @@ Messages go out as the stored CDR bytes (no decoding), in log-time order, each t
 contract's QoS (or the QoS stored in the bag for other topics). With ``clock`` the player
 publishes ``/clock`` = bag log time (like ``ros2 bag play --clock``) and skips a recorded
 ``/clock`` topic, so there is one time source.
+
+With ``lockstep`` the player plays the driver side of a recorded run to a live controller, as
+the lockstep simulator does: it publishes the sensor topics in stamp order as fast as the
+controller takes them and, after each recorded decision tick (the stamps of the bag's stride
+commands), waits for the live controller's command stamped with that tick before going on.
+The controller then sees exactly the recorded stream whatever the machine's load, so its
+commands can be compared with the recorded ones (``test/test_replay.py``).
 """
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 import time
 
 import rclpy
 from rclpy.duration import Duration
 from rcl_interfaces.msg import ParameterDescriptor
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile
 
 from monopod_msgs_py import topics as contract
-from monopod_msgs_py.convert import ns_to_time
+from monopod_msgs_py.convert import ns_to_time, time_to_ns
 from monopod_tools.bag import BagError, BagReader
+from monopod_tools.bag.cdr import stamp_ns
 from monopod_tools.bag.reader import message_class
 
 _ACK_TIMEOUT_S = 5.0
+_SENSOR_NAMES = [t.name for t in contract.SENSOR_TOPICS]
 
 
 def _qos(info) -> QoSProfile:
     if info.name in contract.BY_NAME:
-        return contract.BY_NAME[info.name].qos.profile()
+        topic = contract.BY_NAME[info.name]
+        if topic.direction is contract.Direction.SENSOR:
+            # Deeper writer history than the contract's, as the simulator's (topics.py).
+            return dataclasses.replace(topic.qos, depth=contract.SENSOR_WRITER_DEPTH).profile()
+        return topic.qos.profile()
     if info.qos:
         q = info.qos[0]
         return contract.QosSpec(reliability=q["reliability"], durability=q["durability"],
@@ -59,6 +73,11 @@ class BagPlayer(Node):
         matched subscriptions (0 = do not wait).
     wait_for_topics : list of str
         Topics to wait on (empty = every played topic).
+    lockstep : bool
+        Play the sensor topics (all, or those of ``topics``) to a live controller, waiting for its command at each recorded
+        decision tick (module docstring); ``rate`` and ``clock`` do not apply.
+    lockstep_timeout_s : float
+        Wall time to wait for one command before going on without it (with an error).
     """
 
     def __init__(self, **kwargs) -> None:
@@ -78,9 +97,16 @@ class BagPlayer(Node):
                                      "matched subscriptions to wait for per topic")
         wait_topics = param("wait_for_topics", Parameter.Type.STRING_ARRAY,
                             "topics to wait on (default: all played)") or []
+        self.lockstep = param("lockstep", False,
+                              "play sensor topics, waiting for the controller at decisions")
+        self.lockstep_timeout_s = param("lockstep_timeout_s", 10.0,
+                                        "lockstep: wall time to wait for a command [s]")
         if not self.rate > 0.0:
             raise BagError(f"rate must be > 0, got {self.rate}")
         available = self.reader.topics
+        if self.lockstep:
+            self._check_lockstep(list(wanted), available)
+            wanted = wanted or _SENSOR_NAMES
         self.topics = list(wanted) or sorted(n for n, t in available.items() if t.message_count)
         missing = [t for t in self.topics if t not in available]
         if missing:
@@ -97,6 +123,29 @@ class BagPlayer(Node):
         unknown = [t for t in self.wait_topics if t not in self.pubs]
         if unknown:
             raise BagError(f"wait_for_topics {', '.join(unknown)} are not played")
+        self.commands_received: set[int] = set()   # stamps of live commands (lockstep)
+        self.missed_commands = 0
+        if self.lockstep:
+            self.create_subscription(contract.STRIDE_COMMAND.msg_class(),
+                                     contract.STRIDE_COMMAND.name, self._on_command,
+                                     contract.STRIDE_COMMAND.qos.profile())
+
+    def _check_lockstep(self, wanted: list[str], available: dict) -> None:
+        if self.clock or self.loop:
+            raise BagError("lockstep replays a run once without /clock; drop clock and loop")
+        missing = [n for n in _SENSOR_NAMES + [contract.STRIDE_COMMAND.name]
+                   if not available.get(n) or not available[n].message_count]
+        if missing:
+            raise BagError(f"{self.reader.path}: lockstep needs recorded "
+                           f"{', '.join(missing)}")
+        # Only the driver's side, ordered by header stamp; the stride commands are what the
+        # live controller publishes.
+        extra = sorted(set(wanted) - set(_SENSOR_NAMES))
+        if extra:
+            raise BagError(f"lockstep plays only the sensor topics, not {', '.join(extra)}")
+
+    def _on_command(self, msg) -> None:
+        self.commands_received.add(time_to_ns(msg.header.stamp))
 
     def wait_for_subscribers(self) -> bool:
         """Block until the subscriber counts are met; False if shut down meanwhile."""
@@ -115,7 +164,7 @@ class BagPlayer(Node):
         """Publish the bag (repeatedly with ``loop``); returns the number of messages sent."""
         sent = 0
         while rclpy.ok():
-            sent += self._play_once()
+            sent += self._play_lockstep() if self.lockstep else self._play_once()
             if not self.loop:
                 break
         for pub in self.pubs.values():
@@ -142,6 +191,50 @@ class BagPlayer(Node):
         return sent
 
 
+    def _await_command(self, executor: Executor, ns: int) -> None:
+        deadline = time.monotonic() + self.lockstep_timeout_s
+        while ns not in self.commands_received and rclpy.ok():
+            if time.monotonic() > deadline:
+                self.missed_commands += 1
+                self.get_logger().error(f"no stride command for the decision tick "
+                                        f"t={ns / 1e9:.3f} s within {self.lockstep_timeout_s:g} "
+                                        "s; going on without it")
+                return
+            executor.spin_once(timeout_sec=0.01)
+
+    def _play_lockstep(self) -> int:
+        decisions = sorted(stamp_ns(m.data) for m in
+                           self.reader.raw_messages([contract.STRIDE_COMMAND.name]))
+        # Stamp order, not log order: a tick's three messages must all be out before the
+        # player waits for the command of that tick.
+        messages = sorted(self.reader.raw_messages(self.topics, log_time_order=False),
+                          key=lambda m: stamp_ns(m.data))
+        executor = SingleThreadedExecutor()
+        executor.add_node(self)
+        sent = 0
+        try:
+            pending = iter(decisions)
+            next_decision = next(pending, None)
+            for m in messages:
+                ns = stamp_ns(m.data)
+                while next_decision is not None and ns > next_decision:
+                    self._await_command(executor, next_decision)
+                    next_decision = next(pending, None)
+                if not rclpy.ok():
+                    break
+                self.pubs[m.topic].publish(m.data)
+                sent += 1
+            # The last tick played may itself be a decision tick.
+            last = stamp_ns(messages[-1].data) if messages else -1
+            while next_decision is not None and next_decision <= last and rclpy.ok():
+                self._await_command(executor, next_decision)
+                next_decision = next(pending, None)
+        finally:
+            executor.remove_node(self)
+            executor.shutdown()
+        return sent
+
+
 def _run(args: list[str] | None, overrides: list[Parameter]) -> int:
     rclpy.init(args=args)
     node = None
@@ -149,7 +242,9 @@ def _run(args: list[str] | None, overrides: list[Parameter]) -> int:
         node = BagPlayer(parameter_overrides=overrides)
         if node.wait_for_subscribers():
             sent = node.play()
-            node.get_logger().info(f"played {sent} messages")
+            node.get_logger().info(f"played {sent} messages"
+                                   + (f", {node.missed_commands} commands missed"
+                                      if node.lockstep else ""))
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except BagError as exc:
@@ -175,13 +270,17 @@ def play_main(argv: list[str] | None = None) -> int:
                         help="wait for N matched subscriptions per topic before starting")
     parser.add_argument("--wait-for-topics", nargs="+", default=[],
                         help="topics to wait on (default: all played)")
+    parser.add_argument("--lockstep", action="store_true",
+                        help="play the sensor topics to a live controller, waiting for its "
+                             "command at each recorded decision tick")
     args = parser.parse_args(argv)
     if not args.rate > 0:
         print(f"error: --rate must be > 0, got {args.rate}", file=sys.stderr)
         return 2
     overrides = [Parameter("bag", value=args.bag), Parameter("rate", value=args.rate),
                  Parameter("clock", value=args.clock), Parameter("loop", value=args.loop),
-                 Parameter("wait_for_subscribers", value=args.wait_for_subscribers)]
+                 Parameter("wait_for_subscribers", value=args.wait_for_subscribers),
+                 Parameter("lockstep", value=args.lockstep)]
     if args.topics:
         overrides.append(Parameter("topics", value=args.topics))
     if args.wait_for_topics:

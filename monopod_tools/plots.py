@@ -22,6 +22,7 @@ if TYPE_CHECKING:
 
 TR = {name: i for i, name in enumerate(engine.TRUTH_FIELDS)}
 DPI = 80  # small PNGs (docs/figures budget < 300 kB each)
+LABEL_GAP_MPS2 = 0.3  # named-body labels closer than this are merged (Figs 8-9)
 UPHILL_DEG = 1.0  # |terrain slope| above which a stride counts as up- or downhill (Fig 7)
 
 
@@ -247,11 +248,18 @@ def plot_gravity_sweep(g: Sequence[float], value: Sequence[float], ylabel: str, 
         ax.plot(failed_g, np.full(len(failed_g), np.nanmin(value) if value.size else 0.0), "rx",
                 ms=7, label="did not cross the crater")
     top = ax.get_ylim()[1]
+    groups: list[list[tuple[str, float]]] = []
     for name, gb in sorted(bodies.items(), key=lambda kv: kv[1]):
         if g.size and g.min() <= gb <= g.max():
             ax.axvline(gb, color="0.75", lw=0.6, zorder=0)
-            ax.text(gb, top, f" {name}", rotation=90, va="top", ha="right", fontsize=7,
-                    color="0.35")
+            # Close neighbours (the icy moons near 1.3 m/s^2) share one label.
+            if groups and gb - groups[-1][-1][1] < LABEL_GAP_MPS2:
+                groups[-1].append((name, gb))
+            else:
+                groups.append([(name, gb)])
+    for group in groups:
+        ax.text(group[0][1], top, " " + ", ".join(n for n, _ in group), rotation=90, va="top",
+                ha="right", fontsize=7, color="0.35")
     ax.set_xlabel("acceleration of gravity g [m/s$^2$]")
     ax.set_ylabel(ylabel)
     ax.set_title(title, fontsize=9)

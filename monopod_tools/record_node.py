@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import struct
 import sys
 import time
 
@@ -23,25 +22,20 @@ from rclpy.parameter import Parameter
 
 from monopod_msgs_py import topics as contract
 from monopod_tools.bag import BagError, BagWriter
+from monopod_tools.bag.cdr import stamp_ns
 from monopod_tools.bag.writer import DEFAULT_CHUNK_SIZE
 
 
+# Ten seconds of ticks: a recorder starved of CPU on a loaded machine fell more than a second
+# behind a lockstep simulator and lost the samples its queue could not hold.
 _RECORD_DEPTH = 10_000
 _STAMP_TYPES = ("std_msgs/Header", "builtin_interfaces/Time")
-_LE = struct.Struct("<iI")
-_BE = struct.Struct(">iI")
 
 
 def _starts_with_stamp(msg_class: type) -> bool:
     """Whether the CDR of a type starts with a ``builtin_interfaces/Time`` (own or header's)."""
     first = next(iter(msg_class.get_fields_and_field_types().values()))
     return first in _STAMP_TYPES
-
-
-def _stamp_ns(data: bytes) -> int:
-    """Leading stamp of a CDR message [ns]; byte 1 of the encapsulation header is 1 for LE."""
-    sec, nanosec = (_LE if data[1] == 1 else _BE).unpack_from(data, 4)
-    return sec * 1_000_000_000 + nanosec
 
 
 class BagRecorder(Node):
@@ -73,7 +67,10 @@ class BagRecorder(Node):
                            f"(known: {', '.join(contract.BY_NAME)})")
         output = output or time.strftime("monopod_%Y%m%d-%H%M%S", time.gmtime())
         self.bag = BagWriter(output, chunk_size=chunk_size)
-        for name in names:
+        # Sensor topics last: the simulator starts once the recorder is on them, and the
+        # earlier subscriptions (stride commands above all) have then had time to match.
+        for name in sorted(names, key=lambda n: contract.BY_NAME[n].direction
+                           is contract.Direction.SENSOR):
             topic = contract.BY_NAME[name]
             self.bag.add_topic(topic.name, topic.ros_type, topic.qos)
             # Same policies as the contract (so they match), but a deeper queue: the recorder
@@ -90,7 +87,7 @@ class BagRecorder(Node):
             return lambda data: write(name, data, clock())
 
         def on_message(data: bytes) -> None:
-            write(name, data, clock(), _stamp_ns(data))
+            write(name, data, clock(), stamp_ns(data))
         return on_message
 
     def close(self) -> None:

@@ -188,7 +188,7 @@ def test_engine_converges_to_radau_reference(kind):
     else:  # the soft centre is reached within the 5 hops
         ter = terrain.crater(SOIL_PRESETS["stiff"], Soil(k_g=8e4, mu_s=0.5, mu_c=0.4, a=2.0),
                              width_m=2.0, centre_x_m=1.0)
-    initial, command, n_ticks = InitialState(height_m=0.34, speed_mps=0.6), (0.08, -0.8), 1250
+    initial, command, n_ticks = InitialState(height_m=0.34, speed_mps=0.6), (0.08, -0.8), 1600
     ref = reference.simulate(_plant(ter.copy(), initial, command), n_ticks)
     seg = _run(_plant(ter.copy(), initial, command), n_ticks)
     assert len(_touchdowns(seg.events)) >= 5

@@ -19,6 +19,7 @@ import struct
 from monopod_msgs_py import topics
 
 ENCAPSULATION = 4
+_STAMP = {True: struct.Struct("<iI"), False: struct.Struct(">iI")}
 _HEADER = {True: struct.Struct("<iII"), False: struct.Struct(">iII")}
 _U32 = {True: struct.Struct("<I"), False: struct.Struct(">I")}
 _F64 = {True: "<", False: ">"}
@@ -45,7 +46,8 @@ def _header(data: bytes) -> tuple[bool, int, int]:
 
 def stamp_ns(data: bytes) -> int:
     """Leading ``builtin_interfaces/Time`` of a CDR message (own or its header's) [ns]."""
-    return _header(data)[1]
+    sec, nanosec = _STAMP[data[1] == 1].unpack_from(data, ENCAPSULATION)
+    return sec * 1_000_000_000 + nanosec
 
 
 def _doubles(data: bytes, le: bool, offset: int, n: int) -> tuple[float, ...]:

@@ -1,0 +1,117 @@
+"""Closed-loop acceptance of the x-MP controller on the simulated robot (issue: x-MP).
+
+Every run goes through the headless runner: plant sensors -> estimator -> x-MP -> motor driver,
+with the default sensor noise. Bands are the paper's (Fig 4): forward speed within +-0.05 m/s and
+apex clearance within +-0.02 m.
+"""
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from monopod_sim import scenario
+from monopod_sim.scenario import CommandChange
+from monopod_tools.runner import run
+
+SPEED_BAND_MPS = 0.05
+CLEARANCE_BAND_M = 0.02
+SETTLE_STRIDES = 8
+CRATER_END_X_M = 6.0  # the Fig 5 crater spans x in [2, 6] m
+
+
+def worst_errors(rows: list[dict], speed: float, clearance: float) -> tuple[float, float]:
+    """Largest |speed error| and |clearance error| over the given strides."""
+    sp = max(abs(r["apex_forward_speed"] - speed) for r in rows)
+    cl = max(abs(r["apex_clearance"] - clearance) for r in rows)
+    return sp, cl
+
+
+@pytest.fixture(scope="module")
+def fig4():
+    return run(scenario.load("fig4-mars-rough").replace(duration_s=14.0))
+
+
+def test_fig4_tracks_within_bands_for_40_strides(fig4):
+    rows = [r for r in fig4.strides if r["stride"] > SETTLE_STRIDES]
+    assert fig4.status == "completed" and len(fig4.strides) >= 40
+    sp, cl = worst_errors(rows[:40 - SETTLE_STRIDES], 0.6, 0.32)
+    assert sp <= SPEED_BAND_MPS, f"speed error {sp:.3f} m/s"
+    assert cl <= CLEARANCE_BAND_M, f"clearance error {cl:.3f} m"
+
+
+def test_touchdown_prediction_mean_error_below_1cm_on_2deg_terrain(fig4):
+    err = fig4.summary["touchdown_prediction_error_m"]
+    assert err["mean"] < 0.01, err
+
+
+def test_energy_balance_closes_in_closed_loop(fig4):
+    s = fig4.summary
+    assert abs(s["energy_balance_residual_J"]) < 1e-6 * s["actuator_work_abs_J"] * 100
+
+
+@pytest.mark.parametrize("preset", ["crater-earth", "crater-mars", "crater-moon"])
+def test_crater_converges_after_the_soft_centre(preset):
+    res = run(scenario.load(preset))
+    assert res.status == "completed"
+    after = [r for r in res.strides if r["touchdown_x_actual"] > CRATER_END_X_M + 1.0]
+    assert len(after) >= 10
+    sp, cl = worst_errors(after, 0.6, 0.32)
+    assert sp <= SPEED_BAND_MPS and cl <= CLEARANCE_BAND_M, (sp, cl)
+
+
+@pytest.mark.parametrize("soil", ["soft", "moderate", "stiff"])
+def test_every_soil_converges(soil):
+    res = run(scenario.load(f"flat-{soil}").replace(duration_s=12.0))
+    assert res.status == "completed"
+    tail = res.strides[-20:]
+    sp, cl = worst_errors(tail, 0.6, 0.32)
+    assert sp <= SPEED_BAND_MPS and cl <= CLEARANCE_BAND_M, (sp, cl)
+
+
+def test_5deg_random_terrain_converges():
+    base = scenario.load("fig4-mars-rough")
+    sc = base.replace(terrain=dataclasses.replace(base.terrain, max_inclination_deg=5.0, seed=3),
+                      duration_s=20.0)
+    res = run(sc)
+    assert res.status == "completed"
+    sp, cl = worst_errors(res.strides[SETTLE_STRIDES:], 0.6, 0.32)
+    assert sp <= SPEED_BAND_MPS and cl <= CLEARANCE_BAND_M, (sp, cl)
+
+
+def test_command_changes_are_tracked():
+    changes = ((10.0, 0.3, 0.32), (20.0, 0.9, 0.32), (30.0, 0.9, 0.36))
+    sc = scenario.load("fig4-mars-rough").replace(
+        duration_s=40.0, commands=tuple(CommandChange(t, speed_mps=v, clearance_m=c)
+                                        for t, v, c in changes))
+    res = run(sc)
+    assert res.status == "completed"
+    segments = [(0.0, 0.6, 0.32), *changes, (40.0, None, None)]
+    for (t0, v, c), (t1, _, _) in zip(segments, segments[1:]):
+        # the last three apexes before the next change have settled on this segment's targets
+        rows = [r for r in res.strides if t0 < r["apex_t"] < t1][-3:]
+        sp, cl = worst_errors(rows, v, c)
+        assert sp <= SPEED_BAND_MPS and cl <= CLEARANCE_BAND_M, (t0, v, c, sp, cl)
+
+
+def test_infeasible_clearance_is_clamped_above_the_leg_length():
+    sc = scenario.load("fig4-mars-rough").replace(
+        duration_s=14.0, commands=(CommandChange(4.0, clearance_m=0.25),))
+    res = run(sc)
+    assert res.status == "completed"
+    last = res.controller_log[-1]
+    assert last["clearance_command"] == 0.25
+    assert last["clearance_target"] == pytest.approx(0.31)
+    assert abs(res.strides[-1]["apex_clearance"] - 0.31) <= CLEARANCE_BAND_M
+
+
+def test_raibert_baseline_runs_on_the_same_plant_and_tracks_worse(fig4):
+    sc = scenario.load("fig4-mars-rough").replace(
+        duration_s=14.0, controller={"kind": "raibert", "speed_mps": 0.6, "clearance_m": 0.32})
+    res = run(sc)
+    assert res.status == "completed"
+    assert res.summary["cot_abs"] > 0 and np.isfinite(res.summary["cot_abs"])
+    xmp_err = fig4.summary["tracking_after_stride_8"]["max_abs_speed_error_mps"]
+    raibert_err = res.summary["tracking_after_stride_8"]["max_abs_speed_error_mps"]
+    assert raibert_err > xmp_err
