@@ -273,15 +273,18 @@ def fig7(out: Path, **_: object) -> list[str]:
     means += [{"case": f"flat {n} (Earth)", "g": r.scenario.gravity_mps2,
                "slope_class": "flat", **command_means(r)["flat"]} for n, r in soils.items()]
     gravities = gravity_runs()
+    # Earth's flat stiff run is the soil comparison's stiff run: listed once.
     means += [{"case": f"flat stiff ({n})", "g": r.scenario.gravity_mps2,
-               "slope_class": "flat", **command_means(r)["flat"]} for n, r in gravities.items()]
+               "slope_class": "flat", **command_means(r)["flat"]} for n, r in gravities.items()
+              if n != "Earth"]
     write_csv(d / "command_means.csv", means)
     for name, r in runs.items():
         _write_scenario(r.scenario, d / "scenarios" / f"{CRATER_PRESETS[name]}.yaml")
     for name, r in soils.items():
         _write_scenario(r.scenario, d / "scenarios" / f"{SOIL_PRESETS[name]}.yaml")
     for name, r in gravities.items():
-        _write_scenario(r.scenario, d / "scenarios" / f"flat-stiff-{name.lower()}.yaml")
+        if name != "Earth":
+            _write_scenario(r.scenario, d / "scenarios" / f"{r.scenario.name}.yaml")
     lines = [str(png)] + [f"{m['case']:<20s} {m['slope_class']:<8s} n={m['n']:3d} "
                           f"gamma_td={m['gamma_td_deg']:6.2f} deg |tau_s|={m['abs_tau_Nm']:.2f}"
                           f" N m" for m in means]

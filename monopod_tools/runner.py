@@ -221,6 +221,10 @@ def run(scenario: Scenario, open_loop: tuple[float, float] | None = None,
         parts_sens.append(seg.sensors)
         parts_ev.append(seg.events)
         new = ctrl.process(as_received(seg.sensors)) if ctrl is not None else []
+        if seg.status not in ("decision", "done"):
+            # the run ended (fall, stuck, ...) on this tick, possibly a liftoff tick too
+            status = seg.status
+            break
         if seg.status == "decision":
             if ctrl is None:
                 cmd = StrideCommand(float(seg.sensors[-1, 0]), plant.stride + 1,
@@ -234,9 +238,6 @@ def run(scenario: Scenario, open_loop: tuple[float, float] | None = None,
             plant.set_command(cmd.touchdown_angle, cmd.stance_torque)
         elif new:
             raise RuntimeError("controller detected a liftoff the motor driver did not")
-        elif seg.status != "done":
-            status = seg.status
-            break
     wall = time.perf_counter() - wall0
     truth = np.concatenate(parts_truth)
     result = RunResult(scenario, status, truth, np.concatenate(parts_sens),

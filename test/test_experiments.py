@@ -57,10 +57,7 @@ def test_fig4_experiment_writes_regenerable_outputs(tmp_path):
 
 # ---- Fig 6 ---------------------------------------------------------------------------------
 
-@pytest.mark.parametrize("body", [pytest.param("Earth", marks=pytest.mark.xfail(strict=True, reason=(
-    "measured: Earth crater run completes but settles ~0.05-0.06 m/s slow (apex speed ~0.54-0.55"
-    " vs 0.6 command; max |dv| = 0.061 m/s over the last 2 m; clearance fine, |dh| = 0.001 m)"))),
-    "Mars", "Moon"])
+@pytest.mark.parametrize("body", BODIES)
 def test_fig6_converges_to_commands(body):
     r = ex.crater_runs()[body]
     assert r.status == "completed", f"{body}: {r.status} at x = {r.truth[-1, 1]:.2f} m"
@@ -69,8 +66,8 @@ def test_fig6_converges_to_commands(body):
 
 
 @pytest.mark.xfail(strict=True, reason=(
-    "measured settle distance (|dv| <= 0.01 m/s, |dh| <= 0.005 m before the crater): Earth never"
-    " (steady apex speed ~0.55 m/s), Mars 0.70 m, Moon 0.49 m - Moon converges sooner than Mars"))
+    "measured settle distance (|dv| <= 0.01 m/s, |dh| <= 0.005 m before the crater): Earth"
+    " 0.50 m, Mars 0.36 m, Moon 0.49 m - not increasing as g decreases"))
 def test_fig6_convergence_in_distance_slower_at_lower_g():
     d = {b: ex.settle_distance(ex.crater_runs()[b]) for b in BODIES}
     assert all(math.isfinite(v) for v in d.values()), d
@@ -99,8 +96,8 @@ def test_fig7_larger_g_needs_larger_stance_torque():
 
 
 @pytest.mark.xfail(strict=True, reason=(
-    "measured mean gamma_td on flat stiff ground: Earth 5.46, Mars 4.44, Moon 4.11 deg (spread"
-    " 29 % of the mean), about as large as the torque's (|tau_s| 1.82, 1.45, 1.36 N m: 31 %)"))
+    "measured mean gamma_td on flat stiff ground: Earth 5.46, Mars 4.43, Moon 4.11 deg (spread"
+    " 29 % of the mean), about as large as the torque's (|tau_s| 1.82, 1.45, 1.36 N m: 30 %)"))
 def test_fig7_gravity_barely_changes_touchdown_angle():
     # "Barely": across a 6x range of g the mean touchdown angles spread by < 20 % of their mean.
     gamma = np.array([ex.command_means(ex.gravity_runs()[b])["flat"]["gamma_td_deg"]
@@ -111,9 +108,9 @@ def test_fig7_gravity_barely_changes_touchdown_angle():
 # ---- Figs 8 and 9 --------------------------------------------------------------------------
 
 @pytest.mark.xfail(strict=True, reason=(
-    "measured: 5 of 35 crater runs do not cross to x = 8 m - falls at g = 0.5 (x = 4.55 m),"
-    " 3.5 (4.02 m), 7.5 (5.18 m), 9.0 (5.01 m); at g = 1.796 (Io) the run completes 18 s but"
-    " stalls at x = 5.04 m"))
+    "measured: 5 of 35 crater runs do not reach x = 8 m - falls at g = 0.62 (x = 5.62 m),"
+    " 1.315 (5.62 m), 3.5 (4.04 m); at g = 0.5 and 1.352 the run lasts its 18 s but stalls at"
+    " x = 4.94 and 5.81 m"))
 def test_gravity_sweep_crosses_crater_at_every_g(gravity_table):
     failed = gravity_table[~gravity_table["crossed"] | (gravity_table["status"] != "completed")]
     assert len(gravity_table) >= 20 and gravity_table["g"].min() <= 0.5 \

@@ -82,7 +82,7 @@ def test_golden_bag_is_stored_with_its_scenario(name):
         n_ticks = round(sc.duration_s * sc.sensors.rate_hz) + 1
         for name_ in SENSOR_NAMES:
             assert info[name_].message_count == n_ticks   # lockstep recording lost nothing
-        assert info[topics.STRIDE_COMMAND.name].message_count >= 30
+        assert info[topics.STRIDE_COMMAND.name].message_count >= 25   # Moon: ~2.6 hops/s
 
 
 def test_crater_bags_cross_the_crater():
@@ -118,7 +118,7 @@ def test_fast_sensor_decoding_equals_rclpy_conversion():
 @pytest.mark.parametrize("name", PRESETS)
 def test_core_replay_reproduces_recorded_commands(name):
     recorded, replayed = replay_bag(_golden(name))
-    assert len(recorded) >= 30
+    assert len(recorded) >= 25
     assert compare_commands(recorded, replayed, tol=1e-9) is None
 
 
