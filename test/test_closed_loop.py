@@ -7,6 +7,7 @@ apex clearance within +-0.02 m.
 from __future__ import annotations
 
 import dataclasses
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -115,3 +116,33 @@ def test_raibert_baseline_runs_on_the_same_plant_and_tracks_worse(fig4):
     xmp_err = fig4.summary["tracking_after_stride_8"]["max_abs_speed_error_mps"]
     raibert_err = res.summary["tracking_after_stride_8"]["max_abs_speed_error_mps"]
     assert raibert_err > xmp_err
+
+
+ROBUSTNESS_SPEC = Path(__file__).resolve().parents[1] / "sweeps" / "robustness.yaml"
+CROSSING_M = 15.0
+
+
+@pytest.fixture(scope="module")
+def robustness(tmp_path_factory):
+    """The campaign of sweeps/robustness.yaml, one row per run."""
+    from monopod_tools.sweep import load_spec, run_sweep
+    spec = load_spec(ROBUSTNESS_SPEC)
+    table = run_sweep(spec, out=tmp_path_factory.mktemp("robust") / "robustness.csv",
+                      workers=2, progress=False)
+    return table
+
+
+@pytest.mark.xfail(strict=True, reason="measured 374/450 = 83.1% (all but one failure on soft "
+                   "soil: soft Earth 32/50 and soft Moon 36/50 fail); target 95%")
+def test_robustness_campaign_crosses_15m_in_95_percent(robustness):
+    ok = robustness["x_max_m"] >= CROSSING_M
+    failures = robustness.loc[~ok, ["terrain.seed", "terrain.soil", "gravity", "status",
+                                    "x_max_m"]]
+    assert ok.mean() >= 0.95, f"{ok.mean():.1%} succeeded; failures:\n{failures.to_string()}"
+
+
+def test_robustness_campaign_is_complete_and_stiff_ground_never_fails(robustness):
+    assert len(robustness) == 450
+    assert set(robustness["terrain.seed"]) == set(range(50))
+    stiff = robustness[robustness["terrain.soil"] == "stiff"]
+    assert (stiff["x_max_m"] >= CROSSING_M).all(), stiff.loc[stiff["x_max_m"] < CROSSING_M]
