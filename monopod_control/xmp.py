@@ -13,7 +13,7 @@ microseconds.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from numba import njit
@@ -112,6 +112,43 @@ class XmpConfig:
         Touchdown points closer than this give no slope estimate (eq 20 ill-conditioned).
     slope_limit_rad : float
         Clip of the slope estimate.
+    slope_filter : bool
+        Estimate the slope with a scalar Kalman filter over the touchdown points instead of
+        eq 20's two-point ratio. The two-point ratio divides the height noise of two ground
+        points (footprint depth and estimator drift: ~3 mm per point on soft ground on
+        Earth, ~1 cm on the Moon) by one stride length, so on soft ground single strides
+        showed +5..+10 deg on a -4 deg downhill; the planned touchdown then lay ~5 cm above
+        the ground. The filter weighs each two-point measurement by its variance
+        ``2 sigma_y^2 / dx^2`` against the previous estimate, whose variance grows with the
+        distance travelled (``slope_rate_var_per_m``), and limits an innovation to
+        ``slope_gate_sigma`` standard deviations (outlier rejection). ``sigma_y`` is learnt
+        online from the ground-height innovations (no per-soil value), starting at
+        ``ground_height_sigma_m``.
+    slope_rate_var_per_m : float
+        Random-walk variance of the terrain slope per metre travelled [rad^2/m].
+    ground_height_sigma_m : float
+        Initial and minimum standard deviation of a touchdown point's height.
+    slope_gate_sigma : float
+        Innovation gate of the slope filter [standard deviations].
+    model_max_ratio_step : float or None
+        Largest relative change of the equivalent stiffness k' between strides, and k' is
+        held at or below the leg's own k (a leg in series with the ground cannot be stiffer
+        than the leg). k' is fitted against the equivalent-leg compression measured from
+        the touchdown ground point, so a ground point off by a centimetre (estimator height
+        error at the touchdown tick on soft ground) gave k' = 675 N/m in one stride of a
+        run whose neighbours read 4300-5000 N/m; with it the hindcast bias jumped by 5 cm
+        and 0.13 m/s and the robot tripped. The soil changes over metres, not within one
+        stride, so the model is allowed to move by this ratio per stride (1 + this, or
+        1 / (1 + this)); b' is limited likewise, with the leg's b as the absolute floor of
+        its step. None disables the limit.
+    max_apex_drop_m : float
+        Largest drop of the body apex asked of one stride: the apex target is held at or
+        above (apex of the flight under way) - this. Losing height and keeping the speed in a
+        single stance takes a vaulting command (gamma_td < 0 with a forward-pushing tau_s)
+        far from the gait the equivalent model was identified around; on a downhill with a
+        lagging slope estimate that command lost ~0.1 m/s per stride and the robot fell. A
+        higher apex than needed only widens the foot clearance, so rises are not limited.
+        None disables the limit.
     solver, stride, identification : options dataclasses
         See :class:`ShootingOptions`, :class:`~monopod_control.equivalent.StrideOptions`,
         :class:`~monopod_control.equivalent.IdentificationOptions`.
@@ -129,6 +166,12 @@ class XmpConfig:
     com_refinement: bool = True
     slope_min_dx_m: float = 0.02
     slope_limit_rad: float = math.radians(10.0)
+    max_apex_drop_m: float | None = 0.01
+    model_max_ratio_step: float | None = 0.15
+    slope_filter: bool = True
+    slope_rate_var_per_m: float = 0.02
+    ground_height_sigma_m: float = 0.002
+    slope_gate_sigma: float = 2.5
     solver: ShootingOptions = field(default_factory=ShootingOptions)
     stride: StrideOptions = field(default_factory=StrideOptions)
     identification: IdentificationOptions = field(default_factory=IdentificationOptions)
@@ -255,6 +298,53 @@ class XmpPolicy:
         self._bias_h = 0.0
         self._bias_v = 0.0
         self._previous: _Decision | None = None
+        self._model: EquivalentModel | None = None   # rate-limited equivalent model
+        self._slope = 0.0                          # slope filter: estimate [rad],
+        self._slope_var = config.slope_limit_rad ** 2   # its variance,
+        self._height_var = config.ground_height_sigma_m ** 2   # ground-point height variance
+
+    def _filtered_slope(self, ctx: StrideContext) -> float:
+        """Slope filter (see :class:`XmpConfig`), updated with the newest touchdown point."""
+        cfg, points = self.config, ctx.ground_points
+        if ctx.stance is None or ctx.grazes or len(points) < 2:
+            return self._slope
+        previous, last = points[-2], points[-1]
+        dx = last.x - previous.x
+        if abs(dx) < cfg.slope_min_dx_m:
+            return self._slope
+        prior_var = self._slope_var + cfg.slope_rate_var_per_m * abs(dx)
+        meas = math.atan((last.y - previous.y) / dx)
+        meas_var = 2.0 * self._height_var / (dx * dx)
+        innov_var = prior_var + meas_var
+        innov = meas - self._slope
+        gate = cfg.slope_gate_sigma * math.sqrt(innov_var)
+        # adapt the point-height variance to the height innovations (robustly clipped)
+        height_innov = min(abs(innov), gate) * abs(dx)
+        self._height_var = max(0.9 * self._height_var + 0.1 * 0.5 * height_innov ** 2,
+                               cfg.ground_height_sigma_m ** 2)
+        gain = prior_var / innov_var
+        self._slope = _clip(self._slope + gain * _clip(innov, gate), cfg.slope_limit_rad)
+        self._slope_var = (1.0 - gain) * prior_var
+        return self._slope
+
+    def _limited_model(self, model: EquivalentModel, ctx: StrideContext) -> EquivalentModel:
+        """The identified model with k', b' rate-limited (see ``model_max_ratio_step``)."""
+        step, robot = self.config.model_max_ratio_step, self.robot
+        if step is None:
+            return model
+        k_max = robot.leg_stiffness_N_per_m
+        k_new = min(model.stiffness_N_per_m, k_max)
+        b_new = model.damping_Ns_per_m
+        prev = self._model
+        if prev is not None:
+            k0, b0 = prev.stiffness_N_per_m, prev.damping_Ns_per_m
+            k_new = min(max(k_new, k0 / (1.0 + step)), k0 * (1.0 + step))
+            db = step * b0 + robot.leg_damping_Ns_per_m
+            b_new = min(max(b_new, b0 - db), b0 + db)
+        if ctx.grazes and prev is not None:
+            k_new, b_new = prev.stiffness_N_per_m, prev.damping_Ns_per_m
+        self._model = replace(model, stiffness_N_per_m=k_new, damping_Ns_per_m=max(b_new, 0.0))
+        return self._model
 
     def _params(self, com: np.ndarray, ground_y: float, model: EquivalentModel) -> np.ndarray:
         """Argument pack of the stride kernel after (gamma, tau), see :func:`solve_shooting`."""
@@ -291,12 +381,16 @@ class XmpPolicy:
         if ctx.stance is None:
             model = nominal_model(robot)
         else:
-            model = identify(ctx.stance, points[-1], robot, cfg.identification)
+            model = self._limited_model(
+                identify(ctx.stance, points[-1], robot, cfg.identification), ctx)
         # next touchdown point (eqs 20-23)
         last = points[-1] if points else ctx.initial_ground
-        slope = slope_estimate(points[-2] if len(points) > 1 else None,
-                               points[-1] if points else None,
-                               cfg.slope_min_dx_m, cfg.slope_limit_rad)
+        if cfg.slope_filter:
+            slope = self._filtered_slope(ctx)
+        else:
+            slope = slope_estimate(points[-2] if len(points) > 1 else None,
+                                   points[-1] if points else None,
+                                   cfg.slope_min_dx_m, cfg.slope_limit_rad)
         com = center_of_mass(ctx.body, ctx.foot, robot)
         gamma_prev = self._previous.gamma if self._previous is not None else 0.0
         if cfg.com_refinement:
@@ -307,7 +401,10 @@ class XmpPolicy:
         h_des = desired_apex_height(ctx.targets.clearance_m, td.y)          # eq 24
         apex_h, apex_v = apex_from_liftoff(com, robot, g)
         self._update_bias(ctx, com, model, apex_h, apex_v)
-        h_target = h_des + self._bias_h
+        h_aim = h_des
+        if cfg.max_apex_drop_m is not None:
+            h_aim = max(h_des, apex_h - cfg.max_apex_drop_m)
+        h_target = h_aim + self._bias_h
         v_target = ctx.targets.speed_mps + self._bias_v
         # 2-D shooting (spec 4.3 A), warm-started from the previous stride
         prev = self._previous
@@ -323,7 +420,7 @@ class XmpPolicy:
         return StrideDecision(gamma, tau, {
             "predicted_td_x": td.x, "predicted_td_y": td.y,
             "predicted_flight_time": td.flight_time, "flagged": td.flagged,
-            "slope_est": slope, "h_des": h_des, "h_target": h_target, "v_target": v_target,
+            "slope_est": slope, "h_des": h_des, "h_aim": h_aim, "h_target": h_target, "v_target": v_target,
             "bias_h": self._bias_h, "bias_v": self._bias_v,
             "apex_h_est": apex_h, "apex_vx_est": apex_v,
             "k_eq": model.stiffness_N_per_m, "b_eq": model.damping_Ns_per_m,

@@ -132,8 +132,6 @@ def robustness(tmp_path_factory):
     return table
 
 
-@pytest.mark.xfail(strict=True, reason="measured 374/450 = 83.1% (all but one failure on soft "
-                   "soil: soft Earth 32/50 and soft Moon 36/50 fail); target 95%")
 def test_robustness_campaign_crosses_15m_in_95_percent(robustness):
     ok = robustness["x_max_m"] >= CROSSING_M
     failures = robustness.loc[~ok, ["terrain.seed", "terrain.soil", "gravity", "status",

@@ -142,11 +142,16 @@ def test_graze_reissues_pending_command():
     assert len(ctrl.stride_log) == n_log
 
 
-def test_set_targets_applies_to_next_decision():
+def test_set_targets_applies_to_next_decision_ramped_per_stride():
     ctrl, _, _, _, _ = closed_loop(5, targets_at=(3, {"speed_mps": 0.4}))
     log = ctrl.stride_log
-    assert [d["speed_target"] for d in log] == [0.6] * 4 + [0.4] * 2
+    # max_speed_step_mps = 0.1: the new target is reached one bounded step per stride
+    assert [d["speed_target"] for d in log] == pytest.approx([0.6] * 4 + [0.5, 0.4])
+    assert [d["speed_command"] for d in log] == [0.6] * 4 + [0.4] * 2
     assert ctrl.targets.clearance_m == 0.32
+    fast = ControllerConfig(max_speed_step_mps=1.0)
+    ctrl, _, _, _, _ = closed_loop(5, config=fast, targets_at=(3, {"speed_mps": 0.4}))
+    assert [d["speed_target"] for d in ctrl.stride_log] == [0.6] * 4 + [0.4] * 2
 
 
 def test_raibert_selectable():
