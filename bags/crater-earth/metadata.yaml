@@ -2,10 +2,10 @@ rosbag2_bagfile_information:
   version: 9
   storage_identifier: mcap
   duration:
-    nanoseconds: 10939454953
+    nanoseconds: 7405420387
   starting_time:
-    nanoseconds_since_epoch: 1797171597649461219
-  message_count: 47186
+    nanoseconds_since_epoch: 1797172536188696270
+  message_count: 47349
   topics_with_message_count:
   - topic_metadata:
       name: /monopod/stride_command
@@ -28,7 +28,7 @@ rosbag2_bagfile_information:
           nsec: 0
         avoid_ros_namespace_conventions: false
       type_description_hash: RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
-    message_count: 51
+    message_count: 52
   - topic_metadata:
       name: /monopod/state_estimate
       type: nav_msgs/msg/Odometry
@@ -116,7 +116,7 @@ rosbag2_bagfile_information:
           nsec: 0
         avoid_ros_namespace_conventions: false
       type_description_hash: RIHS01_692f7a66e93a3c83e71765d033b60349ba68023a8c689a79e48078bcb5c58564
-    message_count: 10829
+    message_count: 10991
   - topic_metadata:
       name: /monopod/foot_force
       type: geometry_msgs/msg/WrenchStamped
@@ -190,10 +190,10 @@ rosbag2_bagfile_information:
   files:
   - path: crater-earth_0.mcap
     starting_time:
-      nanoseconds_since_epoch: 1797171597649461219
+      nanoseconds_since_epoch: 1797172536188696270
     duration:
-      nanoseconds: 10939454953
-    message_count: 47186
+      nanoseconds: 7405420387
+    message_count: 47349
   custom_data:
     compression: zstd
   ros_distro: jazzy

@@ -2,10 +2,10 @@ rosbag2_bagfile_information:
   version: 9
   storage_identifier: mcap
   duration:
-    nanoseconds: 12798519430
+    nanoseconds: 9507154080
   starting_time:
-    nanoseconds_since_epoch: 1797171635333946126
-  message_count: 47345
+    nanoseconds_since_epoch: 1797172561782034900
+  message_count: 47152
   topics_with_message_count:
   - topic_metadata:
       name: /monopod/stride_command
@@ -28,7 +28,7 @@ rosbag2_bagfile_information:
           nsec: 0
         avoid_ros_namespace_conventions: false
       type_description_hash: RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
-    message_count: 38
+    message_count: 37
   - topic_metadata:
       name: /monopod/state_estimate
       type: nav_msgs/msg/Odometry
@@ -116,7 +116,7 @@ rosbag2_bagfile_information:
           nsec: 0
         avoid_ros_namespace_conventions: false
       type_description_hash: RIHS01_692f7a66e93a3c83e71765d033b60349ba68023a8c689a79e48078bcb5c58564
-    message_count: 11001
+    message_count: 10809
   - topic_metadata:
       name: /monopod/foot_force
       type: geometry_msgs/msg/WrenchStamped
@@ -190,10 +190,10 @@ rosbag2_bagfile_information:
   files:
   - path: crater-mars_0.mcap
     starting_time:
-      nanoseconds_since_epoch: 1797171635333946126
+      nanoseconds_since_epoch: 1797172561782034900
     duration:
-      nanoseconds: 12798519430
-    message_count: 47345
+      nanoseconds: 9507154080
+    message_count: 47152
   custom_data:
     compression: zstd
   ros_distro: jazzy

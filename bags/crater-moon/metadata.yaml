@@ -2,10 +2,10 @@ rosbag2_bagfile_information:
   version: 9
   storage_identifier: mcap
   duration:
-    nanoseconds: 11971626482
+    nanoseconds: 7408136221
   starting_time:
-    nanoseconds_since_epoch: 1797171660008761389
-  message_count: 46333
+    nanoseconds_since_epoch: 1797172592986344994
+  message_count: 47288
   topics_with_message_count:
   - topic_metadata:
       name: /monopod/stride_command
@@ -28,7 +28,7 @@ rosbag2_bagfile_information:
           nsec: 0
         avoid_ros_namespace_conventions: false
       type_description_hash: RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
-    message_count: 29
+    message_count: 28
   - topic_metadata:
       name: /monopod/state_estimate
       type: nav_msgs/msg/Odometry
@@ -50,7 +50,7 @@ rosbag2_bagfile_information:
           nsec: 0
         avoid_ros_namespace_conventions: false
       type_description_hash: RIHS01_3cc97dc7fb7502f8714462c526d369e35b603cfc34d946e3f2eda2766dfec6e0
-    message_count: 1082
+    message_count: 1101
   - topic_metadata:
       name: /monopod/ground_truth
       type: nav_msgs/msg/Odometry
@@ -72,7 +72,7 @@ rosbag2_bagfile_information:
           nsec: 0
         avoid_ros_namespace_conventions: false
       type_description_hash: RIHS01_3cc97dc7fb7502f8714462c526d369e35b603cfc34d946e3f2eda2766dfec6e0
-    message_count: 1010
+    message_count: 1101
   - topic_metadata:
       name: /monopod/ground_truth/terrain
       type: geometry_msgs/msg/Vector3Stamped
@@ -94,7 +94,7 @@ rosbag2_bagfile_information:
           nsec: 0
         avoid_ros_namespace_conventions: false
       type_description_hash: RIHS01_d4829622288cbb443886e7ea94ea5671a3b1be6bab4ad04224432a65f7d7887a
-    message_count: 1010
+    message_count: 1101
   - topic_metadata:
       name: /clock
       type: rosgraph_msgs/msg/Clock
@@ -116,7 +116,7 @@ rosbag2_bagfile_information:
           nsec: 0
         avoid_ros_namespace_conventions: false
       type_description_hash: RIHS01_692f7a66e93a3c83e71765d033b60349ba68023a8c689a79e48078bcb5c58564
-    message_count: 10199
+    message_count: 10954
   - topic_metadata:
       name: /monopod/foot_force
       type: geometry_msgs/msg/WrenchStamped
@@ -190,10 +190,10 @@ rosbag2_bagfile_information:
   files:
   - path: crater-moon_0.mcap
     starting_time:
-      nanoseconds_since_epoch: 1797171660008761389
+      nanoseconds_since_epoch: 1797172592986344994
     duration:
-      nanoseconds: 11971626482
-    message_count: 46333
+      nanoseconds: 7408136221
+    message_count: 47288
   custom_data:
     compression: zstd
   ros_distro: jazzy
