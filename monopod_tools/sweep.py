@@ -10,9 +10,9 @@ A SPEC is a YAML file::
     window_m: [0.0, 8.0]          # optional: work and CoT over body x in [from, to]
     out: results.csv              # optional default table (.csv or .parquet), relative to SPEC
 
-Runs are keyed by a hash of their full scenario (and window): rows are appended to the table as
-runs finish, and a rerun skips every key already in it, so an interrupted sweep resumes where it
-stopped. Runs go to a Dask cluster: a LocalCluster on loopback with one single-threaded worker
+Runs are keyed by a hash of their full scenario (and window) and of the installed code: rows
+are appended to the table as runs finish, and a rerun skips every key already in it, so an
+interrupted sweep resumes where it stopped (and a code change reruns everything). Runs go to a Dask cluster: a LocalCluster on loopback with one single-threaded worker
 process per core by default, or an existing scheduler (``--scheduler``); ``--workers 1`` runs
 in this process.
 """
@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import functools
 import hashlib
 import io
 import itertools
@@ -148,9 +149,21 @@ def points(spec: SweepSpec) -> list[tuple[dict[str, Any], Scenario]]:
     return out
 
 
+@functools.cache
+def code_version() -> str:
+    """Hash of this installation's source: a row computed by other code is not reused."""
+    root = Path(__file__).resolve().parents[1]
+    digest = hashlib.sha256()
+    for package in ("monopod_sim", "monopod_control", "monopod_msgs_py", "monopod_tools"):
+        for path in sorted((root / package).rglob("*.py")):
+            digest.update(path.read_bytes())
+    return digest.hexdigest()[:16]
+
+
 def run_key(sc: Scenario, window_m: tuple[float, float] | None) -> str:
-    """Hash of everything that determines a row."""
-    blob = json.dumps({"scenario": sc.to_dict(), "window_m": window_m}, sort_keys=True)
+    """Hash of everything that determines a row: the scenario, the window and the code."""
+    blob = json.dumps({"scenario": sc.to_dict(), "window_m": window_m,
+                       "code": code_version()}, sort_keys=True)
     return hashlib.sha256(blob.encode()).hexdigest()[:20]
 
 
