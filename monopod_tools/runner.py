@@ -27,6 +27,7 @@ from monopod_sim.scenario import Scenario, ScenarioError, build_dataclass
 from monopod_tools.metrics import stride_table, summarize
 
 CONTROLLER_KINDS = ("xmp", "raibert", "open_loop")
+MAX_SEGMENT_TICKS = 2048
 
 
 @dataclass
@@ -212,7 +213,9 @@ def run(scenario: Scenario, open_loop: tuple[float, float] | None = None,
             c = changes.pop(0)
             change_ticks.pop(0)
             ctrl.set_targets(speed_mps=c.speed_mps, clearance_m=c.clearance_m)
-        horizon = n_total - done
+        # A stride is a few hundred ticks; asking for more only allocates (and pages in)
+        # output buffers that a decision leaves unused.
+        horizon = min(n_total - done, MAX_SEGMENT_TICKS)
         if change_ticks:
             horizon = min(horizon, max(change_ticks[0] - done, 1))
         seg = plant.advance(horizon)
