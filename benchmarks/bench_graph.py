@@ -32,11 +32,16 @@ import sys, time, dataclasses, numpy as np, rclpy
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from sensor_msgs.msg import Imu
-from monopod_msgs_py import topics
+from monopod_msgs_py import convert, topics
 rclpy.init(args=[]); node = Node("bench_probe"); got = []
 qos = dataclasses.replace(topics.SENSOR_QOS, depth=1000).profile()
 node.create_subscription(Imu, topics.IMU.name,
     lambda m: got.append((time.monotonic_ns(), convert.time_to_ns(m.header.stamp))), qos)
+# the simulator starts once every sensor topic has its subscribers: take part in all three
+from geometry_msgs.msg import WrenchStamped
+from sensor_msgs.msg import JointState
+node.create_subscription(WrenchStamped, topics.FOOT_FORCE.name, lambda m: None, qos)
+node.create_subscription(JointState, topics.JOINT_STATES.name, lambda m: None, qos)
 ex = EventsExecutor(); ex.add_node(node); end = time.monotonic() + float(sys.argv[1])
 while time.monotonic() < end: ex.spin_once(timeout_sec=0.05)
 np.save(sys.argv[2], np.array(got, dtype=np.int64))
