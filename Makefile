@@ -22,7 +22,7 @@ $(STAMP): requirements.txt setup.py
 	touch $(STAMP)
 
 demo: $(STAMP)
-	$(VENV)/bin/monopod experiment fig4 --out $(OUT)/fig4
+	$(VENV)/bin/monopod experiment fig4 --out $(OUT)
 
 # pytest exits 5 when it collects nothing: a suite that runs no test is a failure here.
 test: $(STAMP)

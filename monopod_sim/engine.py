@@ -310,15 +310,13 @@ def apply_event(kind: int, t: float, s: np.ndarray, h: np.ndarray, p: np.ndarray
 def integrate_interval(t: float, t_end: float, s: np.ndarray, h: np.ndarray, p: np.ndarray,
                        table: np.ndarray, x0: float, dx: float, memory: np.ndarray,
                        dt_try: np.ndarray, w: np.ndarray, events: np.ndarray,
-                       c: np.ndarray, scratch: np.ndarray) -> int:
+                       c: np.ndarray, scratch: np.ndarray, kinds: np.ndarray) -> int:
     """Integrate from t to t_end with the hybrid events; returns a kernel status code.
 
-    ``w[0]`` is rhs(s) on return (the left-limit derivative at t_end, used by the IMU).
+    ``w[0]`` is rhs(s) on return (the left-limit derivative at t_end, used by the IMU);
+    ``scratch`` (4 x N_S) and ``kinds`` are work space, allocated once per :func:`advance`.
     """
-    s_new, tmp = scratch[0], scratch[1]
-    kinds = np.zeros(MAX_ACTIVE_EVENTS, dtype=np.int64)
-    v_old = np.zeros(MAX_ACTIVE_EVENTS)
-    v_new = np.zeros(MAX_ACTIVE_EVENTS)
+    s_new, tmp, v_old, v_new = scratch[0], scratch[1], scratch[2], scratch[3]
     rhs(s, h, p, w[0])
     rtol, atol = p[P_RTOL], p[P_ATOL]
     fresh = True  # event values at s must be (re)computed
@@ -488,7 +486,8 @@ def advance(s: np.ndarray, h: np.ndarray, c: np.ndarray, last_row: np.ndarray,
     output counts across calls; ``noise[j]`` are the standard-normal draws of the j-th new tick.
     """
     w = new_work()
-    scratch = np.empty((2, N_S))
+    scratch = np.zeros((4, N_S))
+    kinds = np.zeros(MAX_ACTIVE_EVENTS, dtype=np.int64)
     rhs(s, h, p, w[0])
     c[C_N_SENS] = 0
     c[C_N_EV] = 0
@@ -515,7 +514,8 @@ def advance(s: np.ndarray, h: np.ndarray, c: np.ndarray, last_row: np.ndarray,
                     return ST_DECISION
         h[H_TAU] = driver_torque(last_row, c[C_IN_CONTACT] == 1, cmd, p)
         status = integrate_interval(t, tick_time(c[C_TICK] + 1, p), s, h, p, table, x0, dx,
-                                    memory, dt_try, w, events_out, c, scratch)
+                                    memory, dt_try, w, events_out, c, scratch,
+                                    kinds)
         if status != ST_DONE:
             return status
         c[C_TICK] += 1
