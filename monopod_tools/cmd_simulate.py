@@ -27,7 +27,6 @@ def _load(args: argparse.Namespace) -> scenario.Scenario:
 
 
 def _report(result, out: Path, fmt: str) -> int:
-    from monopod_tools.runner import RunResult  # noqa: F401  (typing only)
     result.write(out, fmt)
     s = result.summary
     keys = ("status", "duration_s", "distance_m", "strides", "mean_speed_mps",

@@ -11,13 +11,12 @@ import json
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
 from monopod_control.controller import Controller, ControllerConfig
 from monopod_control.estimator import EstimatorConfig
-from monopod_control.params import ControllerSetup, TargetChange
+from monopod_control.params import ControllerSetup, TargetChange, TargetSchedule
 from monopod_control.raibert import RaibertConfig
 from monopod_control.xmp import XmpConfig
 from monopod_msgs_py.samples import SENSOR_FIELDS, StateEstimate, StrideCommand
@@ -170,13 +169,8 @@ def controller_setup(scenario: Scenario, plant: Plant) -> ControllerSetup:
                            initial_estimate(scenario, plant), scenario.sensors.rate_hz, changes)
 
 
-def build_controller(scenario: Scenario, plant: Plant) -> Controller:
-    """The scenario's controller, released with the plant's initial state."""
-    return controller_setup(scenario, plant).build()
-
-
 def run(scenario: Scenario, open_loop: tuple[float, float] | None = None,
-        controller: Any = None) -> RunResult:
+        controller: Controller | None = None) -> RunResult:
     """Simulate a scenario closed-loop (or open-loop with fixed per-stride commands).
 
     Parameters
@@ -192,32 +186,31 @@ def run(scenario: Scenario, open_loop: tuple[float, float] | None = None,
     open_loop = open_loop if open_loop is not None else open_loop_command(scenario)
     plant = Plant(scenario.plant_params(), scenario.build_terrain(), scenario.initial,
                   seed=scenario.seed)
-    ctrl = None
+    ctrl = schedule = None
     if open_loop is None:
-        ctrl = controller if controller is not None else build_controller(scenario, plant)
+        setup = controller_setup(scenario, plant)
+        ctrl = controller if controller is not None else setup.build()
+        schedule = TargetSchedule(setup)  # the controller node's rule for target changes
         first = ctrl.initial_command()
     else:
         first = StrideCommand(0.0, 1, float(open_loop[0]), float(open_loop[1]))
     commands = [first]
     plant.set_command(first.touchdown_angle, first.stance_torque)
-    rate = scenario.sensors.rate_hz
-    n_total = int(round(scenario.duration_s * rate)) + 1
-    changes = sorted(scenario.commands, key=lambda c: c.t_s)
-    change_ticks = [int(round(c.t_s * rate)) for c in changes]
+    n_total = int(round(scenario.duration_s * scenario.sensors.rate_hz)) + 1
     parts_truth, parts_sens, parts_ev = [], [], []
     status = "completed"
     done = 0
     wall0 = time.perf_counter()
     while done < n_total:
-        while changes and change_ticks[0] <= done and ctrl is not None:
-            c = changes.pop(0)
-            change_ticks.pop(0)
-            ctrl.set_targets(speed_mps=c.speed_mps, clearance_m=c.clearance_m)
         # A stride is a few hundred ticks; asking for more only allocates (and pages in)
         # output buffers that a decision leaves unused.
         horizon = min(n_total - done, MAX_SEGMENT_TICKS)
-        if change_ticks:
-            horizon = min(horizon, max(change_ticks[0] - done, 1))
+        if schedule is not None:
+            for change in schedule.due(done):
+                ctrl.set_targets(speed_mps=change.speed_mps, clearance_m=change.clearance_m)
+            pending = next((tick for tick in schedule.ticks if tick > done), None)
+            if pending is not None:
+                horizon = min(horizon, pending - done)
         seg = plant.advance(horizon)
         done += seg.sensors.shape[0]
         parts_truth.append(seg.truth)
