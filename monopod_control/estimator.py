@@ -382,9 +382,13 @@ def _run(ticks: np.ndarray, X: np.ndarray, P: np.ndarray, aux: np.ndarray, k: np
             den = 1.0 + k[K_DAMP] * ydot
             u_load = (fn / (den if den > 0.1 else 0.1)) ** k[K_SINK_EXP]
             if touchdown:
-                aux[A_U0], aux[A_UMAX], aux[A_REST] = u_load, u_load, 0.0
-            elif aux[A_REST] == 0.0 and u_load < aux[A_UMAX]:
-                aux[A_REST] = 1.0
+                aux[A_U0], aux[A_UMAX] = u_load, u_load
+            # elastoplastic re-loading rule: below the stance's peak the soil follows the
+            # (elastic) unloading law, beyond it virgin loading again. A one-way switch at
+            # the first dip of u made a noise dip on a slow low-g loading ramp (14 of 38 N)
+            # an "unloading" for the rest of the stance, and the sink model then pulled the
+            # height estimate up by 3 cm in one stance.
+            aux[A_REST] = 1.0 if u_load < aux[A_UMAX] else 0.0
             if aux[A_REST] == 0.0:
                 u = u_load
                 aux[A_UMAX] = u_load
