@@ -11,6 +11,16 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+# The paper's impact-end force (section 5: 5 N) for its 4.5 kg robot on Earth, as a fraction
+# of the robot's weight: the touchdown threshold is this share of the weight, so the rule
+# means the same on every body (5 N is 4x the whole weight on Ceres).
+TOUCHDOWN_WEIGHT_FRACTION = 5.0 / (4.5 * 9.81)
+# ... but never closer to zero than this many standard deviations of the force noise: one
+# flight sample in ~5e8 crosses it (a 1 kHz, 30 s run has 3e4), where 0.14 N on Ceres would
+# be crossed by noise several times a second.
+TOUCHDOWN_NOISE_SIGMAS = 6.0
+# Liftoff at half the touchdown force: the hysteresis keeps noise from chattering the phase.
+LIFTOFF_FRACTION = 0.5
 
 @dataclass(frozen=True)
 class ContactThresholds:
@@ -27,6 +37,29 @@ class ContactThresholds:
 
     touchdown_N: float = 5.0
     liftoff_N: float = 2.5
+
+    @classmethod
+    def for_robot(cls, total_mass_kg: float, gravity_mps2: float,
+                  force_std_N: float) -> "ContactThresholds":
+        """The rule scaled to the robot's weight and its force sensor's noise.
+
+        ``touchdown_N = max(TOUCHDOWN_WEIGHT_FRACTION * (M + m) g,
+        TOUCHDOWN_NOISE_SIGMAS * force_std_N)`` and ``liftoff_N = LIFTOFF_FRACTION *
+        touchdown_N``: 5.0 / 2.5 N for the paper's robot on Earth, 1.89 / 0.95 N on Mars,
+        1.2 / 0.6 N (the noise floor of a 0.2 N sensor) on the Moon and below.
+
+        Parameters
+        ----------
+        total_mass_kg : float
+            Body + foot mass M + m [kg].
+        gravity_mps2 : float
+            g [m/s^2].
+        force_std_N : float
+            Standard deviation of the axial force sensor's noise per sample [N].
+        """
+        touchdown = max(TOUCHDOWN_WEIGHT_FRACTION * total_mass_kg * gravity_mps2,
+                        TOUCHDOWN_NOISE_SIGMAS * force_std_N)
+        return cls(touchdown, LIFTOFF_FRACTION * touchdown)
 
     def __post_init__(self) -> None:
         if not 0.0 < self.liftoff_N <= self.touchdown_N:

@@ -342,7 +342,11 @@ def integrate_interval(t: float, t_end: float, s: np.ndarray, h: np.ndarray, p: 
         prepared = False
         for j in range(n_k):
             v_new[j] = event_value(kinds[j], s_new, h, p, table, x0, dx, memory)
-            if v_old[j] < 0.0 and v_new[j] >= 0.0:
+            # A touchdown function can start at exactly zero: an impact that ends with the
+            # foot still sinking sets the re-entry depth to where the foot is. Leaving zero
+            # upward is then a crossing; without it the foot fell through the ground.
+            if (v_old[j] < 0.0 and v_new[j] >= 0.0) or (
+                    kinds[j] == EV_TOUCHDOWN and v_old[j] == 0.0 and v_new[j] > 0.0):
                 if not prepared:
                     prepare_dense(s, s_new, dt, w)
                     prepared = True

@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from monopod_msgs_py.contact_rule import ContactThresholds
+from monopod_msgs_py.contact_rule import TOUCHDOWN_WEIGHT_FRACTION, ContactThresholds
 from monopod_msgs_py.robot import RobotParams
 
 GRAVITY_PRESETS_MPS2: dict[str, float] = {
@@ -98,8 +98,11 @@ class ContactModel:
         Hertz exponent (1.5, non-adhesive contact).
     c_a : float
         Damping factor of eq 2, b_g = 1.5 c_a k_g.
-    impact_end_force_N : float
-        The impact ends when F_n drops below this (section 5: 5 N).
+    impact_end_force_N : float or None
+        The impact ends when F_n drops below this. None (default): the paper's 5 N
+        (section 5) for its 4.5 kg robot on Earth scaled to the robot's weight
+        (:func:`impact_end_force`), so that an impact does not end while the foot still
+        carries the whole weight at low g (5 N is 4x the robot's weight on Ceres).
     stick_speed_mps : float
         Slip turns to stick below this tangential foot speed (section 5: 1e-4 m/s).
     cell_size_m : float
@@ -108,7 +111,7 @@ class ContactModel:
 
     n: float = 1.5
     c_a: float = 0.2
-    impact_end_force_N: float = 5.0
+    impact_end_force_N: float | None = None
     stick_speed_mps: float = 1e-4
     cell_size_m: float = 0.01
 
@@ -117,7 +120,8 @@ class ContactModel:
             raise ValueError(f"contact.n must be >= 1, got {self.n!r}")
         if self.c_a < 0:
             raise ValueError(f"contact.c_a must be >= 0, got {self.c_a!r}")
-        if self.impact_end_force_N < 0 or self.stick_speed_mps < 0:
+        if (self.impact_end_force_N is not None and not self.impact_end_force_N >= 0) \
+                or not self.stick_speed_mps >= 0:
             raise ValueError("contact.impact_end_force_N and stick_speed_mps must be >= 0")
         if not self.cell_size_m > 0:
             raise ValueError(f"contact.cell_size_m must be > 0, got {self.cell_size_m!r}")
@@ -211,7 +215,8 @@ class PlantParams:
             r.body_mass_kg, r.foot_mass_kg, r.leg_rest_length_m, r.leg_stiffness_N_per_m,
             r.leg_damping_Ns_per_m, self.gravity_mps2, r.torque_limit_Nm)
         p[[P_N, P_CA, P_FEND, P_VSTICK, P_CELL]] = (
-            c.n, c.c_a, c.impact_end_force_N, c.stick_speed_mps, c.cell_size_m)
+            c.n, c.c_a, impact_end_force(c, r, self.gravity_mps2), c.stick_speed_mps,
+            c.cell_size_m)
         p[[P_KP, P_KD, P_TD_THR, P_LO_THR, P_RATE]] = (
             d.kp_Nm_per_rad, d.kd_Nms_per_rad, th.touchdown_N, th.liftoff_N, s.rate_hz)
         p[[P_RTOL, P_ATOL, P_FALL_H, P_MAX_STANCE]] = (
@@ -220,3 +225,11 @@ class PlantParams:
             s.force_std_N, s.leg_angle_resolution_rad, s.leg_length_resolution_m,
             s.leg_angle_rate_std, s.leg_length_rate_std, s.accel_std_mps2, s.gyro_std_radps)
         return p
+
+
+def impact_end_force(contact: ContactModel, robot: RobotParams, gravity_mps2: float) -> float:
+    """The force below which an impact ends [N]: the configured one, or the paper's 5 N
+    scaled to the robot's weight (the contact rule's touchdown share of it)."""
+    if contact.impact_end_force_N is not None:
+        return contact.impact_end_force_N
+    return TOUCHDOWN_WEIGHT_FRACTION * robot.total_mass_kg * gravity_mps2

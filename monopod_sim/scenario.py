@@ -76,7 +76,7 @@ class Scenario:
     terrain: TerrainSpec = field(default_factory=TerrainSpec)
     initial: InitialState = field(default_factory=InitialState)
     driver: DriverParams = field(default_factory=DriverParams)
-    thresholds: ContactThresholds = field(default_factory=ContactThresholds)
+    thresholds: ContactThresholds | None = None
     sensors: SensorNoise = field(default_factory=SensorNoise)
     integrator: IntegratorParams = field(default_factory=IntegratorParams)
     controller: dict = field(default_factory=lambda: {"kind": "xmp"})
@@ -89,10 +89,20 @@ class Scenario:
         """Gravity [m/s^2]."""
         return resolve_gravity(self.gravity)
 
+    @property
+    def contact_thresholds(self) -> ContactThresholds:
+        """The contact rule of the motor driver and the controller: the scenario's
+        ``thresholds`` section, or (none given) the rule scaled to the robot's weight and
+        force-sensor noise (:meth:`ContactThresholds.for_robot`)."""
+        if self.thresholds is not None:
+            return self.thresholds
+        return ContactThresholds.for_robot(self.robot.total_mass_kg, self.gravity_mps2,
+                                           self.sensors.force_std_N)
+
     def plant_params(self) -> PlantParams:
         """The plant's parameters."""
         return PlantParams(self.robot, self.gravity_mps2, self.contact, self.driver,
-                           self.thresholds, self.sensors, self.integrator)
+                           self.contact_thresholds, self.sensors, self.integrator)
 
     def build_terrain(self) -> terrain_mod.Terrain:
         """A fresh terrain (no impacts yet)."""
@@ -194,7 +204,9 @@ def from_dict(data: Any) -> Scenario:
                 "terrain": TerrainSpec}
     kwargs: dict[str, Any] = {}
     for key, value in data.items():
-        if key in sections:
+        if key == "thresholds" and value is None:
+            kwargs[key] = None            # derived from the robot (Scenario.contact_thresholds)
+        elif key in sections:
             kwargs[key] = build_dataclass(sections[key], value, key)
         elif key == "commands":
             if not isinstance(value, list):

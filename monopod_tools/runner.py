@@ -165,7 +165,8 @@ def controller_setup(scenario: Scenario, plant: Plant) -> ControllerSetup:
     ground = float(plant.terrain.height(scenario.initial.x_m))
     config = dataclasses.replace(config, initial_ground_height_m=ground)
     changes = tuple(TargetChange(c.t_s, c.speed_mps, c.clearance_m) for c in scenario.commands)
-    return ControllerSetup(config, scenario.robot, scenario.gravity_mps2, scenario.thresholds,
+    return ControllerSetup(config, scenario.robot, scenario.gravity_mps2,
+                           scenario.contact_thresholds,
                            initial_estimate(scenario, plant), scenario.sensors.rate_hz, changes)
 
 

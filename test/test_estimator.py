@@ -252,7 +252,7 @@ def plant_errors(result, distance_m: float = RUN_DISTANCE_M):
     sc = result.scenario
     initial = StateEstimate(0.0, truth[0, col["x"]], truth[0, col["y"]], truth[0, col["vx"]],
                             truth[0, col["vy"]], False)
-    out = BodyEstimator(sc.robot, sc.gravity_mps2, sc.thresholds, initial).update(ticks)
+    out = BodyEstimator(sc.robot, sc.gravity_mps2, sc.contact_thresholds, initial).update(ticks)
     assert truth[-1, col["x"]] > distance_m, "run too short"
     n = int(np.argmax(truth[:, col["x"]] > distance_m))
     err_x = out[:n, 0] - truth[:n, col["x"]]

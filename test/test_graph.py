@@ -143,8 +143,8 @@ def test_killed_controller_makes_simulator_hold_safe_command(tmp_path):
     contact = False
     checked = 0
     for k in range(len(rows) - 1):
-        contact = next_in_contact(contact, rows[k, 1], sc.thresholds.touchdown_N,
-                                  sc.thresholds.liftoff_N)
+        contact = next_in_contact(contact, rows[k, 1], sc.contact_thresholds.touchdown_N,
+                                  sc.contact_thresholds.liftoff_N)
         if rows[k, 0] >= t_hold + 1e-3 and round((rows[k + 1, 0] - rows[k, 0]) * 1e3) == 1:
             want = 0.0 if contact else float(np.clip(-kp * rows[k, 3] - kd * rows[k, 5],
                                                       -limit, limit))
