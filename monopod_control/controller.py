@@ -9,6 +9,7 @@ ticks one at a time or in batches gives bit-identical results.
 """
 from __future__ import annotations
 
+import logging
 from collections import deque
 from dataclasses import dataclass, field, replace
 from typing import Any, Protocol
@@ -16,6 +17,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from monopod_control.decision import StrideContext, StridePolicy, Targets
+from monopod_control.feasibility import GaitLimits, gait_limits
 from monopod_control.estimator import BodyEstimator, EstimatorConfig
 from monopod_control.raibert import RaibertConfig, RaibertPolicy
 from monopod_control.stance_log import StanceLog, stance_rows
@@ -26,6 +28,7 @@ from monopod_msgs_py.robot import RobotParams
 from monopod_msgs_py.samples import COL, StateEstimate, StrideCommand
 
 ALGORITHMS = ("xmp", "raibert")
+_LOG = logging.getLogger("monopod_control")
 # Columns of the estimator output (see :class:`StateEstimator`).
 EST_BODY, EST_FOOT, EST_FOOT_VEL, EST_CONTACT = slice(0, 4), slice(4, 8), slice(6, 8), 8
 GROUND_POINTS_KEPT = 2   # eq 20 needs the last two touchdown points
@@ -62,9 +65,10 @@ class ControllerConfig:
         identified around the current gait, and one stride's energy change is limited by the
         torque limit, so a step from 0.3 to 0.9 m/s in one stride would make the robot fall.
     min_foot_clearance_m : float
-        The clearance target is held at or above leg length + this: a body apex lower than
-        the leg is long leaves no room for the swinging foot, so no flight phase reaches it
-        (a request for less is clamped, and the log shows both values).
+        The clearance must be at least leg length + this: a body apex lower than the leg is
+        long leaves no room for the swinging foot, so no flight phase reaches it. With the
+        speed bound of :mod:`monopod_control.feasibility` it makes the gait limits: initial
+        targets beyond them are refused, later changes are clamped (both values logged).
     min_stance_s : float
         A contact shorter than this is a graze, not a stance (e.g. the foot clipping the rim
         of its own footprint while it swings forward after liftoff): its liftoff re-issues
@@ -124,11 +128,18 @@ class Controller:
                  estimator: StateEstimator | None = None) -> None:
         self.config = config
         self.robot = robot
+        self._gravity = gravity_mps2
         self._estimator = estimator if estimator is not None else BodyEstimator(
             robot, gravity_mps2, thresholds, initial, config.estimator)
         self._policy = make_policy(config, robot, gravity_mps2)
         self._targets = Targets(config.xmp.speed_target_mps, config.xmp.clearance_target_m)
-        self._active_targets = self._targets  # what the policy aims at, ramped toward _targets
+        self.limits = self._limits_at(self._targets.clearance_m)
+        problem = self.limits.check(self._targets.speed_mps, self._targets.clearance_m)
+        if problem is not None:
+            raise ValueError(problem)
+        self._effective = self._targets         # the commanded targets within the gait limits
+        self._active_targets = self._targets  # what the policy aims at, ramped toward them
+        self.infeasible: list[dict[str, Any]] = []   # clamped target changes
         self._initial = initial
         self._initial_command: StrideCommand | None = None
         self._estimate = initial
@@ -153,12 +164,42 @@ class Controller:
         """Objectives in force."""
         return self._targets
 
+    @property
+    def effective_targets(self) -> Targets:
+        """The objectives within the gait limits (equal to :attr:`targets` when feasible)."""
+        return self._effective
+
     def set_targets(self, speed_mps: float | None = None,
-                    clearance_m: float | None = None) -> None:
-        """Change the objectives; they apply from the next decision on."""
+                    clearance_m: float | None = None) -> str | None:
+        """Change the objectives; they apply from the next decision on.
+
+        A change beyond the gait limits is clamped to the nearest reachable target, recorded
+        in :attr:`infeasible` and logged once; the reason is returned (None: feasible).
+        """
         changes = {k: v for k, v in (("speed_mps", speed_mps), ("clearance_m", clearance_m))
                    if v is not None}
         self._targets = replace(self._targets, **changes)
+        if self._targets.clearance_m != self.limits.clearance_m:
+            self.limits = self._limits_at(self._targets.clearance_m)
+        problem = self.limits.check(self._targets.speed_mps, self._targets.clearance_m)
+        self._effective = Targets(*self.limits.clamp(self._targets.speed_mps,
+                                                     self._targets.clearance_m))
+        if problem is not None:
+            self.infeasible.append({
+                "t": self._estimate.t, "reason": problem,
+                "commanded": {"speed_mps": self._targets.speed_mps,
+                              "clearance_m": self._targets.clearance_m},
+                "effective": {"speed_mps": self._effective.speed_mps,
+                              "clearance_m": self._effective.clearance_m}})
+            _LOG.warning("infeasible target change at t = %.3f s: %s; using %.3f m/s, %.3f m",
+                         self._estimate.t, problem, self._effective.speed_mps,
+                         self._effective.clearance_m)
+        return problem
+
+    def _limits_at(self, clearance_m: float) -> GaitLimits:
+        cfg = self.config
+        return gait_limits(self.robot, self._gravity, clearance_m, cfg.xmp,
+                           cfg.min_foot_clearance_m)
 
     def initial_command(self) -> StrideCommand:
         """Command of stride 1 at t0 from the release state (computed once)."""
@@ -227,11 +268,9 @@ class Controller:
         """The active targets moved one bounded step toward the commanded ones."""
         def toward(now: float, goal: float, step: float) -> float:
             return now + min(step, max(-step, goal - now))
-        cfg, now, goal = self.config, self._active_targets, self._targets
-        lowest = self.robot.leg_rest_length_m + cfg.min_foot_clearance_m
+        cfg, now, goal = self.config, self._active_targets, self._effective
         return Targets(toward(now.speed_mps, goal.speed_mps, cfg.max_speed_step_mps),
-                       toward(now.clearance_m, max(goal.clearance_m, lowest),
-                              cfg.max_clearance_step_m))
+                       toward(now.clearance_m, goal.clearance_m, cfg.max_clearance_step_m))
 
     def _decide(self, stride: int, t: float, body: np.ndarray, foot: np.ndarray,
                 stance: StanceLog | None) -> StrideCommand:
@@ -249,6 +288,8 @@ class Controller:
             "clearance_target": self._active_targets.clearance_m,
             "speed_command": self._targets.speed_mps,
             "clearance_command": self._targets.clearance_m,
+            "speed_effective": self._effective.speed_mps,
+            "clearance_effective": self._effective.clearance_m,
             "measured_td_x": measured.x if measured else float("nan"),
             "measured_td_y": measured.y if measured else float("nan"),
             "stance_duration": stance.duration if stance is not None else float("nan"),

@@ -104,8 +104,8 @@ N_STATE = _P_END + N_AUX
 (K_M, K_MF, K_G, K_TD, K_LO, K_VF, K_VACC, K_QBIAS, K_VQ_A, K_VQ_L, K_VRATE_A, K_VRATE_L,
  K_IMPACT, K_SLIP_RATIO, K_SLIP_STD, K_CREEP_STD, K_SINK_EXP, K_SINK_VAR, K_SINK_FRAC,
  K_ZUPT_STD, K_P0, K_V0, K_B0, K_AL0, K_AL_VAR, K_BE0, K_BE_VAR, K_AL_WALK, K_BE_WALK,
- K_AL_WALK_FRAC, K_DAMP) = range(31)
-N_K = 31
+ K_AL_WALK_FRAC, K_DAMP, K_SLIP_MARGIN) = range(32)
+N_K = 32
 
 
 @dataclass(frozen=True)
@@ -140,6 +140,10 @@ class EstimatorConfig:
         The foot is treated as slipping while ``|F_x| > ratio * F_y`` (world frame). Below the
         smallest Coulomb coefficient expected (0.4, soft soil), above the stick ratio of a
         leg within ~10 deg of vertical on slopes up to 5 deg.
+    slip_test_sigmas : float
+        The foot counts as sticking only while ``|F_x|`` lies this many standard deviations
+        of its force noise inside the cone, so a noisy sample at a light touchdown cannot
+        stop a sliding foot.
     slip_speed_std_mps : float
         Random-walk speed of the contact point while slipping (the foot is arrested from
         about the hopping speed).
@@ -188,6 +192,7 @@ class EstimatorConfig:
     accel_bias_walk_mps2_per_sqrt_s: float = 1e-4
     impact_force_factor: float = 0.05
     slip_force_ratio: float = 0.3
+    slip_test_sigmas: float = 3.0
     slip_speed_std_mps: float = 1.0
     creep_speed_std_mps: float = 1e-4
     sink_exponent: float = 1.5
@@ -244,6 +249,9 @@ def _kernel_params(robot: RobotParams, gravity_mps2: float, thresholds: ContactT
     k[K_AL_WALK], k[K_BE_WALK] = cfg.compliance_walk ** 2, cfg.deformation_walk ** 2
     k[K_AL_WALK_FRAC] = cfg.compliance_walk_fraction
     k[K_DAMP] = cfg.contact_damping_s_per_m
+    # noise of |F_x| - ratio F_n, both components independent
+    k[K_SLIP_MARGIN] = (cfg.slip_test_sigmas * cfg.force_std_N
+                        * math.sqrt(1.0 + cfg.slip_force_ratio ** 2))
     return k
 
 
@@ -400,7 +408,10 @@ def _run(ticks: np.ndarray, X: np.ndarray, P: np.ndarray, aux: np.ndarray, k: np
                 den = lam + k[K_DAMP] * ydot
                 u = (fn / (den if den > 0.1 * lam else 0.1 * lam)) ** k[K_SINK_EXP] \
                     * lam ** k[K_SINK_EXP]
-        slipping = abs(fx) > k[K_SLIP_RATIO] * fn
+        # sticking only where the measured forces say so beyond their noise: at a soft
+        # low-g touchdown (2 N of normal force against 0.2 N of noise) a noisy ratio
+        # below the cone let one zero-velocity update stop a foot still sliding at 0.5 m/s
+        slipping = abs(fx) > k[K_SLIP_RATIO] * fn - k[K_SLIP_MARGIN]
 
         for a in range(N_AXES):
             x = X[a]

@@ -31,6 +31,8 @@ MAX_ITERATIONS = 1
 STALLED = 2        # no descent possible: a bound is active or the target is unreachable
 SOLVER_STATUS = {CONVERGED: "converged", MAX_ITERATIONS: "max_iterations", STALLED: "stalled"}
 BIAS_MODES = ("hindcast", "apex_error")
+# Weight of the newest chord in the running chord statistics (about ten strides' memory).
+CHORD_LEARNING_RATE = 0.1
 
 
 @dataclass(frozen=True)
@@ -125,7 +127,18 @@ class XmpConfig:
         online from the ground-height innovations (no per-soil value), starting at
         ``ground_height_sigma_m``.
     slope_rate_var_per_m : float
-        Random-walk variance of the terrain slope per metre travelled [rad^2/m].
+        Random-walk variance of the terrain slope per metre travelled [rad^2/m] (used when
+        ``slope_correlation_m`` is None).
+    slope_persistence : bool
+        Predict the coming chord's slope from the current one with a first-order
+        autoregression learnt online from the measured chords: ``s_next = mu + rho (s -
+        mu)``, with the terrain's mean slope ``mu``, the chords' variance about it and the
+        correlation ``rho`` of successive chords (each a running mean over about ten
+        strides, starting at ``rho = 1``: the plain filter). A constant incline keeps
+        ``rho`` at 1 around its ``mu``; rough ground whose ridges are shorter than a stride
+        (the metre-long strides of low gravity: 1.3 m on Enceladus) drives ``rho`` toward 0,
+        where extrapolating the last chord's slope put the planned touchdown 4.5 cm under
+        the ground. False: the plain random-walk filter.
     ground_height_sigma_m : float
         Initial and minimum standard deviation of a touchdown point's height.
     slope_gate_sigma : float
@@ -149,6 +162,13 @@ class XmpConfig:
         lagging slope estimate that command lost ~0.1 m/s per stride and the robot fell. A
         higher apex than needed only widens the foot clearance, so rises are not limited.
         None disables the limit.
+    clearance_over_apex_ground : bool
+        Aim the clearance at the ground under the coming apex rather than at the touchdown
+        point (eq 24 literally). The apex after stance j lies about as far beyond touchdown j
+        as the apex of the flight under way lies before it (a symmetric gait), so its ground
+        is ``y_td + tan(phi) (x_td - x_apex)`` on the estimated slope. On a 5 deg slope with
+        the Moon's 0.24 m strides eq 24's point is 1.3 cm off the ground under the apex,
+        which is what the clearance is measured against.
     solver, stride, identification : options dataclasses
         See :class:`ShootingOptions`, :class:`~monopod_control.equivalent.StrideOptions`,
         :class:`~monopod_control.equivalent.IdentificationOptions`.
@@ -170,8 +190,10 @@ class XmpConfig:
     model_max_ratio_step: float | None = 0.15
     slope_filter: bool = True
     slope_rate_var_per_m: float = 0.02
+    slope_persistence: bool = True
     ground_height_sigma_m: float = 0.002
     slope_gate_sigma: float = 2.5
+    clearance_over_apex_ground: bool = True
     solver: ShootingOptions = field(default_factory=ShootingOptions)
     stride: StrideOptions = field(default_factory=StrideOptions)
     identification: IdentificationOptions = field(default_factory=IdentificationOptions)
@@ -302,6 +324,12 @@ class XmpPolicy:
         self._slope = 0.0                          # slope filter: estimate [rad],
         self._slope_var = config.slope_limit_rad ** 2   # its variance,
         self._height_var = config.ground_height_sigma_m ** 2   # ground-point height variance
+        # chord statistics of this terrain (slope_persistence): mean, variance, lag-1
+        # covariance, and the previous chord
+        self._chord_mean = 0.0
+        self._chord_var = (0.5 * config.slope_limit_rad) ** 2
+        self._chord_cov = self._chord_var
+        self._chord_last: float | None = None
 
     def _filtered_slope(self, ctx: StrideContext) -> float:
         """Slope filter (see :class:`XmpConfig`), updated with the newest touchdown point."""
@@ -312,20 +340,57 @@ class XmpPolicy:
         dx = last.x - previous.x
         if abs(dx) < cfg.slope_min_dx_m:
             return self._slope
-        prior_var = self._slope_var + cfg.slope_rate_var_per_m * abs(dx)
         meas = math.atan((last.y - previous.y) / dx)
         meas_var = 2.0 * self._height_var / (dx * dx)
+        prior_var = self._slope_var + cfg.slope_rate_var_per_m * abs(dx)
+        prior = self._slope
+        if cfg.slope_persistence:
+            rho = self._chord_rho()
+            prior = self.predicted_chord_slope()
+            prior_var = rho * rho * self._slope_var + (1.0 - rho * rho) * self._chord_var \
+                + cfg.slope_rate_var_per_m * abs(dx)
+            self._learn_chords(_clip(meas, cfg.slope_limit_rad), meas_var)
         innov_var = prior_var + meas_var
-        innov = meas - self._slope
+        innov = meas - prior
         gate = cfg.slope_gate_sigma * math.sqrt(innov_var)
         # adapt the point-height variance to the height innovations (robustly clipped)
         height_innov = min(abs(innov), gate) * abs(dx)
         self._height_var = max(0.9 * self._height_var + 0.1 * 0.5 * height_innov ** 2,
                                cfg.ground_height_sigma_m ** 2)
         gain = prior_var / innov_var
-        self._slope = _clip(self._slope + gain * _clip(innov, gate), cfg.slope_limit_rad)
+        self._slope = _clip(prior + gain * _clip(innov, gate), cfg.slope_limit_rad)
         self._slope_var = (1.0 - gain) * prior_var
         return self._slope
+
+    def _learn_chords(self, chord: float, noise_var: float) -> None:
+        """Running statistics of the measured chord slopes (see ``slope_persistence``)."""
+        rate = CHORD_LEARNING_RATE
+        self._chord_mean += rate * (chord - self._chord_mean)
+        dev = chord - self._chord_mean
+        floor = self.config.ground_height_sigma_m ** 2
+        self._chord_var = max((1.0 - rate) * self._chord_var + rate * (dev * dev - noise_var),
+                              floor)
+        if self._chord_last is not None:
+            self._chord_cov = ((1.0 - rate) * self._chord_cov
+                               + rate * dev * (self._chord_last - self._chord_mean))
+        self._chord_last = chord
+
+    def predicted_chord_slope(self) -> float:
+        """Slope of the coming chord from the current estimate [rad]."""
+        if not self.config.slope_persistence:
+            return self._slope
+        return self._chord_mean + self._chord_rho() * (self._slope - self._chord_mean)
+
+    def _chord_rho(self) -> float:
+        """Learnt correlation of successive chord slopes, in [0, 1]."""
+        return min(max(self._chord_cov / self._chord_var, 0.0), 1.0)
+
+    def _neutral_angle(self, model: EquivalentModel, speed_mps: float) -> float:
+        """Touchdown angle of a symmetric spring-mass stance at this speed [rad]: the leg
+        sweeps ``v T_s`` in the half period ``T_s = pi sqrt(M / k')``, half of it ahead."""
+        half_period = math.pi * math.sqrt(self.robot.body_mass_kg / model.stiffness_N_per_m)
+        reach = 0.5 * speed_mps * half_period / self.robot.leg_rest_length_m
+        return math.asin(min(max(reach, -0.5), 0.5))
 
     def _limited_model(self, model: EquivalentModel, ctx: StrideContext) -> EquivalentModel:
         """The identified model with k', b' rate-limited (see ``model_max_ratio_step``)."""
@@ -393,13 +458,17 @@ class XmpPolicy:
                                    cfg.slope_min_dx_m, cfg.slope_limit_rad)
         com = center_of_mass(ctx.body, ctx.foot, robot)
         gamma_prev = self._previous.gamma if self._previous is not None else 0.0
-        if cfg.com_refinement:
-            td = predict_touchdown(com, gamma_prev, last, slope, com_leg_length(robot), g)
-        else:
-            td = predict_touchdown(np.asarray(ctx.body, dtype=np.float64), gamma_prev, last,
-                                   slope, robot.leg_rest_length_m, g)
-        h_des = desired_apex_height(ctx.targets.clearance_m, td.y)          # eq 24
+        point, leg = ((com, com_leg_length(robot)) if cfg.com_refinement else
+                      (np.asarray(ctx.body, dtype=np.float64), robot.leg_rest_length_m))
+        if cfg.slope_filter:
+            slope = self.predicted_chord_slope()
+        td = predict_touchdown(point, gamma_prev, last, slope, leg, g)
         apex_h, apex_v = apex_from_liftoff(com, robot, g)
+        ground_y = td.y
+        if cfg.clearance_over_apex_ground:
+            x_apex = float(com[0]) + float(com[2]) * max(float(com[3]), 0.0) / g
+            ground_y += math.tan(slope) * (td.x - x_apex)
+        h_des = desired_apex_height(ctx.targets.clearance_m, ground_y)      # eq 24
         self._update_bias(ctx, com, model, apex_h, apex_v)
         h_aim = h_des
         if cfg.max_apex_drop_m is not None:
@@ -408,14 +477,26 @@ class XmpPolicy:
         v_target = ctx.targets.speed_mps + self._bias_v
         # 2-D shooting (spec 4.3 A), warm-started from the previous stride
         prev = self._previous
-        gamma0, tau0 = (prev.gamma, prev.tau) if prev is not None else (0.0, 0.0)
+        starts = [(prev.gamma, prev.tau)] if prev is not None else []
+        # a warm start pinned at a bound after a disturbed stride can trap the solver in a
+        # vault (gamma at its lower bound) for many strides: a start at the spring-mass
+        # gait's neutral angle, no torque, is tried whenever the warm start does not converge
+        starts.append((self._neutral_angle(model, com[2]), 0.0))
         so, st = cfg.solver, cfg.stride
-        gamma, tau, res, iters, code = solve_shooting(
-            gamma0, tau0, cfg.touchdown_angle_min_rad, cfg.touchdown_angle_max_rad,
-            cfg.torque_limit(robot), h_target, v_target, so.height_scale_m, so.speed_scale_mps,
-            self._params(com, td.y, model), st.liftoff_iterations, so.max_iterations,
-            so.tolerance, so.fd_step_angle_rad, so.fd_step_torque_Nm, so.initial_damping,
-            so.max_damping_increases)
+        par = self._params(com, td.y, model)
+        best = None
+        for gamma0, tau0 in starts:
+            out = solve_shooting(
+                gamma0, tau0, cfg.touchdown_angle_min_rad, cfg.touchdown_angle_max_rad,
+                cfg.torque_limit(robot), h_target, v_target, so.height_scale_m,
+                so.speed_scale_mps, par, st.liftoff_iterations, so.max_iterations,
+                so.tolerance, so.fd_step_angle_rad, so.fd_step_torque_Nm, so.initial_damping,
+                so.max_damping_increases)
+            if best is None or out[2] < best[2]:
+                best = out
+            if out[4] == CONVERGED:
+                break
+        gamma, tau, res, iters, code = best
         self._previous = _Decision(gamma, tau, com, h_des, ctx.targets.speed_mps)
         return StrideDecision(gamma, tau, {
             "predicted_td_x": td.x, "predicted_td_y": td.y,

@@ -32,8 +32,9 @@ from monopod_sim.terrain import Terrain
 STATUS_NAMES = {engine.ST_DONE: "done", engine.ST_DECISION: "decision", engine.ST_FALL: "fall",
                 engine.ST_STUCK: "stuck", engine.ST_OFF_TERRAIN: "off_terrain",
                 engine.ST_NUMERIC: "numeric_failure",
-                engine.ST_EVENT_OVERFLOW: "event_overflow"}
+                engine.ST_EVENT_OVERFLOW: "contact_chatter"}
 NOISE_BLOCK_TICKS = 4096
+CHATTER_TICKS_PER_EVENT = 4
 INITIAL_STEP_S = 1e-4
 
 
@@ -184,7 +185,10 @@ class Plant:
             block, offset = divmod(self.tick + int(self._c[engine.C_SAMPLED]),
                                    NOISE_BLOCK_TICKS)
             chunk = min(n_ticks - done, NOISE_BLOCK_TICKS - offset)
-            events = np.empty((64 + chunk // 4, engine.N_EV_COLS))
+            # The event log of a chunk is bounded: a contact that needs more than one
+            # hybrid event per CHATTER_TICKS_PER_EVENT ticks over a whole chunk is chattering
+            # (hundreds of 0.4 ms contacts), and the run ends as "contact_chatter".
+            events = np.empty((64 + chunk // CHATTER_TICKS_PER_EVENT, engine.N_EV_COLS))
             status = engine.advance(
                 self._s, self._h, self._c, self._row, self._cmd, self._p,
                 self.terrain.table, self.terrain.x0_m, self.terrain.dx_m, self.terrain.memory,

@@ -20,9 +20,10 @@ if TYPE_CHECKING:
     from monopod_tools.runner import RunResult
 
 TR = {name: i for i, name in enumerate(engine.TRUTH_FIELDS)}
-TRACKING_SETTLE_STRIDES = 8  # paper Fig 4: "after a short transient"
+TRACKING_SETTLE_STRIDES = 10  # paper Fig 4: "after a short transient"
 CONTROLLER_COLUMNS = ("predicted_td_x", "predicted_td_y", "slope_est", "h_des", "k_eq", "b_eq",
-                      "flagged")
+                      "flagged", "speed_command", "clearance_command", "speed_effective",
+                      "clearance_effective")
 
 
 def _events(result: "RunResult", code: int) -> np.ndarray:
@@ -80,6 +81,17 @@ def stride_table(result: "RunResult", terrain: Terrain) -> list[dict]:
     return rows
 
 
+def tracking_errors(rows: list[dict], kind: str) -> dict[str, float]:
+    """Largest apex speed and clearance errors of stride rows against the targets of the
+    command in force (``kind = "commanded"``: as asked; ``"effective"``: within the gait
+    limits, see :mod:`monopod_control.feasibility`)."""
+    key = {"commanded": "command", "effective": "effective"}[kind]
+    speed = [r["apex_forward_speed"] - r[f"speed_{key}"] for r in rows]
+    clearance = [r["apex_clearance"] - r[f"clearance_{key}"] for r in rows]
+    return {"max_abs_speed_error_mps": float(np.nanmax(np.abs(speed))),
+            "max_abs_clearance_error_m": float(np.nanmax(np.abs(clearance)))}
+
+
 def summarize(result: "RunResult", terrain: Terrain) -> dict:
     """Totals, energy balance, CoT (eq 25), tracking and touchdown-prediction statistics."""
     sc = result.scenario
@@ -124,18 +136,11 @@ def summarize(result: "RunResult", terrain: Terrain) -> dict:
         out["touchdowns"] = [{"t": r["t_touchdown"], "x": r["touchdown_x_actual"],
                               "y": r["touchdown_y_actual"]} for r in rows]
         out["stance_durations_s"] = [r["stance_duration"] for r in rows]
-        settled = [r for r in rows[TRACKING_SETTLE_STRIDES:]]
+        settled = rows[TRACKING_SETTLE_STRIDES:]
         if settled and result.controller_log:
-            speed_err = [r["apex_forward_speed"] - result.controller_log[min(
-                r["stride"] - 1, len(result.controller_log) - 1)]["speed_target"]
-                for r in settled]
-            clear_err = [r["apex_clearance"] - result.controller_log[min(
-                r["stride"] - 1, len(result.controller_log) - 1)]["clearance_target"]
-                for r in settled]
-            out["tracking_after_stride_8"] = {
-                "max_abs_speed_error_mps": float(np.max(np.abs(speed_err))),
-                "max_abs_clearance_error_m": float(np.max(np.abs(clear_err))),
-            }
+            out["tracking"] = {"after_stride": TRACKING_SETTLE_STRIDES,
+                               **{f"vs_{kind}": tracking_errors(settled, kind)
+                                  for kind in ("commanded", "effective")}}
         pred = np.array([[r["predicted_td_x"] - r["touchdown_x_actual"],
                           r["predicted_td_y"] - r["touchdown_y_actual"]] for r in rows])
         pred = pred[np.all(np.isfinite(pred), axis=1)]
@@ -145,4 +150,5 @@ def summarize(result: "RunResult", terrain: Terrain) -> dict:
                                                    "max": float(dist.max()),
                                                    "mean_x": float(pred[:, 0].mean()),
                                                    "mean_y": float(pred[:, 1].mean())}
+    out["infeasible"] = list(result.infeasible)
     return out

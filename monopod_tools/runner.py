@@ -9,6 +9,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import time
+from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -16,6 +17,7 @@ import numpy as np
 
 from monopod_control.controller import Controller, ControllerConfig
 from monopod_control.estimator import EstimatorConfig
+from monopod_control.feasibility import gait_limits
 from monopod_control.params import ControllerSetup, TargetChange, TargetSchedule
 from monopod_control.raibert import RaibertConfig
 from monopod_control.xmp import XmpConfig
@@ -27,6 +29,11 @@ from monopod_tools.metrics import stride_table, summarize
 
 CONTROLLER_KINDS = ("xmp", "raibert", "open_loop")
 MAX_SEGMENT_TICKS = 2048
+# A closed-loop run whose mean forward speed over the last STALL_WINDOW_S falls below
+# STALL_SPEED_FRACTION of the lowest speed commanded in that window has stalled: it is
+# shuffling in place (620 contacts at 0.07 m/s in one soft-Moon run) and ends as a failure.
+STALL_WINDOW_S = 5.0
+STALL_SPEED_FRACTION = 0.5
 
 
 @dataclass
@@ -38,7 +45,8 @@ class RunResult:
     scenario : Scenario
         What was run.
     status : str
-        ``completed`` or the plant's failure (``fall``, ``stuck``, ``off_terrain``, ...).
+        ``completed``, ``stalled`` (see ``STALL_WINDOW_S``) or the plant's failure
+        (``fall``, ``stuck``, ``off_terrain``, ``contact_chatter``, ...).
     truth, sensors, events : numpy.ndarray
         Ground truth and sensor ticks (same rows), and the located hybrid events.
     commands : list of StrideCommand
@@ -49,6 +57,8 @@ class RunResult:
         Per-stride table (:func:`monopod_tools.metrics.stride_table`).
     summary : dict
         Totals and tracking figures (:func:`monopod_tools.metrics.summarize`).
+    infeasible : list of dict
+        Target changes clamped to the gait limits (commanded and effective targets).
     wall_s : float
         Wall-clock time of the simulation loop.
     """
@@ -62,6 +72,7 @@ class RunResult:
     controller_log: list[dict] = field(default_factory=list)
     strides: list[dict] = field(default_factory=list)
     summary: dict = field(default_factory=dict)
+    infeasible: list[dict] = field(default_factory=list)
     wall_s: float = 0.0
 
     def write(self, out_dir: str | Path, trajectory_format: str = "npz") -> Path:
@@ -158,6 +169,18 @@ def as_received(sensors: np.ndarray) -> np.ndarray:
     return out
 
 
+def check_feasible(scenario: Scenario, config: ControllerConfig) -> None:
+    """Refuse a scenario whose initial targets lie beyond the robot's gait limits on this
+    body (:mod:`monopod_control.feasibility`). Later changes beyond them (``commands``) are
+    clamped during the run, logged and reported (``infeasible`` in the summary)."""
+    speed, clearance = config.xmp.speed_target_mps, config.xmp.clearance_target_m
+    limits = gait_limits(scenario.robot, scenario.gravity_mps2, clearance, config.xmp,
+                         config.min_foot_clearance_m)
+    problem = limits.check(speed, clearance)
+    if problem is not None:
+        raise ScenarioError(f"controller: {problem}")
+
+
 def controller_setup(scenario: Scenario, plant: Plant) -> ControllerSetup:
     """Everything the scenario's controller is built from, released with the plant's initial
     state; also what ``monopod launch`` hands the controller node as ROS parameters."""
@@ -165,9 +188,32 @@ def controller_setup(scenario: Scenario, plant: Plant) -> ControllerSetup:
     ground = float(plant.terrain.height(scenario.initial.x_m))
     config = dataclasses.replace(config, initial_ground_height_m=ground)
     changes = tuple(TargetChange(c.t_s, c.speed_mps, c.clearance_m) for c in scenario.commands)
+    check_feasible(scenario, config)
     return ControllerSetup(config, scenario.robot, scenario.gravity_mps2,
                            scenario.contact_thresholds,
                            initial_estimate(scenario, plant), scenario.sensors.rate_hz, changes)
+
+
+TRUTH_T, TRUTH_X = engine.TRUTH_FIELDS.index("t"), engine.TRUTH_FIELDS.index("x")
+
+
+class StallWatch:
+    """Detects a stalled run from the body's progress (see ``STALL_WINDOW_S``)."""
+
+    def __init__(self) -> None:
+        self._history: deque[tuple[float, float, float]] = deque()
+
+    def stalled(self, x_m: float, t_s: float, commanded_speed_mps: float) -> bool:
+        """Record the body's position at ``t_s``; True when the run has stalled."""
+        history = self._history
+        history.append((t_s, x_m, commanded_speed_mps))
+        while len(history) > 1 and t_s - history[1][0] >= STALL_WINDOW_S:
+            history.popleft()
+        t0, x0, _ = history[0]
+        if t_s - t0 < STALL_WINDOW_S:
+            return False
+        slowest = min(abs(v) for _, _, v in history)
+        return abs(x_m - x0) / (t_s - t0) < STALL_SPEED_FRACTION * slowest
 
 
 def run(scenario: Scenario, open_loop: tuple[float, float] | None = None,
@@ -201,6 +247,7 @@ def run(scenario: Scenario, open_loop: tuple[float, float] | None = None,
     parts_truth, parts_sens, parts_ev = [], [], []
     status = "completed"
     done = 0
+    progress = StallWatch() if ctrl is not None else None
     wall0 = time.perf_counter()
     while done < n_total:
         # A stride is a few hundred ticks; asking for more only allocates (and pages in)
@@ -222,6 +269,11 @@ def run(scenario: Scenario, open_loop: tuple[float, float] | None = None,
             # the run ended (fall, stuck, ...) on this tick, possibly a liftoff tick too
             status = seg.status
             break
+        if progress is not None and progress.stalled(
+                float(seg.truth[-1, TRUTH_X]), float(seg.truth[-1, TRUTH_T]),
+                ctrl.targets.speed_mps):
+            status = "stalled"
+            break
         if seg.status == "decision":
             if ctrl is None:
                 cmd = StrideCommand(float(seg.sensors[-1, 0]), plant.stride + 1,
@@ -239,7 +291,9 @@ def run(scenario: Scenario, open_loop: tuple[float, float] | None = None,
     truth = np.concatenate(parts_truth)
     result = RunResult(scenario, status, truth, np.concatenate(parts_sens),
                        np.concatenate(parts_ev), commands,
-                       list(ctrl.stride_log) if ctrl is not None else [], wall_s=wall)
+                       list(ctrl.stride_log) if ctrl is not None else [],
+                       infeasible=list(ctrl.infeasible) if ctrl is not None else [],
+                       wall_s=wall)
     result.strides = stride_table(result, plant.terrain)
     result.summary = summarize(result, plant.terrain)
     return result

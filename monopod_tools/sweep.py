@@ -198,7 +198,7 @@ def run_point(scenario_data: dict, window_m: tuple[float, float] | None) -> dict
     from monopod_tools.runner import run
     result = run(scenario_mod.from_dict(scenario_data))
     s = result.summary
-    tracking = s.get("tracking_after_stride_8", {})
+    tracking = s.get("tracking", {}).get("vs_commanded", {})
     row = {
         "status": result.status, "g_mps2": result.scenario.gravity_mps2,
         "sim_s": s["duration_s"], "wall_s": s["wall_s"], "strides": s["strides"],

@@ -7,13 +7,15 @@ apex clearance within +-0.02 m.
 from __future__ import annotations
 
 import dataclasses
+import logging
+import re
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from monopod_sim import scenario
-from monopod_sim.scenario import CommandChange
+from monopod_sim.scenario import CommandChange, ScenarioError
 from monopod_tools.runner import run
 
 SPEED_BAND_MPS = 0.05
@@ -96,15 +98,35 @@ def test_command_changes_are_tracked():
         assert sp <= SPEED_BAND_MPS and cl <= CLEARANCE_BAND_M, (t0, v, c, sp, cl)
 
 
-def test_infeasible_clearance_is_clamped_above_the_leg_length():
+@pytest.mark.parametrize("targets, bound", [
+    ({"clearance_m": 0.25}, "clearance 0.25 m is below the 0.31 m the leg needs"),
+    ({"speed_mps": 50.0}, "speed 50 m/s exceeds the"),
+    ({"speed_mps": -50.0}, "speed -50 m/s exceeds the"),
+])
+def test_infeasible_initial_command_is_refused_at_load_naming_the_bound(targets, bound):
+    sc = scenario.load("fig4-mars-rough").replace(
+        controller={"kind": "xmp", "speed_mps": 0.6, "clearance_m": 0.32, **targets})
+    with pytest.raises(ScenarioError, match=re.escape(f"controller: {bound}")):
+        run(sc)
+
+
+def test_infeasible_change_mid_run_is_clamped_logged_and_reported(caplog):
     sc = scenario.load("fig4-mars-rough").replace(
         duration_s=14.0, commands=(CommandChange(4.0, clearance_m=0.25),))
-    res = run(sc)
+    with caplog.at_level(logging.WARNING, logger="monopod_control"):
+        res = run(sc)
     assert res.status == "completed"
+    assert len([r for r in caplog.records if "infeasible" in r.getMessage()]) == 1
+    (report,) = res.summary["infeasible"]
+    assert report["commanded"]["clearance_m"] == 0.25
+    assert report["effective"]["clearance_m"] == pytest.approx(0.31)
     last = res.controller_log[-1]
     assert last["clearance_command"] == 0.25
-    assert last["clearance_target"] == pytest.approx(0.31)
+    assert last["clearance_effective"] == pytest.approx(0.31)
     assert abs(res.strides[-1]["apex_clearance"] - 0.31) <= CLEARANCE_BAND_M
+    settled = res.summary["tracking"]
+    assert settled["vs_commanded"]["max_abs_clearance_error_m"] >= 0.05
+    assert settled["vs_effective"]["max_abs_clearance_error_m"] <= CLEARANCE_BAND_M
 
 
 def test_raibert_baseline_runs_on_the_same_plant_and_tracks_worse(fig4):
@@ -113,8 +135,8 @@ def test_raibert_baseline_runs_on_the_same_plant_and_tracks_worse(fig4):
     res = run(sc)
     assert res.status == "completed"
     assert res.summary["cot_abs"] > 0 and np.isfinite(res.summary["cot_abs"])
-    xmp_err = fig4.summary["tracking_after_stride_8"]["max_abs_speed_error_mps"]
-    raibert_err = res.summary["tracking_after_stride_8"]["max_abs_speed_error_mps"]
+    xmp_err = fig4.summary["tracking"]["vs_commanded"]["max_abs_speed_error_mps"]
+    raibert_err = res.summary["tracking"]["vs_commanded"]["max_abs_speed_error_mps"]
     assert raibert_err > xmp_err
 
 

@@ -107,9 +107,6 @@ def test_fig7_gravity_barely_changes_touchdown_angle():
 
 # ---- Figs 8 and 9 --------------------------------------------------------------------------
 
-@pytest.mark.xfail(strict=True, reason=(
-    "measured: 1 of 35 crater runs does not reach x = 8 m - at g = 0.5 m/s^2 the robot"
-    " crosses the crater but falls at x = 6.36 m"))
 def test_gravity_sweep_crosses_crater_at_every_g(gravity_table):
     failed = gravity_table[~gravity_table["crossed"] | (gravity_table["status"] != "completed")]
     assert len(gravity_table) >= 20 and gravity_table["g"].min() <= 0.5 \
