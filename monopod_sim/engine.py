@@ -51,7 +51,14 @@ EV_STICK_LIMIT, EV_LEAVE_SLOW = 6, 7
 # first clears the surface, after which it is the surface again. Without this a foot that
 # never leaves the ground (standing, a bounce that only unloads the leg) sinks forever.
 EV_SURFACE_CLEAR = 8
-MAX_ACTIVE_EVENTS = 3
+# Re-loading: in restitution the penetration exceeds the impact's maximum compression again
+# (a foot that rebounds and is driven back in, e.g. by the body landing after the foot's
+# impact spike). The soil then follows its virgin (compression) law again from y_c,max, where
+# the two laws give the same force (eq 5), and the next maximum compression sets a new
+# permanent depth (eq 6). Without it a re-loaded soil stayed on the stiffer restitution law
+# for the rest of the impact.
+EV_RELOAD = 9
+MAX_ACTIVE_EVENTS = 4
 N_EV_COLS = 15  # code, t, 8 mechanical states, x_g, y_g, phi, aux1, aux2
 
 # Clock / driver state (int64 vector).
@@ -124,9 +131,11 @@ def event_value(kind: int, s: np.ndarray, h: np.ndarray, p: np.ndarray, table: n
         return touchdown_gap(s, table, x0, dx, memory)
     if kind == EV_SURFACE_CLEAR:
         return -(hole_gap(s, h, table, x0, dx, memory) + memory[int(h[H_CELL]), MEM_YE])
-    _, _, f_n, _, f_par, v_t, _, ydot_g = ground_force(s, h, p)
+    _, _, f_n, _, f_par, v_t, y_g, ydot_g = ground_force(s, h, p)
     if kind == EV_MAX_COMPRESSION:
         return -ydot_g
+    if kind == EV_RELOAD:
+        return y_g - h[H_YCMAX]
     if kind == EV_IMPACT_END:
         return p[P_FEND] - f_n
     if kind == EV_SLIP:
@@ -147,16 +156,22 @@ def active_events(h: np.ndarray, out: np.ndarray) -> int:
             out[1] = EV_SURFACE_CLEAR
             return 2
         return 1
-    out[0] = EV_MAX_COMPRESSION if h[H_BRANCH] == COMPRESSION else EV_IMPACT_END
+    n = 1
+    if h[H_BRANCH] == COMPRESSION:
+        out[0] = EV_MAX_COMPRESSION
+    else:
+        out[0] = EV_IMPACT_END
+        out[1] = EV_RELOAD
+        n = 2
     if h[H_STICK] == 1.0:
-        out[1] = EV_SLIP
-        return 2
+        out[n] = EV_SLIP
+        return n + 1
     if h[H_SLOW] == 1.0:
-        out[1] = EV_STICK_LIMIT
-        out[2] = EV_LEAVE_SLOW
-        return 3
-    out[1] = EV_STICK
-    return 2
+        out[n] = EV_STICK_LIMIT
+        out[n + 1] = EV_LEAVE_SLOW
+        return n + 2
+    out[n] = EV_STICK
+    return n + 1
 
 
 @kernel
@@ -274,6 +289,9 @@ def apply_event(kind: int, t: float, s: np.ndarray, h: np.ndarray, p: np.ndarray
         h[H_YE] = final_depth(y_g, h[H_YE_PREV], h[H_LAMC], h[H_LAMR], p[P_N])
         h[H_BRANCH] = RESTITUTION
         return log_event(EV_MAX_COMPRESSION, t, s, h, y_g, h[H_YE], events, c)
+    if kind == EV_RELOAD:
+        h[H_BRANCH] = COMPRESSION
+        return log_event(EV_RELOAD, t, s, h, h[H_YCMAX], h[H_YE], events, c)
     if kind == EV_IMPACT_END:
         cell = int(h[H_CELL])
         memory[cell, MEM_I] = h[H_IMPACT_I]

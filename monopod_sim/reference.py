@@ -32,7 +32,7 @@ REFERENCE_ATOL = 1e-12
 MAX_EVENTS = 100_000
 EVENT_KINDS = (engine.EV_TOUCHDOWN, engine.EV_MAX_COMPRESSION, engine.EV_IMPACT_END,
                engine.EV_SLIP, engine.EV_STICK, engine.EV_STICK_LIMIT, engine.EV_LEAVE_SLOW,
-               engine.EV_SURFACE_CLEAR)
+               engine.EV_SURFACE_CLEAR, engine.EV_RELOAD)
 
 
 @dataclass

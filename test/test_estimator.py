@@ -210,14 +210,16 @@ def test_config_validation():
 
 # Closed-loop runs on the real plant (monopod_sim via monopod_tools.runner), default sensor
 # noise, ~20 m of hopping. Bounds on the body position error over the first 20 m [m]: the
-# target is 2 cm in x and y; where it is not reached the bound is what is reached (crater-moon,
-# see the estimator's docstring), so a regression still fails.
+# target, 2 cm in x and y, everywhere (the craters' soils change from stiff rims to a very
+# deformable centre within 2 m).
 PLANT_CASES = {
     # preset: (max |x err|, max |y err|, |mean vertical drift per stride|)
     "flat-stiff": (0.02, 0.02, 1e-4),
     "flat-soft": (0.02, 0.02, 1e-4),
     "fig4-mars-rough": (0.02, 0.02, 1e-4),
-    "crater-moon": (0.02, 0.06, 1e-3),
+    "crater-earth": (0.02, 0.02, 1e-3),
+    "crater-mars": (0.02, 0.02, 1e-3),
+    "crater-moon": (0.02, 0.02, 1e-3),
 }
 RUN_DISTANCE_M = 20.0
 RUN_DURATION_S = 36.0           # ~20.5 m at the 0.6 m/s target (0.58 m/s reached)

@@ -122,10 +122,19 @@ def test_repeated_impacts_follow_eqs_4_and_6():
                    integrator=LONG_STANCE)
     seg = _run(plant, 3000)
     ev = seg.events
-    y_cmax = ev[ev[:, 0] == engine.EV_MAX_COMPRESSION, 13]
     ends = ev[ev[:, 0] == engine.EV_IMPACT_END]
     k = len(ends)
     assert k >= 5
+    # eq 6 holds at the impact's deepest compression: a re-loaded soil (EV_RELOAD, beyond
+    # the first maximum) follows its virgin law again to a deeper maximum
+    impact = np.searchsorted(ends[:, 1], ev[:, 1])
+    y_cmax = []
+    for i in range(k):
+        peaks = ev[(impact == i) & (ev[:, 0] == engine.EV_MAX_COMPRESSION), 13]
+        reloads = ev[(impact == i) & (ev[:, 0] == engine.EV_RELOAD)]
+        assert len(peaks) == len(reloads) + 1
+        assert np.all(np.diff(peaks) > 0)          # each re-loading goes deeper
+        y_cmax.append(peaks[-1])
     y_e, lam_prev, depths, lams = 0.0, 1.0, [], []
     for i in range(1, k + 1):
         lam_r = 1.0 + a * (1.0 - math.exp(-i * beta))
