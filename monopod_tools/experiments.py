@@ -17,6 +17,7 @@ Choices (design doc section 7):
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import functools
 import math
 from pathlib import Path
@@ -49,6 +50,10 @@ SPEED_TOL_MPS, CLEARANCE_TOL_M = 0.05, 0.02  # "tracks the command" band (Fig 4 
 CONVERGED_SPEED_MPS, CONVERGED_CLEARANCE_M = 0.01, 0.005
 SETTLE_STRIDES = 8  # Fig 4's "short transient" (monopod_tools.metrics)
 FINAL_TRACKING_M = 2.0  # Fig 6 convergence: the apexes on the last metres of the run
+# Fig 6's convergence claim needs a start away from the command: released at 0.4 m/s with a
+# 0.36 m apex for the 0.6 m/s, 0.32 m command, and watched for this long.
+OFFSET_START = (0.4, 0.36)
+OFFSET_RUN_S = 20.0
 
 
 def named_bodies(g_min: float = SWEEP_G[0], g_max: float = SWEEP_G[-1]) -> dict[str, float]:
@@ -92,6 +97,36 @@ def gravity_runs() -> dict[str, "RunResult"]:
     return {name: run(base.replace(name=f"flat-stiff-{name.lower()}",
                                    gravity=crater_scenario(p).gravity))
             for name, p in CRATER_PRESETS.items()}
+
+
+@functools.lru_cache(maxsize=1)
+def offset_start_runs() -> dict[str, "RunResult"]:
+    """Fig 6's "converges more slowly at lower g" tested as the paper means it: released away
+    from the command (:data:`OFFSET_START`) on flat stiff ground, on Earth, Mars and Moon."""
+    base = scenario_mod.load(SOIL_PRESETS["stiff"])
+    speed, height = OFFSET_START
+    return {name: run(base.replace(
+        name=f"offset-start-{name.lower()}", gravity=crater_scenario(p).gravity,
+        initial=dataclasses.replace(base.initial, speed_mps=speed, height_m=height),
+        duration_s=OFFSET_RUN_S))
+        for name, p in CRATER_PRESETS.items()}
+
+
+def convergence(result: "RunResult") -> dict[str, float]:
+    """Distance from the release [m] and strides until the apex speed, and the apex
+    clearance, enter the converged band for good (``inf``: never)."""
+    x, dv, dh = apex_errors(result)
+    out = {}
+    for name, err, band in (("speed", dv, CONVERGED_SPEED_MPS),
+                            ("clearance", dh, CONVERGED_CLEARANCE_M)):
+        outside = np.flatnonzero(np.abs(err) > band)
+        if outside.size and outside[-1] == err.size - 1:
+            out[f"{name}_distance_m"] = out[f"{name}_strides"] = math.inf
+            continue
+        first = int(outside[-1]) + 1 if outside.size else 0
+        out[f"{name}_distance_m"] = float(x[first] - result.scenario.initial.x_m)
+        out[f"{name}_strides"] = float(first)
+    return out
 
 
 @functools.lru_cache(maxsize=1)
@@ -255,6 +290,17 @@ def fig6(out: Path, **_: object) -> list[str]:
         lines.append(f"{name}: {r.status}, settle distance {settle:.2f} m, last "
                      f"{FINAL_TRACKING_M:g} m: |dv| <= {fv:.3f} m/s, |dh| <= {fh:.3f} m")
     write_csv(d / "convergence.csv", summary)
+    offset = []
+    for name, r in offset_start_runs().items():
+        c = convergence(r)
+        offset.append({"body": name, "g": r.scenario.gravity_mps2, "status": r.status,
+                       "start_speed_mps": OFFSET_START[0], "start_height_m": OFFSET_START[1],
+                       **c})
+        lines.append(f"{name} from {OFFSET_START[0]} m/s, {OFFSET_START[1]} m: height "
+                     f"converged after {c['clearance_distance_m']:.2f} m "
+                     f"({c['clearance_strides']:.0f} strides), speed after "
+                     f"{c['speed_distance_m']:.2f} m ({c['speed_strides']:.0f} strides)")
+    write_csv(d / "offset_start_convergence.csv", offset)
     return lines + _status_lines(runs)
 
 

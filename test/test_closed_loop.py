@@ -154,15 +154,46 @@ def robustness(tmp_path_factory):
     return table
 
 
-def test_robustness_campaign_crosses_15m_in_95_percent(robustness):
-    ok = robustness["x_max_m"] >= CROSSING_M
-    failures = robustness.loc[~ok, ["terrain.seed", "terrain.soil", "gravity", "status",
-                                    "x_max_m"]]
-    assert ok.mean() >= 0.95, f"{ok.mean():.1%} succeeded; failures:\n{failures.to_string()}"
+# The campaign's bars (issue: x-MP on every body): >= 99 % of the runs cross 15 m, every
+# gravity x soil cell >= 97 %, stiff and moderate ground 100 %. Another CPU's floating point
+# perturbs a chaotic run like a different sensor-noise draw, only far less, so each terrain
+# is run with two noise seeds: a pass that hinged on one trajectory would show here. Margins
+# measured on this grid: 0 of 900 runs fail (the bars allow 9 overall and 3 per cell of 100),
+# and on 100 terrains never used here (seeds 1000-1099, one noise seed) 1 of 900.
+OVERALL_BAR, CELL_BAR = 0.99, 0.97
 
 
-def test_robustness_campaign_is_complete_and_stiff_ground_never_fails(robustness):
-    assert len(robustness) == 450
+def _crossed(table):
+    return table["x_max_m"] >= CROSSING_M
+
+
+def _failures(table) -> str:
+    cols = ["terrain.seed", "terrain.soil", "gravity", "seed", "status", "x_max_m"]
+    return table.loc[~_crossed(table), cols].to_string()
+
+
+def test_robustness_campaign_crosses_15m_in_99_percent(robustness):
+    ok = _crossed(robustness)
+    assert ok.mean() >= OVERALL_BAR, f"{ok.mean():.1%} crossed; failures:\n{_failures(robustness)}"
+
+
+def test_robustness_campaign_every_cell_at_least_97_percent(robustness):
+    cells = robustness.assign(ok=_crossed(robustness)).groupby(["gravity", "terrain.soil"])
+    share = cells["ok"].mean()
+    assert (share >= CELL_BAR).all(), f"{share.to_dict()}\n{_failures(robustness)}"
+
+
+def test_robustness_campaign_stiff_and_moderate_never_fail(robustness):
+    firm = robustness[robustness["terrain.soil"].isin(["stiff", "moderate"])]
+    assert len(firm) == 600
+    assert _crossed(firm).all(), _failures(firm)
+
+
+def test_robustness_campaign_is_complete_and_every_failure_has_a_status(robustness):
+    assert len(robustness) == 900
     assert set(robustness["terrain.seed"]) == set(range(50))
-    stiff = robustness[robustness["terrain.soil"] == "stiff"]
-    assert (stiff["x_max_m"] >= CROSSING_M).all(), stiff.loc[stiff["x_max_m"] < CROSSING_M]
+    assert set(robustness["seed"]) == {0, 1}
+    # a run that did not cross ended with a failure status (fall, stalled, ...), never as
+    # "completed" short of the goal: the table lists every failure
+    short = robustness[~_crossed(robustness)]
+    assert (short["status"] != "completed").all(), _failures(robustness)

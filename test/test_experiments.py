@@ -65,13 +65,26 @@ def test_fig6_converges_to_commands(body):
     assert dv <= ex.SPEED_TOL_MPS and dh <= ex.CLEARANCE_TOL_M
 
 
+def test_fig6_height_converges_in_a_longer_distance_at_lower_g():
+    """Released away from the command (0.4 m/s, 0.36 m for 0.6 m/s, 0.32 m) on flat stiff
+    ground: the apex clearance settles in the same number of strides on every body, so in a
+    longer distance where strides are longer (lower g), as the paper's Fig 6 shows."""
+    c = {b: ex.convergence(r) for b, r in ex.offset_start_runs().items()}
+    assert all(r.status == "completed" for r in ex.offset_start_runs().values())
+    d = {b: v["clearance_distance_m"] for b, v in c.items()}
+    assert all(math.isfinite(v) for v in d.values()), c
+    assert d["Earth"] < d["Mars"] < d["Moon"], c
+    assert all(v["clearance_strides"] <= 8 for v in c.values()), c
+
+
 @pytest.mark.xfail(strict=True, reason=(
-    "measured settle distance (|dv| <= 0.01 m/s, |dh| <= 0.005 m before the crater): Earth"
-    " 0.50 m, Mars 0.36 m, Moon 0.49 m - not increasing as g decreases"))
-def test_fig6_convergence_in_distance_slower_at_lower_g():
-    d = {b: ex.settle_distance(ex.crater_runs()[b]) for b in BODIES}
-    assert all(math.isfinite(v) for v in d.values()), d
-    assert d["Earth"] < d["Mars"] < d["Moon"], d
+    "measured from the offset start: the apex speed enters |dv| <= 0.01 m/s after 1.24 m"
+    " (9 strides) on Earth, 0.48 m (2) on Mars, 0.68 m (2) on the Moon: speed does not"
+    " converge more slowly at lower g, height does (test above)"))
+def test_fig6_speed_converges_in_a_longer_distance_at_lower_g():
+    c = {b: ex.convergence(r) for b, r in ex.offset_start_runs().items()}
+    d = {b: v["speed_distance_m"] for b, v in c.items()}
+    assert d["Earth"] < d["Mars"] < d["Moon"], c
 
 
 # ---- Fig 7 ---------------------------------------------------------------------------------
