@@ -8,13 +8,14 @@ PACKAGE = "monopod"
 setup(
     name=PACKAGE,
     version="0.1.0",
-    packages=find_packages(include=["monopod_sim*", "monopod_control*", "monopod_msgs_py*",
-                                    "monopod_tools*"]),
+    packages=find_packages(include=["monopod_msgs_py*", "monopod_sim*", "monopod_control*",
+                                    "monopod_bringup*", "monopod_bag*", "monopod_tools*"]),
     package_data={"monopod_sim": ["scenarios/*.yaml"]},
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
         (f"share/{PACKAGE}/launch", glob("launch/*.py")),
+        (f"share/{PACKAGE}/config", glob("monopod_bringup/config/*")),
     ],
     install_requires=["numpy", "scipy", "numba", "pyyaml"],
     zip_safe=False,
@@ -24,8 +25,8 @@ setup(
     entry_points={
         "console_scripts": [
             "monopod = monopod_tools.cli:main",
-            "monopod_record = monopod_tools.record_node:main",
-            "monopod_play = monopod_tools.play_node:main",
+            "monopod_record = monopod_bag.record_node:main",
+            "monopod_play = monopod_bag.play_node:main",
             "monopod_sim = monopod_sim.node:main",
             "monopod_control = monopod_control.node:main",
         ],

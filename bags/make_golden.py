@@ -26,9 +26,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from monopod_msgs_py import topics  # noqa: E402
 from monopod_sim import scenario as scenario_mod  # noqa: E402
-from monopod_tools import launch, runner  # noqa: E402
-from monopod_tools.bag import BagError, BagReader, recover  # noqa: E402
-from monopod_tools.replay import (compare_commands, recorded_commands,  # noqa: E402
+from monopod_bringup import launch, runner  # noqa: E402
+from monopod_bag import BagError, BagReader, recover  # noqa: E402
+from monopod_bag.replay import (compare_commands, recorded_commands,  # noqa: E402
                                    sensor_ticks)
 
 BAGS_DIR = Path(__file__).resolve().parent

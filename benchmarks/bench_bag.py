@@ -20,8 +20,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from rclpy.serialization import serialize_message  # noqa: E402
 
 from monopod_msgs_py import convert, topics  # noqa: E402
-from monopod_tools.bag import BagReader, BagWriter  # noqa: E402
-from monopod_tools.bag.cdr import stamp_ns  # noqa: E402
+from monopod_bag import BagReader, BagWriter  # noqa: E402
+from monopod_bag.cdr import stamp_ns  # noqa: E402
 
 N_TICKS = 20_000
 

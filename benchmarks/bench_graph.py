@@ -22,7 +22,7 @@ import numpy as np
 
 from monopod_msgs_py import topics
 from monopod_sim import scenario
-from monopod_tools import launch
+from monopod_bringup import launch
 
 LOCKSTEP_S = 10.0
 REALTIME_S = 10.0

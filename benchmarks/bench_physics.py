@@ -17,9 +17,9 @@ import time
 import numpy as np
 
 from monopod_sim import engine, reference, scenario
-from monopod_sim.params import SensorNoise
+from monopod_msgs_py.sensors import SensorNoise
 from monopod_sim.plant import Plant
-from monopod_tools.runner import run
+from monopod_bringup.runner import run
 
 REPEATS = 5
 TARGET_RT = 1000.0

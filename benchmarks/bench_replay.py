@@ -1,8 +1,8 @@
 """Replay and recording throughput, in sensor messages per second (a tick = 3 messages).
 
 * Replay through the controller core: a golden bag's sensor ticks decoded from CDR
-  (:func:`monopod_tools.replay.sensor_ticks`) and fed to a controller built from its scenario
-  (:func:`monopod_tools.replay.replay`), end to end and each stage alone; also the core fed
+  (:func:`monopod_bag.replay.sensor_ticks`) and fed to a controller built from its scenario
+  (:func:`monopod_bag.replay.replay`), end to end and each stage alone; also the core fed
   one tick at a time, as the controller node does. Target: >= 20k msg/s end to end.
 * Recording to disk: ``benchmarks/bench_bag.py``'s figures (target >= 50k msg/s).
 """
@@ -19,9 +19,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_bag import recording_rates  # noqa: E402
 
 from monopod_sim import scenario as scenario_mod  # noqa: E402
-from monopod_tools.bag import BagReader  # noqa: E402
-from monopod_tools.replay import (replay, scenario_path, sensor_ticks,  # noqa: E402
-                                  setup_for_scenario)
+from monopod_bag import BagReader  # noqa: E402
+from monopod_bag.replay import replay, scenario_path, sensor_ticks  # noqa: E402
+from monopod_bringup.setups import controller_setup  # noqa: E402
 
 BAG = Path(__file__).resolve().parents[1] / "bags" / "fig4-mars-rough"
 REPEATS = 3   # best of: the machine is shared, the minimum is the least disturbed run
@@ -38,7 +38,7 @@ def _best(fn) -> tuple[float, object]:
 
 def replay_rates() -> dict[str, float]:
     """Sensor messages per second: ``decode``, ``core``, ``end_to_end``, ``core_per_tick``."""
-    setup = setup_for_scenario(scenario_mod.load(scenario_path(BAG)))
+    setup = controller_setup(scenario_mod.load(scenario_path(BAG)))
     setup.build().initial_command()          # compile / load the kernels outside the timing
     with BagReader(BAG) as reader:
         t_decode, ticks = _best(lambda: sensor_ticks(reader))

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from collections import deque
 from dataclasses import dataclass, field, replace
-from typing import Any, Protocol
+from typing import Any, Callable, Protocol
 
 import numpy as np
 
@@ -25,7 +25,14 @@ from monopod_msgs_py.contact_rule import ContactThresholds
 from monopod_msgs_py.robot import RobotParams
 from monopod_msgs_py.samples import COL, StateEstimate, StrideCommand
 
-ALGORITHMS = ("xmp", "raibert")
+# The stride policies by ``ControllerConfig.algorithm``. A new kind of controller is added in
+# this file: its config class as a field of ControllerConfig (the scenario's
+# ``controller.<kind>`` section, read by monopod_bringup.setups) and its entry here.
+POLICIES: dict[str, Callable[[ControllerConfig, RobotParams, float], StridePolicy]] = {
+    "xmp": lambda config, robot, g: XmpPolicy(config.xmp, robot, g),
+    "raibert": lambda config, robot, g: RaibertPolicy(config.raibert, robot, g),
+}
+ALGORITHMS = tuple(POLICIES)
 # Columns of the estimator output (see :class:`StateEstimator`).
 EST_BODY, EST_FOOT, EST_FOOT_VEL, EST_CONTACT = slice(0, 4), slice(4, 8), slice(6, 8), 8
 GROUND_POINTS_KEPT = 2   # eq 20 needs the last two touchdown points
@@ -92,10 +99,8 @@ class ControllerConfig:
 
 def make_policy(config: ControllerConfig, robot: RobotParams,
                 gravity_mps2: float) -> StridePolicy:
-    """The stride policy selected by ``config.algorithm``."""
-    if config.algorithm == "raibert":
-        return RaibertPolicy(config.raibert, robot, gravity_mps2)
-    return XmpPolicy(config.xmp, robot, gravity_mps2)
+    """The stride policy selected by ``config.algorithm`` (:data:`POLICIES`)."""
+    return POLICIES[config.algorithm](config, robot, gravity_mps2)
 
 
 class Controller:

@@ -69,6 +69,7 @@ from numba import njit
 from monopod_msgs_py.contact_rule import ContactThresholds, next_in_contact
 from monopod_msgs_py.robot import RobotParams
 from monopod_msgs_py.samples import COL, N_SENSOR_FIELDS, StateEstimate
+from monopod_msgs_py.sensors import NOMINAL as SENSORS
 
 _next_in_contact = njit(cache=True)(next_in_contact)
 
@@ -177,12 +178,13 @@ class EstimatorConfig:
         Uncertainty of the release state passed to the constructor.
     """
 
-    force_std_N: float = 0.2
-    leg_angle_resolution_rad: float = 2.0 * math.pi / 2**14
-    leg_length_resolution_m: float = 1e-5
-    leg_angle_rate_std_radps: float = 0.01
-    leg_length_rate_std_mps: float = 0.001
-    accel_std_mps2: float = 0.05
+    # The measurement noise defaults to the contract's sensor model (one source of truth).
+    force_std_N: float = SENSORS.force_std_N
+    leg_angle_resolution_rad: float = SENSORS.leg_angle_resolution_rad
+    leg_length_resolution_m: float = SENSORS.leg_length_resolution_m
+    leg_angle_rate_std_radps: float = SENSORS.leg_angle_rate_std
+    leg_length_rate_std_mps: float = SENSORS.leg_length_rate_std
+    accel_std_mps2: float = SENSORS.accel_std_mps2
     accel_sampling_std_mps2: float = 0.5
     accel_bias_std_mps2: float = 0.02
     accel_bias_walk_mps2_per_sqrt_s: float = 1e-4

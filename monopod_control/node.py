@@ -18,19 +18,17 @@ import time
 from typing import Any
 
 import numpy as np
-import rclpy
 from geometry_msgs.msg import WrenchStamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
-from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import Imu, JointState
 
 from monopod_control.params import TargetSchedule, default_parameters, from_parameters
 from monopod_msgs_py import convert, topics
+from monopod_msgs_py.node_main import run_node
 from monopod_msgs_py.samples import COL, N_SENSOR_FIELDS, StrideCommand
 
 # The controller must not lose a tick (docs/contract.md): a lockstep simulator may publish a
@@ -38,7 +36,6 @@ from monopod_msgs_py.samples import COL, N_SENSOR_FIELDS, StrideCommand
 # second of ticks instead of the contract's 100. Depth is not part of QoS matching.
 SENSOR_QUEUE_DEPTH = 1000
 STREAM_CHECK_PERIOD_S = 1.0
-EXECUTORS = {"events": EventsExecutor, "single_threaded": SingleThreadedExecutor}
 
 
 def _warm_up(setup) -> None:
@@ -209,34 +206,15 @@ class ControllerNode(Node):
         self._silent = silent
 
 
+def _log_totals(node: ControllerNode) -> None:
+    node.get_logger().info(f"processed {node.ticks} ticks, sent "
+                           f"{len(node.commands)} commands, missed {node.missed_ticks}")
+
+
 def main(args: list[str] | None = None) -> int:
     """Console script ``monopod_control``; exit 0, or 2 on a bad configuration."""
-    rclpy.init(args=sys.argv if args is None else args)
-    node = None
-    executor = None
-    try:
-        node = ControllerNode()
-        kind = node.get_parameter("executor").value
-        if kind not in EXECUTORS:
-            raise ValueError(f"executor: must be one of {', '.join(EXECUTORS)}, got {kind!r}")
-        executor = EXECUTORS[kind]()
-        executor.add_node(node)
-        while rclpy.ok():
-            executor.spin_once(timeout_sec=0.1)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (ValueError, rclpy.exceptions.ParameterException) as exc:
-        print(f"monopod_control: {exc}", file=sys.stderr)
-        return 2
-    finally:
-        if executor is not None:
-            executor.shutdown()
-        if node is not None:
-            node.get_logger().info(f"processed {node.ticks} ticks, sent "
-                                   f"{len(node.commands)} commands, missed {node.missed_ticks}")
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node(ControllerNode, label="monopod_control",
+                    args=sys.argv if args is None else args, close=_log_totals)
 
 
 if __name__ == "__main__":

@@ -2,7 +2,7 @@
 
 The controller node is configured only through ROS parameters (it never reads a scenario: that
 is the simulator's business). ``monopod launch`` builds a :class:`ControllerSetup` from the
-scenario exactly as the headless runner does (:func:`monopod_tools.runner.controller_setup`)
+scenario exactly as the headless runner does (:func:`monopod_bringup.setups.controller_setup`)
 and writes :func:`to_parameters` into a params file; the node rebuilds the identical setup
 with :func:`from_parameters`. Names are the dataclass fields joined by dots
 (``robot.body_mass_kg``, ``controller.xmp.solver.max_iterations``). An optional float that is
@@ -21,20 +21,11 @@ from monopod_control.controller import Controller, ControllerConfig, make_contro
 from monopod_control.estimator import EstimatorConfig
 from monopod_msgs_py.contact_rule import ContactThresholds
 from monopod_msgs_py.robot import RobotParams
-from monopod_msgs_py.samples import StateEstimate
+from monopod_msgs_py.samples import StateEstimate, TargetChange
 from monopod_msgs_py.topics import SENSOR_RATE_HZ
 
 Scalar = bool | int | float | str
 CHANGE_KEYS = ("t_s", "speed_mps", "clearance_m")
-
-
-@dataclass(frozen=True)
-class TargetChange:
-    """A change of the controller's targets at time ``t_s`` (None = unchanged)."""
-
-    t_s: float
-    speed_mps: float | None = None
-    clearance_m: float | None = None
 
 
 @dataclass(frozen=True)

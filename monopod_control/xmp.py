@@ -1,4 +1,4 @@
-"""The x-MP stride decision (paper section 4; spec 4.3 A, 4.4) and its energy metrics (eq 25).
+"""The x-MP stride decision (paper section 4; spec 4.3 A, 4.4).
 
 At the liftoff of stride j-1: identify the equivalent model from the stance just ended
 (:func:`monopod_control.equivalent.identify`), predict the touchdown ground point
@@ -434,20 +434,3 @@ class XmpPolicy:
 def _clip(value: float, limit: float) -> float:
     return min(max(value, -limit), limit)
 
-
-def actuator_work(t: np.ndarray, torque: np.ndarray,
-                  leg_angle_rate: np.ndarray) -> dict[str, float]:
-    """Hip actuator work over a run [J]: ``abs`` = int |tau gdot| dt, ``positive`` (motoring
-    only) and ``net`` (spec 4.6: log all three; eq 25 uses one of them as W)."""
-    power = np.asarray(torque) * np.asarray(leg_angle_rate)
-    return {"abs": float(np.trapezoid(np.abs(power), t)),
-            "positive": float(np.trapezoid(np.maximum(power, 0.0), t)),
-            "net": float(np.trapezoid(power, t))}
-
-
-def cost_of_transport(work_J: float, robot: RobotParams, gravity_mps2: float,
-                      distance_m: float) -> float:
-    """CoT = W / ((M + m) g d) (eq 25)."""
-    if not distance_m > 0.0:
-        raise ValueError(f"distance_m must be > 0, got {distance_m!r}")
-    return work_J / (robot.total_mass_kg * gravity_mps2 * distance_m)

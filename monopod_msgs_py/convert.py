@@ -66,11 +66,6 @@ def seconds_to_ns(t: float) -> int:
     return round(t * 1e9)
 
 
-def ns_to_seconds(ns: int) -> float:
-    """``ns / 1e9`` [s], correctly rounded."""
-    return ns / NS_PER_S
-
-
 def ns_to_time(ns: int) -> Time:
     """``builtin_interfaces/Time`` of an integer nanosecond count (nanosec always >= 0)."""
     sec, nanosec = divmod(ns, NS_PER_S)

@@ -19,9 +19,7 @@ Frames (planar model, paper Fig. 1, x forward, y up; in ROS the paper's y is the
 """
 from __future__ import annotations
 
-from dataclasses import astuple, dataclass
-
-import numpy as np
+from dataclasses import dataclass
 
 SENSOR_FIELDS: tuple[str, ...] = (
     "t",                # s, sample time
@@ -38,31 +36,6 @@ SENSOR_FIELDS: tuple[str, ...] = (
 N_SENSOR_FIELDS = len(SENSOR_FIELDS)
 COL = {name: i for i, name in enumerate(SENSOR_FIELDS)}
 """Column index of each field in a sensor-tick array."""
-
-
-@dataclass(frozen=True)
-class SensorTick:
-    """One instant of measurements; fields as in :data:`SENSOR_FIELDS`."""
-
-    t: float
-    force_axial: float
-    force_lateral: float
-    leg_angle: float
-    leg_length: float
-    leg_angle_rate: float
-    leg_length_rate: float
-    accel_x: float
-    accel_z: float
-    gyro_y: float
-
-    def as_row(self) -> np.ndarray:
-        """The tick as one row of a sensor-tick array."""
-        return np.array(astuple(self), dtype=np.float64)
-
-    @classmethod
-    def from_row(cls, row: np.ndarray) -> "SensorTick":
-        """Inverse of :meth:`as_row`."""
-        return cls(*(float(v) for v in row[:N_SENSOR_FIELDS]))
 
 
 @dataclass(frozen=True)
@@ -110,3 +83,25 @@ class StateEstimate:
     vx: float
     vy: float
     in_contact: bool
+
+
+@dataclass(frozen=True)
+class TargetChange:
+    """A change of the controller's targets at time ``t_s`` (None = unchanged).
+
+    Scenario files list them under ``commands``; the controller node receives them as
+    parameters and applies each before the sensor tick it dates.
+
+    Attributes
+    ----------
+    t_s : float
+        Time of the change [s].
+    speed_mps : float or None
+        New forward-speed target [m/s].
+    clearance_m : float or None
+        New apex-clearance target [m].
+    """
+
+    t_s: float
+    speed_mps: float | None = None
+    clearance_m: float | None = None

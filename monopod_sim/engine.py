@@ -11,9 +11,12 @@ events of the paper located in time on its continuous extension:
 * slip -> stick when the tangential foot speed falls below 1e-4 m/s and the static limit holds;
   stick -> slip when |F_parallel| reaches mu_s F_n (eq 7).
 
-At every tick the sensors are sampled, the contact rule of :mod:`monopod_msgs_py.contact_rule`
-is applied to the measured axial force, and the driver sets the hip torque held until the
-next tick.
+At every tick the sensors are sampled, and the motor driver law of :mod:`monopod_msgs_py.driver`
+(the contract's contact rule on the measured axial force, then the servo / stance torque) sets
+the hip torque held until the next tick: the engine compiles the contract's own functions.
+
+The kernels work on flat float64 arrays; :data:`TRUTH_FIELDS` and :data:`EVENT_FIELDS` name
+the columns of the two logs they fill (:data:`TRUTH_COL`, :data:`EVENT_COL` by name).
 """
 from __future__ import annotations
 
@@ -22,7 +25,8 @@ import math
 import numpy as np
 from monopod_sim.jit import kernel
 
-from monopod_msgs_py.contact_rule import next_in_contact as _next_in_contact_py
+from monopod_msgs_py import driver
+from monopod_msgs_py.samples import COL
 from monopod_sim.contact import final_depth, lambda_c, lambda_r
 from monopod_sim.dynamics import (COMPRESSION, FLIGHT, H_A, H_BETA, H_BRANCH, H_CELL, H_CPHI,
                                   H_IMPACT_I, H_KG, H_LAMC, H_LAMR, H_MUC, H_MUS, H_PHASE,
@@ -38,7 +42,8 @@ from monopod_sim.params import (P_ATOL, P_FALL_H, P_FEND, P_G, P_KD, P_KP, P_L,
                                 P_SAR, P_SF, P_SGYR, P_SLR, P_TAUMAX, P_TD_THR, P_VSTICK)
 from monopod_sim.terrain import MEM_I, MEM_LAM, MEM_YE, T_A, T_BETA, T_KG, T_MUC, T_MUS, T_Y
 
-next_in_contact = kernel(_next_in_contact_py)
+next_in_contact = kernel(driver.next_in_contact)
+hip_torque = kernel(driver.hip_torque)
 
 # Event kinds (also the codes of the event log).
 EV_TOUCHDOWN, EV_MAX_COMPRESSION, EV_IMPACT_END, EV_SLIP, EV_STICK = 1, 2, 3, 4, 5
@@ -52,7 +57,14 @@ EV_STICK_LIMIT, EV_LEAVE_SLOW = 6, 7
 # never leaves the ground (standing, a bounce that only unloads the leg) sinks forever.
 EV_SURFACE_CLEAR = 8
 MAX_ACTIVE_EVENTS = 3
-N_EV_COLS = 15  # code, t, 8 mechanical states, x_g, y_g, phi, aux1, aux2
+# Event-log columns: the code, the time, the 8 mechanical states (S_X..S_VYF) at the event,
+# the contact point (x_g, y_g), the contact-frame slope phi [rad], and two event-specific values:
+# touchdown: impact index i, y_e before; max compression: y_g, new y_e; impact end: y_e,
+# lambda_r; slip: F_parallel, 0; stick: stick flag, 0.
+EVENT_FIELDS = ("code", "t", "x", "y", "x_ft", "y_ft", "vx", "vy", "vx_ft", "vy_ft", "x_g", "y_g",
+                "slope", "aux1", "aux2")
+EVENT_COL = {name: i for i, name in enumerate(EVENT_FIELDS)}
+N_EV_COLS = len(EVENT_FIELDS)
 
 # Clock / driver state (int64 vector).
 C_TICK, C_SAMPLED, C_IN_CONTACT, C_STRIDE, C_N_SENS, C_N_EV, C_STEPS = 0, 1, 2, 3, 4, 5, 6
@@ -63,6 +75,10 @@ TRUTH_FIELDS = ("t", "x", "y", "x_ft", "y_ft", "vx", "vy", "vx_ft", "vy_ft", "F_
                 "F_n", "F_t", "tau", "phase", "stick", "slope", "W_net", "W_pos", "W_abs",
                 "E_leg_damping", "W_ground_normal", "W_ground_friction", "E_mech")
 N_TRUTH = len(TRUTH_FIELDS)
+TRUTH_COL = {name: i for i, name in enumerate(TRUTH_FIELDS)}
+# Both logs hold the mechanical state in S_X..S_VYF order from these columns on.
+EV_STATE, TR_STATE = EVENT_COL["x"], TRUTH_COL["x"]
+assert EVENT_FIELDS[EV_STATE:EV_STATE + 8] == TRUTH_FIELDS[TR_STATE:TR_STATE + 8]
 
 # Kernel exit codes.
 ST_DONE, ST_DECISION, ST_FALL, ST_STUCK, ST_OFF_TERRAIN, ST_NUMERIC, ST_EVENT_OVERFLOW = range(7)
@@ -71,6 +87,18 @@ ST_DONE, ST_DECISION, ST_FALL, ST_STUCK, ST_OFF_TERRAIN, ST_NUMERIC, ST_EVENT_OV
 Z_FA, Z_FL, Z_AR, Z_LR, Z_AX, Z_AZ, Z_GY = range(7)
 N_Z = 7
 B_AX, B_AZ, B_GY = 0, 1, 2
+
+# Column indices as module-level ints, which numba compiles as constants.
+(_EV_CODE, _EV_T, _EV_XG, _EV_YG, _EV_SLOPE, _EV_AUX1, _EV_AUX2) = (
+    EVENT_COL[k] for k in ("code", "t", "x_g", "y_g", "slope", "aux1", "aux2"))
+(_TR_T, _TR_FX, _TR_FY, _TR_FN, _TR_FT, _TR_TAU, _TR_PHASE, _TR_STICK, _TR_SLOPE, _TR_W_NET,
+ _TR_W_POS, _TR_W_ABS, _TR_E_DAMP, _TR_W_NORMAL, _TR_W_FRICTION, _TR_E_MECH) = (
+    TRUTH_COL[k] for k in ("t", "F_x", "F_y", "F_n", "F_t", "tau", "phase", "stick", "slope",
+                           "W_net", "W_pos", "W_abs", "E_leg_damping", "W_ground_normal",
+                           "W_ground_friction", "E_mech"))
+(_S_T, _S_FA, _S_FL, _S_ANGLE, _S_LENGTH, _S_ANGLE_RATE, _S_LENGTH_RATE, _S_AX, _S_AZ,
+ _S_GY) = (COL[k] for k in ("t", "force_axial", "force_lateral", "leg_angle", "leg_length",
+                            "leg_angle_rate", "leg_length_rate", "accel_x", "accel_z", "gyro_y"))
 
 MIN_STEP_S = 1e-13
 ROOT_TOL_S = 1e-12
@@ -198,15 +226,15 @@ def log_event(code: int, t: float, s: np.ndarray, h: np.ndarray, aux1: float, au
     k = c[C_N_EV]
     if k >= events.shape[0]:
         return False
-    events[k, 0] = code
-    events[k, 1] = t
+    events[k, _EV_CODE] = code
+    events[k, _EV_T] = t
     for i in range(8):
-        events[k, 2 + i] = s[i]
-    events[k, 10] = h[H_XG]
-    events[k, 11] = h[H_YG]
-    events[k, 12] = math.atan2(h[H_SPHI], h[H_CPHI])
-    events[k, 13] = aux1
-    events[k, 14] = aux2
+        events[k, EV_STATE + i] = s[S_X + i]
+    events[k, _EV_XG] = h[H_XG]
+    events[k, _EV_YG] = h[H_YG]
+    events[k, _EV_SLOPE] = math.atan2(h[H_SPHI], h[H_CPHI])
+    events[k, _EV_AUX1] = aux1
+    events[k, _EV_AUX2] = aux2
     c[C_N_EV] = k + 1
     return True
 
@@ -400,31 +428,24 @@ def sample_sensors(t: float, s: np.ndarray, h: np.ndarray, p: np.ndarray, acc: n
     """
     fx, fy, _, _, _, _, _, _ = ground_force(s, h, p)
     l, sg, cg, ldot, gdot = leg_geometry(s)
-    row[0] = t
-    row[1] = -fx * sg + fy * cg + p[P_SF] * z[Z_FA]
-    row[2] = fx * cg + fy * sg + p[P_SF] * z[Z_FL]
-    row[3] = quantize(math.atan2(sg, cg), p[P_QA])
-    row[4] = quantize(l, p[P_QL])
-    row[5] = gdot + p[P_SAR] * z[Z_AR]
-    row[6] = ldot + p[P_SLR] * z[Z_LR]
-    row[7] = acc[S_VX] + bias[B_AX] + p[P_SACC] * z[Z_AX]
-    row[8] = acc[S_VY] + p[P_G] + bias[B_AZ] + p[P_SACC] * z[Z_AZ]
-    row[9] = bias[B_GY] + p[P_SGYR] * z[Z_GY]
+    row[_S_T] = t
+    row[_S_FA] = -fx * sg + fy * cg + p[P_SF] * z[Z_FA]
+    row[_S_FL] = fx * cg + fy * sg + p[P_SF] * z[Z_FL]
+    row[_S_ANGLE] = quantize(math.atan2(sg, cg), p[P_QA])
+    row[_S_LENGTH] = quantize(l, p[P_QL])
+    row[_S_ANGLE_RATE] = gdot + p[P_SAR] * z[Z_AR]
+    row[_S_LENGTH_RATE] = ldot + p[P_SLR] * z[Z_LR]
+    row[_S_AX] = acc[S_VX] + bias[B_AX] + p[P_SACC] * z[Z_AX]
+    row[_S_AZ] = acc[S_VY] + p[P_G] + bias[B_AZ] + p[P_SACC] * z[Z_AZ]
+    row[_S_GY] = bias[B_GY] + p[P_SGYR] * z[Z_GY]
 
 
 @kernel
 def driver_torque(row: np.ndarray, in_contact: bool, cmd: np.ndarray, p: np.ndarray) -> float:
-    """Hip torque of the embedded driver for the coming tick (design note 4.5).
-
-    Flight: PD servo on the measured leg angle toward cmd[0] = gamma_td. Stance: the constant
-    cmd[1] = tau_s. Both saturate at the torque limit (assumption iii).
-    """
-    if in_contact:
-        tau = cmd[1]
-    else:
-        tau = p[P_KP] * (cmd[0] - row[3]) - p[P_KD] * row[5]
-    lim = p[P_TAUMAX]
-    return min(lim, max(-lim, tau))
+    """Hip torque of the embedded driver for the coming tick: the contract's
+    :func:`monopod_msgs_py.driver.hip_torque` on the flat arrays (cmd = [gamma_td, tau_s])."""
+    return hip_torque(in_contact, cmd[0], cmd[1], row[_S_ANGLE], row[_S_ANGLE_RATE], p[P_KP],
+                      p[P_KD], p[P_TAUMAX])
 
 
 @kernel
@@ -432,27 +453,27 @@ def log_truth(t: float, s: np.ndarray, h: np.ndarray, p: np.ndarray, table: np.n
               x0: float, dx: float, row: np.ndarray) -> None:
     """Ground-truth row (columns TRUTH_FIELDS)."""
     fx, fy, f_n, f_t, _, _, _, _ = ground_force(s, h, p)
-    row[0] = t
+    row[_TR_T] = t
     for i in range(8):
-        row[1 + i] = s[i]
-    row[9] = fx
-    row[10] = fy
-    row[11] = f_n
-    row[12] = f_t
-    row[13] = h[H_TAU]
-    row[14] = h[H_PHASE]
-    row[15] = h[H_STICK]
+        row[TR_STATE + i] = s[S_X + i]
+    row[_TR_FX] = fx
+    row[_TR_FY] = fy
+    row[_TR_FN] = f_n
+    row[_TR_FT] = f_t
+    row[_TR_TAU] = h[H_TAU]
+    row[_TR_PHASE] = h[H_PHASE]
+    row[_TR_STICK] = h[H_STICK]
     if h[H_PHASE] == STANCE:
-        row[16] = math.atan2(h[H_SPHI], h[H_CPHI])
+        row[_TR_SLOPE] = math.atan2(h[H_SPHI], h[H_CPHI])
     else:
-        row[16] = math.atan(surface(s[S_XF], table, x0, dx)[1])
-    row[17] = s[S_W_NET]
-    row[18] = s[S_W_POS]
-    row[19] = s[S_W_ABS]
-    row[20] = s[S_E_DAMP]
-    row[21] = s[S_W_NORMAL]
-    row[22] = s[S_W_FRICTION]
-    row[23] = mechanical_energy(s, p)
+        row[_TR_SLOPE] = math.atan(surface(s[S_XF], table, x0, dx)[1])
+    row[_TR_W_NET] = s[S_W_NET]
+    row[_TR_W_POS] = s[S_W_POS]
+    row[_TR_W_ABS] = s[S_W_ABS]
+    row[_TR_E_DAMP] = s[S_E_DAMP]
+    row[_TR_W_NORMAL] = s[S_W_NORMAL]
+    row[_TR_W_FRICTION] = s[S_W_FRICTION]
+    row[_TR_E_MECH] = mechanical_energy(s, p)
 
 
 @kernel
@@ -503,7 +524,7 @@ def advance(s: np.ndarray, h: np.ndarray, c: np.ndarray, last_row: np.ndarray,
             c[C_N_SENS] = j + 1
             c[C_SAMPLED] = 1
             was = c[C_IN_CONTACT] == 1
-            now = next_in_contact(was, last_row[1], p[P_TD_THR], p[P_LO_THR])
+            now = next_in_contact(was, last_row[_S_FA], p[P_TD_THR], p[P_LO_THR])
             c[C_IN_CONTACT] = 1 if now else 0
             status = health(s, h, t, p, table, x0, dx)
             if status != ST_DONE:

@@ -3,8 +3,9 @@
 Per sensor tick it publishes the three sensor topics (one shared stamp) and ``/clock``;
 decimated, the ground truth (``/monopod/ground_truth``, ``/monopod/ground_truth/terrain``)
 and RViz markers (``/monopod/markers``: body, leg, foot, the terrain around the robot and the
-footprints left in the soil). The embedded driver is the plant's own (PD servo in flight,
-constant torque in stance); the node only sets its command when a stride command arrives.
+footprints left in the soil). The embedded driver is the plant's own, the contract's driver law
+(:mod:`monopod_msgs_py.driver`: PD servo in flight, constant torque in stance); the node only
+sets its command when a stride command arrives.
 
 Modes (docs/architecture.md):
 
@@ -34,8 +35,7 @@ from geometry_msgs.msg import Point, Vector3Stamped, WrenchStamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.duration import Duration
-from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
-from rclpy.experimental import EventsExecutor
+from rclpy.executors import Executor
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState
@@ -43,22 +43,22 @@ from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker, MarkerArray
 
 from monopod_msgs_py import convert, topics
+from monopod_msgs_py.driver import SAFE_COMMAND
+from monopod_msgs_py.node_main import EXIT_OK, run_node
 from monopod_sim import engine, scenario as scenario_mod
 from monopod_sim.plant import Plant, Segment
 from monopod_sim.scenario import Scenario, ScenarioError
 from monopod_sim.terrain import MEM_I, MEM_YE, T_Y
 
 MODES = ("lockstep", "realtime")
-EXECUTORS = {"events": EventsExecutor, "single_threaded": SingleThreadedExecutor}
-SAFE_COMMAND = (0.0, 0.0)   # gamma_td [rad], tau_s [N m]: leg to neutral, no stance torque
 # Scenario keys that are not physics: the controller's sections go to the controller node.
 NOT_OVERRIDABLE = ("name", "description", "controller", "commands")
 # Lockstep publishes at most this many ticks between two looks at incoming messages.
 LOCKSTEP_CHUNK_TICKS = 20
 MARKER_HALF_WINDOW_M = 1.5   # terrain and footprints drawn this far around the body
 ACK_TIMEOUT_S = 2.0
-TR = {name: i for i, name in enumerate(engine.TRUTH_FIELDS)}
-EXIT_OK, EXIT_RUN_FAILED, EXIT_BAD_PARAMETERS = 0, 1, 2
+TR = engine.TRUTH_COL
+EXIT_RUN_FAILED = 1
 
 
 def _leaves(data: dict, prefix: str = "") -> dict[str, Any]:
@@ -348,7 +348,7 @@ class SimulatorNode(Node):
             self.get_logger().info(f"interrupted: {summary}")
             return EXIT_OK
         self.get_logger().error(f"run ended by {status} at t={t_end:.3f} s "
-                                f"(x={self.plant.state[0]:.3f} m): {summary}")
+                                f"(x={self.plant.body.x:.3f} m): {summary}")
         return EXIT_RUN_FAILED
 
     def _lead_ok(self, tick: int) -> bool:
@@ -416,33 +416,9 @@ class SimulatorNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Console script ``monopod_sim``: 0 done, 1 the robot failed, 2 bad parameters."""
-    rclpy.init(args=sys.argv if args is None else args)
-    node = None
-    executor = None
-    code = EXIT_OK
-    try:
-        try:
-            node = SimulatorNode()
-            kind = node.get_parameter("executor").value
-            if kind not in EXECUTORS:
-                raise ScenarioError(f"parameter executor: one of {', '.join(EXECUTORS)}, "
-                                    f"got {kind!r}")
-        except (ValueError, rclpy.exceptions.ParameterException) as exc:
-            # ScenarioError is a ValueError; so is a plant that cannot start (foot in ground).
-            print(f"monopod_sim: {exc}", file=sys.stderr)
-            return EXIT_BAD_PARAMETERS
-        executor = EXECUTORS[kind]()
-        executor.add_node(node)
-        code = node.run(executor)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if executor is not None:
-            executor.shutdown()
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+    # ScenarioError is a ValueError; so is a plant that cannot start (foot in ground).
+    return run_node(SimulatorNode, label="monopod_sim", args=sys.argv if args is None else args,
+                    body=lambda node, executor: node.run(executor))
 
 
 if __name__ == "__main__":

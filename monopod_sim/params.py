@@ -1,7 +1,8 @@
 """Physical constants and model parameters (paper section 2, 3, 5; Table 2).
 
 Everything numeric that the physics uses is defined here, as dataclass defaults that a scenario
-file (:mod:`monopod_sim.scenario`) overrides. The numba kernels take the parameters as one flat
+file (:mod:`monopod_sim.scenario`) overrides; the robot, its motor driver and its sensors are the
+contract's (:mod:`monopod_msgs_py`). The numba kernels take the parameters as one flat
 float64 vector; the ``P_*`` indices name its slots.
 """
 from __future__ import annotations
@@ -11,7 +12,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from monopod_msgs_py.contact_rule import ContactThresholds
+from monopod_msgs_py.driver import DriverParams
 from monopod_msgs_py.robot import RobotParams
+from monopod_msgs_py.sensors import SensorNoise
 
 GRAVITY_PRESETS_MPS2: dict[str, float] = {
     # Surface gravities [m/s^2]; Earth, Mars and Moon as in the paper (section 5).
@@ -121,50 +124,6 @@ class ContactModel:
             raise ValueError("contact.impact_end_force_N and stick_speed_mps must be >= 0")
         if not self.cell_size_m > 0:
             raise ValueError(f"contact.cell_size_m must be > 0, got {self.cell_size_m!r}")
-
-
-@dataclass(frozen=True)
-class DriverParams:
-    """The robot's embedded motor driver: flight PD servo, run at the sensor rate.
-
-    Defaults: critically damped at 60 rad/s for the swing inertia mu*L^2 ~ 0.040 kg m^2
-    (design note 4.5).
-    """
-
-    kp_Nm_per_rad: float = 144.0
-    kd_Nms_per_rad: float = 4.8
-
-    def __post_init__(self) -> None:
-        if self.kp_Nm_per_rad < 0 or self.kd_Nms_per_rad < 0:
-            raise ValueError("driver gains must be >= 0")
-
-
-@dataclass(frozen=True)
-class SensorNoise:
-    """Sensor model: noise standard deviations, biases and resolutions (all SI)."""
-
-    rate_hz: float = 1000.0
-    force_std_N: float = 0.2
-    leg_angle_resolution_rad: float = 2.0 * np.pi / 2**14
-    leg_length_resolution_m: float = 1e-5
-    leg_angle_rate_std: float = 0.01
-    leg_length_rate_std: float = 0.001
-    accel_std_mps2: float = 0.05
-    accel_bias_max_mps2: float = 0.02
-    gyro_std_radps: float = 0.005
-    gyro_bias_max_radps: float = 0.001
-
-    def __post_init__(self) -> None:
-        if not self.rate_hz > 0:
-            raise ValueError(f"sensors.rate_hz must be > 0, got {self.rate_hz!r}")
-        for name, value in self.__dict__.items():
-            if value < 0:
-                raise ValueError(f"sensors.{name} must be >= 0, got {value!r}")
-
-    @classmethod
-    def noiseless(cls, rate_hz: float = 1000.0) -> "SensorNoise":
-        """Perfect sensors at ``rate_hz``."""
-        return cls(rate_hz, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 
 
 @dataclass(frozen=True)

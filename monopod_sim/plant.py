@@ -51,6 +51,16 @@ class InitialState:
     leg_angle_rad: float = 0.0
 
 
+@dataclass(frozen=True)
+class BodyState:
+    """Position [m] and velocity [m/s] of the main body (world frame, x forward, y up)."""
+
+    x: float
+    y: float
+    vx: float
+    vy: float
+
+
 @dataclass
 class Segment:
     """What one :meth:`Plant.advance` produced.
@@ -63,9 +73,9 @@ class Segment:
     sensors : numpy.ndarray
         ``(n, 10)`` sensor ticks (monopod_msgs_py.samples.SENSOR_FIELDS).
     truth : numpy.ndarray
-        ``(n, 24)`` ground truth at the same ticks (engine.TRUTH_FIELDS).
+        ``(n, 24)`` ground truth at the same ticks (columns engine.TRUTH_FIELDS).
     events : numpy.ndarray
-        ``(m, 15)`` located hybrid events (engine.EV_* codes in column 0).
+        ``(m, 15)`` located hybrid events (columns engine.EVENT_FIELDS; engine.EV_* codes).
     """
 
     status: str
@@ -146,6 +156,12 @@ class Plant:
     def state(self) -> np.ndarray:
         """Copy of the continuous state (dynamics.S_* slots)."""
         return self._s.copy()
+
+    @property
+    def body(self) -> BodyState:
+        """The main body's current position and velocity."""
+        s = self._s
+        return BodyState(float(s[S_X]), float(s[S_Y]), float(s[S_VX]), float(s[S_VY]))
 
     @property
     def hybrid(self) -> np.ndarray:

@@ -6,8 +6,10 @@ Every key is checked: an unknown key or a bad value raises :class:`ScenarioError
 (``terrain.soil.k_g: must be > 0``). The paper's scenarios ship as presets
 (:func:`preset_names`); anywhere a scenario file is accepted, a preset name is too.
 
-The ``controller`` section is kept as a mapping here and validated by the controller package
-(:func:`monopod_control.controller.make_controller`), which the simulator must not import.
+The ``controller`` section is kept as a mapping here (the simulator must not import the
+controller package) and validated where the controller is set up
+(:func:`monopod_bringup.setups.controller_config`). Terrain kinds come from the registry
+:data:`monopod_sim.terrain.KINDS`.
 """
 from __future__ import annotations
 
@@ -20,48 +22,21 @@ from typing import Any
 import yaml
 
 from monopod_msgs_py.contact_rule import ContactThresholds
+from monopod_msgs_py.driver import DriverParams
 from monopod_msgs_py.robot import RobotParams
+from monopod_msgs_py.samples import TargetChange
+from monopod_msgs_py.sensors import SensorNoise
 from monopod_sim import terrain as terrain_mod
-from monopod_sim.params import (SOIL_PRESETS, ContactModel, DriverParams, IntegratorParams,
-                                PlantParams, SensorNoise, Soil, resolve_gravity)
+from monopod_sim.params import (SOIL_PRESETS, ContactModel, IntegratorParams, PlantParams, Soil,
+                                resolve_gravity)
 from monopod_sim.plant import InitialState
+from monopod_sim.terrain import TerrainSpec
 
 PRESET_PACKAGE = "monopod_sim.scenarios"
-TERRAIN_KINDS = ("flat", "rough", "crater", "csv")
 
 
 class ScenarioError(ValueError):
     """A scenario that cannot be run; the message names the offending key."""
-
-
-@dataclass(frozen=True)
-class TerrainSpec:
-    """How to build the terrain (see :mod:`monopod_sim.terrain`)."""
-
-    kind: str = "flat"
-    soil: Any = "stiff"
-    length_m: float = 40.0
-    x_start_m: float = -2.0
-    slope_deg: float = 0.0
-    max_inclination_deg: float = 2.0
-    seed: int = 0
-    correlation_m: float = 0.25
-    rim_soil: Any = "stiff"
-    centre_soil: Any = field(default_factory=lambda: {"k_g": 8e4, "mu_s": 0.5, "mu_c": 0.4,
-                                                      "a": 2.0, "beta": 1.0})
-    width_m: float = 4.0
-    depth_m: float = 0.08
-    centre_x_m: float = 4.0
-    path: str = ""
-
-
-@dataclass(frozen=True)
-class CommandChange:
-    """A change of the controller's targets at time ``t_s`` (None = unchanged)."""
-
-    t_s: float
-    speed_mps: float | None = None
-    clearance_m: float | None = None
 
 
 @dataclass(frozen=True)
@@ -80,7 +55,7 @@ class Scenario:
     sensors: SensorNoise = field(default_factory=SensorNoise)
     integrator: IntegratorParams = field(default_factory=IntegratorParams)
     controller: dict = field(default_factory=lambda: {"kind": "xmp"})
-    commands: tuple[CommandChange, ...] = ()
+    commands: tuple[TargetChange, ...] = ()
     duration_s: float = 30.0
     seed: int = 0
 
@@ -96,22 +71,9 @@ class Scenario:
 
     def build_terrain(self) -> terrain_mod.Terrain:
         """A fresh terrain (no impacts yet)."""
-        spec, cell = self.terrain, self.contact.cell_size_m
+        spec = self.terrain
         try:
-            if spec.kind == "flat":
-                return terrain_mod.flat(_soil(spec.soil, "terrain.soil"), spec.length_m,
-                                        spec.x_start_m, cell, spec.slope_deg)
-            if spec.kind == "rough":
-                return terrain_mod.random_rough(_soil(spec.soil, "terrain.soil"),
-                                                spec.max_inclination_deg, spec.seed,
-                                                spec.length_m, spec.x_start_m, cell,
-                                                spec.correlation_m)
-            if spec.kind == "crater":
-                return terrain_mod.crater(_soil(spec.rim_soil, "terrain.rim_soil"),
-                                          _soil(spec.centre_soil, "terrain.centre_soil"),
-                                          spec.width_m, spec.depth_m, spec.centre_x_m,
-                                          spec.length_m, spec.x_start_m, cell)
-            return terrain_mod.from_csv(spec.path, _soil(spec.soil, "terrain.soil"), cell)
+            return terrain_mod.KINDS[spec.kind].build(spec, _soil, self.contact.cell_size_m)
         except ValueError as exc:
             if isinstance(exc, ScenarioError):
                 raise
@@ -199,7 +161,7 @@ def from_dict(data: Any) -> Scenario:
         elif key == "commands":
             if not isinstance(value, list):
                 raise ScenarioError(f"commands: expected a list, got {value!r}")
-            kwargs[key] = tuple(build_dataclass(CommandChange, c, f"commands[{i}]")
+            kwargs[key] = tuple(build_dataclass(TargetChange, c, f"commands[{i}]")
                                 for i, c in enumerate(value))
         elif key == "controller":
             if not isinstance(value, dict):
@@ -221,11 +183,12 @@ def from_dict(data: Any) -> Scenario:
 
 def _check(sc: Scenario) -> None:
     spec = sc.terrain
-    if spec.kind not in TERRAIN_KINDS:
+    if spec.kind not in terrain_mod.KINDS:
         raise ScenarioError(f"terrain.kind: unknown terrain {spec.kind!r}; known: "
-                            + ", ".join(TERRAIN_KINDS))
-    if spec.kind == "csv" and not spec.path:
-        raise ScenarioError("terrain.path: a csv terrain needs a path")
+                            + ", ".join(terrain_mod.KINDS))
+    for key in terrain_mod.KINDS[spec.kind].required:
+        if not getattr(spec, key):
+            raise ScenarioError(f"terrain.{key}: a {spec.kind} terrain needs a {key}")
     if not sc.duration_s > 0:
         raise ScenarioError(f"duration_s: must be > 0, got {sc.duration_s!r}")
     for i, c in enumerate(sc.commands):

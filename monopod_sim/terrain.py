@@ -5,16 +5,21 @@ size (about the foot's size, :class:`~monopod_sim.params.ContactModel`). Between
 profile is linear, so the inclination phi used in the local contact frame (eqs 12-17) is the
 slope of the segment under the foot. Each node also remembers, for the viscoplastic model of
 eqs 1-6, how many impacts it has taken, its lambda_r and its permanent depth y_e.
+
+A scenario's ``terrain`` section is a :class:`TerrainSpec`; :data:`KINDS` maps its ``kind`` to
+the builder, so a new kind of terrain is added in this file only: a builder function, its
+fields on :class:`TerrainSpec` and an entry in :data:`KINDS`.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any, Callable
 
 import numpy as np
 from scipy.ndimage import gaussian_filter1d
 
-from monopod_sim.params import SOIL_PRESETS, Soil
+from monopod_sim.params import Soil
 
 # Columns of the terrain array handed to the kernels.
 T_Y, T_KG, T_MUS, T_MUC, T_A, T_BETA = 0, 1, 2, 3, 4, 5
@@ -175,9 +180,57 @@ def from_csv(path: str | Path, default_soil: Soil, cell_m: float = 0.01) -> Terr
     return Terrain.from_fields(x, np.interp(x, xs, ys), soil)
 
 
-def soil_preset(name: str) -> Soil:
-    """A named soil of section 5 (soft, moderate, stiff)."""
-    try:
-        return SOIL_PRESETS[name]
-    except KeyError:
-        raise ValueError(f"unknown soil {name!r}; known: {', '.join(SOIL_PRESETS)}") from None
+@dataclass(frozen=True)
+class TerrainSpec:
+    """How to build the terrain: the ``terrain`` section of a scenario (fields by kind)."""
+
+    kind: str = "flat"
+    soil: Any = "stiff"
+    length_m: float = 40.0
+    x_start_m: float = -2.0
+    slope_deg: float = 0.0
+    max_inclination_deg: float = 2.0
+    seed: int = 0
+    correlation_m: float = 0.25
+    rim_soil: Any = "stiff"
+    centre_soil: Any = field(default_factory=lambda: {"k_g": 8e4, "mu_s": 0.5, "mu_c": 0.4,
+                                                      "a": 2.0, "beta": 1.0})
+    width_m: float = 4.0
+    depth_m: float = 0.08
+    centre_x_m: float = 4.0
+    path: str = ""
+
+
+SoilResolver = Callable[[Any, str], Soil]
+"""Turns a spec's soil value (preset name or mapping) into a :class:`Soil`, naming its key."""
+
+
+@dataclass(frozen=True)
+class TerrainKind:
+    """One entry of :data:`KINDS`.
+
+    Attributes
+    ----------
+    build : callable
+        ``(spec, soil, cell_m) -> Terrain``; raises ValueError for bad values.
+    required : tuple of str
+        Spec fields that must be set (non-empty) for this kind.
+    """
+
+    build: Callable[[TerrainSpec, SoilResolver, float], Terrain]
+    required: tuple[str, ...] = ()
+
+
+KINDS: dict[str, TerrainKind] = {
+    "flat": TerrainKind(lambda spec, soil, cell: flat(
+        soil(spec.soil, "terrain.soil"), spec.length_m, spec.x_start_m, cell, spec.slope_deg)),
+    "rough": TerrainKind(lambda spec, soil, cell: random_rough(
+        soil(spec.soil, "terrain.soil"), spec.max_inclination_deg, spec.seed, spec.length_m,
+        spec.x_start_m, cell, spec.correlation_m)),
+    "crater": TerrainKind(lambda spec, soil, cell: crater(
+        soil(spec.rim_soil, "terrain.rim_soil"), soil(spec.centre_soil, "terrain.centre_soil"),
+        spec.width_m, spec.depth_m, spec.centre_x_m, spec.length_m, spec.x_start_m, cell)),
+    "csv": TerrainKind(lambda spec, soil, cell: from_csv(
+        spec.path, soil(spec.soil, "terrain.soil"), cell), required=("path",)),
+}
+"""Terrain kinds a scenario may name, with their builders."""

@@ -14,10 +14,11 @@ import numpy as np
 
 from monopod_sim import engine
 from monopod_sim import scenario as scenario_mod
+from monopod_tools.errors import UsageError
 
-TR = {name: i for i, name in enumerate(engine.TRUTH_FIELDS)}
+TR = engine.TRUTH_COL
+EV = engine.EVENT_COL
 VIEW_M = 1.6  # width of the window that follows the body
-TOUCHDOWN_X, TOUCHDOWN_Y = 10, 11  # event columns of the ground contact point
 
 
 class AnimateError(ValueError):
@@ -74,7 +75,7 @@ def animate(source: str | Path, out: str | Path, fps: float = 25.0, dpi: int = 8
 
     terrain = sc.build_terrain()
     xs = terrain.x_m
-    td = events[events[:, 0] == engine.EV_TOUCHDOWN]
+    td = events[events[:, EV["code"]] == engine.EV_TOUCHDOWN]
     t = truth[:, TR["t"]]
     fig, ax = plt.subplots(figsize=(8, 3.6), dpi=dpi)
     ax.plot(xs, terrain.height(xs), color="saddlebrown", lw=1.5)
@@ -90,8 +91,8 @@ def animate(source: str | Path, out: str | Path, fps: float = 25.0, dpi: int = 8
     y_mid = float(np.median(truth[:, TR["y"]]))
     for k in frame_rows(t, fps):
         x, y = truth[k, TR["x"]], truth[k, TR["y"]]
-        seen = td[td[:, 1] <= t[k]]
-        prints.set_data(seen[:, TOUCHDOWN_X], seen[:, TOUCHDOWN_Y])
+        seen = td[td[:, EV["t"]] <= t[k]]
+        prints.set_data(seen[:, EV["x_g"]], seen[:, EV["y_g"]])
         leg.set_data([x, truth[k, TR["x_ft"]]], [y, truth[k, TR["y_ft"]]])
         body.set_data([x], [y])
         label.set_text(f"{sc.name}  t = {t[k]:5.2f} s  vx = {truth[k, TR['vx']]:.2f} m/s")
@@ -112,7 +113,6 @@ def animate(source: str | Path, out: str | Path, fps: float = 25.0, dpi: int = 8
 
 
 def _cli(args: argparse.Namespace) -> int:
-    from monopod_tools.cli import UsageError
     src = Path(args.source)
     out = args.out or str((src if src.is_dir() else src.parent) / "run.gif")
     try:

@@ -1,32 +1,23 @@
 """The ``monopod`` command line.
 
 Each subcommand lives in the module that implements it and exposes ``register(subparsers)``,
-which adds its parser and sets ``func`` (``args -> exit code``). Bad input is reported on one
-line with exit code 2, never a traceback.
+which adds its parser and sets ``func`` (``args -> exit code``). Bad input
+(:class:`~monopod_tools.errors.UsageError`, a scenario's ``ScenarioError``) is reported on one
+line with exit code 2, never a traceback. No library module imports this one.
 """
 from __future__ import annotations
 
 import argparse
-import importlib
 import sys
 
 from monopod_sim.scenario import ScenarioError
+from monopod_tools import (animate, cmd_bag, cmd_launch, cmd_scenarios, cmd_simulate,
+                           contract_check, experiments, sweep)
+from monopod_tools.errors import UsageError
 
 # Modules providing subcommands, in the order `monopod --help` lists them.
-COMMAND_MODULES = (
-    "monopod_tools.cmd_scenarios",
-    "monopod_tools.cmd_simulate",
-    "monopod_tools.bag.cli",
-    "monopod_tools.sweep",
-    "monopod_tools.experiments",
-    "monopod_tools.animate",
-    "monopod_tools.launch",
-    "monopod_tools.contract_check",
-)
-
-
-class UsageError(Exception):
-    """Bad command-line input; printed as one line, exit code 2."""
+COMMAND_MODULES = (cmd_scenarios, cmd_simulate, cmd_bag, sweep, experiments, animate, cmd_launch,
+                   contract_check)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -35,8 +26,8 @@ def build_parser() -> argparse.ArgumentParser:
         prog="monopod", description="Monopod x-MP hopping on viscoplastic planetary terrain.")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
-    for name in COMMAND_MODULES:
-        importlib.import_module(name).register(sub)
+    for module in COMMAND_MODULES:
+        module.register(sub)
     return parser
 
 

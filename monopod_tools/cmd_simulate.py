@@ -6,7 +6,7 @@ import json
 from pathlib import Path
 
 from monopod_sim import scenario
-from monopod_tools.cli import UsageError
+from monopod_tools.errors import UsageError
 
 
 def _open_loop(text: str) -> tuple[float, float]:
@@ -37,14 +37,14 @@ def _report(result, out: Path, fmt: str) -> int:
 
 
 def _simulate(args: argparse.Namespace) -> int:
-    from monopod_tools.runner import run
+    from monopod_bringup.runner import run
     sc = _load(args)
     result = run(sc, open_loop=_open_loop(args.open_loop))
     return _report(result, Path(args.out), args.format)
 
 
 def _run(args: argparse.Namespace) -> int:
-    from monopod_tools.runner import run
+    from monopod_bringup.runner import run
     sc = _load(args)
     result = run(sc)
     code = _report(result, Path(args.out), args.format)

@@ -26,7 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from monopod_msgs_py import topics
-from monopod_tools.cli import UsageError
+from monopod_tools.errors import UsageError
 
 DISCOVERY_S = 1.5
 RECEIVE_DEPTH = 5000

@@ -29,12 +29,12 @@ from monopod_sim import scenario as scenario_mod
 from monopod_sim.params import GRAVITY_PRESETS_MPS2
 from monopod_sim.scenario import Scenario
 from monopod_tools import plots
-from monopod_tools.runner import run, write_csv
+from monopod_bringup.runner import run, write_csv
 
 if TYPE_CHECKING:
     import pandas as pd
 
-    from monopod_tools.runner import RunResult
+    from monopod_bringup.runner import RunResult
 
 FIG4_PRESET = "fig4-mars-rough"
 CRATER_PRESETS = {"Earth": "crater-earth", "Mars": "crater-mars", "Moon": "crater-moon"}
@@ -47,7 +47,7 @@ SPEED_TOL_MPS, CLEARANCE_TOL_M = 0.05, 0.02  # "tracks the command" band (Fig 4 
 # "Converged" band for Fig 6's convergence distance: a fifth of the tracking band in speed, a
 # quarter in clearance, since the release state already lies inside the tracking band.
 CONVERGED_SPEED_MPS, CONVERGED_CLEARANCE_M = 0.01, 0.005
-SETTLE_STRIDES = 8  # Fig 4's "short transient" (monopod_tools.metrics)
+SETTLE_STRIDES = 8  # Fig 4's "short transient" (monopod_bringup.metrics)
 FINAL_TRACKING_M = 2.0  # Fig 6 convergence: the apexes on the last metres of the run
 
 
@@ -107,7 +107,7 @@ def apex_errors(result: "RunResult") -> tuple[np.ndarray, np.ndarray, np.ndarray
     ctrl = result.scenario.controller
     rows = result.strides
     tr = result.truth
-    t = tr[:, 0]
+    t = tr[:, plots.TR["t"]]
     apex_x = np.interp([r["apex_t"] for r in rows], t, tr[:, plots.TR["x"]])
     speed = np.array([r["apex_forward_speed"] for r in rows]) - ctrl["speed_mps"]
     clear = np.array([r["apex_clearance"] for r in rows]) - ctrl["clearance_m"]
@@ -217,7 +217,7 @@ def _series_csv(results: dict[str, "RunResult"], path: Path,
 
 def _status_lines(results: dict[str, "RunResult"]) -> list[str]:
     return [f"{name}: {r.status} at x = {r.truth[-1, plots.TR['x']]:.2f} m, "
-            f"t = {r.truth[-1, 0]:.2f} s" for name, r in results.items()
+            f"t = {r.truth[-1, plots.TR['t']]:.2f} s" for name, r in results.items()
             if r.status != "completed"]
 
 

@@ -18,9 +18,9 @@ from monopod_sim import engine  # noqa: E402
 from monopod_sim.terrain import Terrain  # noqa: E402
 
 if TYPE_CHECKING:
-    from monopod_tools.runner import RunResult
+    from monopod_bringup.runner import RunResult
 
-TR = {name: i for i, name in enumerate(engine.TRUTH_FIELDS)}
+TR = engine.TRUTH_COL
 DPI = 80  # small PNGs (docs/figures budget < 300 kB each)
 LABEL_GAP_MPS2 = 0.3  # named-body labels closer than this are merged (Figs 8-9)
 UPHILL_DEG = 1.0  # |terrain slope| above which a stride counts as up- or downhill (Fig 7)
@@ -286,7 +286,7 @@ def plot_bag_series(s: Mapping[str, np.ndarray], commands: Mapping[str, np.ndarr
     Parameters
     ----------
     s : mapping of str to numpy.ndarray
-        Body series (:func:`monopod_tools.bag.plot.bag_series`): ``t``, ``vx``, ``height``
+        Body series (:func:`monopod_tools.bag_plot.bag_series`): ``t``, ``vx``, ``height``
         and, when recorded, ``t_estimate``, ``vx_estimate``; sensor series ``t_sensor``,
         ``leg_angle`` [rad].
     commands : mapping of str to numpy.ndarray

@@ -34,8 +34,10 @@ from typing import Any, Callable, Iterable, Iterator
 import numpy as np
 import yaml
 
+from monopod_bringup.metrics import TR, cost_of_transport
 from monopod_sim import scenario as scenario_mod
 from monopod_sim.scenario import Scenario, ScenarioError
+from monopod_tools.errors import UsageError
 
 KEY_COLUMN = "run_key"
 # Per-run figures after the grid columns, in table order.
@@ -154,7 +156,8 @@ def code_version() -> str:
     """Hash of this installation's source: a row computed by other code is not reused."""
     root = Path(__file__).resolve().parents[1]
     digest = hashlib.sha256()
-    for package in ("monopod_sim", "monopod_control", "monopod_msgs_py", "monopod_tools"):
+    for package in ("monopod_msgs_py", "monopod_sim", "monopod_control", "monopod_bringup",
+                    "monopod_bag", "monopod_tools"):
         for path in sorted((root / package).rglob("*.py")):
             digest.update(path.read_bytes())
     return digest.hexdigest()[:16]
@@ -173,7 +176,6 @@ def crossing(result: Any, x_from: float, x_to: float) -> dict[str, Any]:
     Counted from the first tick with body x >= x_from to the first with x >= x_to, so every
     gravity is charged for the same distance d = x_to - x_from (to within one tick).
     """
-    from monopod_tools.metrics import TR
     tr = result.truth
     x = tr[:, TR["x"]]
     i0, i1 = np.flatnonzero(x >= x_from), np.flatnonzero(x >= x_to)
@@ -181,12 +183,14 @@ def crossing(result: Any, x_from: float, x_to: float) -> dict[str, Any]:
         return {"crossed": False, **{k: math.nan for k in WINDOW_COLUMNS[1:]}}
     i0, i1 = int(i0[0]), int(i1[0])
     d = float(x[i1] - x[i0])
-    weight = result.scenario.robot.total_mass_kg * result.scenario.gravity_mps2
+    robot, g = result.scenario.robot, result.scenario.gravity_mps2
     w_abs = float(tr[i1, TR["W_abs"]] - tr[i0, TR["W_abs"]])
     w_pos = float(tr[i1, TR["W_pos"]] - tr[i0, TR["W_pos"]])
-    return {"crossed": True, "window_d_m": d, "window_t_s": float(tr[i1, 0] - tr[i0, 0]),
+    return {"crossed": True, "window_d_m": d,
+            "window_t_s": float(tr[i1, TR["t"]] - tr[i0, TR["t"]]),
             "window_work_abs_J": w_abs, "window_work_pos_J": w_pos,
-            "window_cot_abs": w_abs / (weight * d), "window_cot_pos": w_pos / (weight * d)}
+            "window_cot_abs": cost_of_transport(w_abs, robot, g, d),
+            "window_cot_pos": cost_of_transport(w_pos, robot, g, d)}
 
 
 def run_point(scenario_data: dict, window_m: tuple[float, float] | None) -> dict[str, Any]:
@@ -194,8 +198,7 @@ def run_point(scenario_data: dict, window_m: tuple[float, float] | None) -> dict
 
     Module-level so that Dask can ship it to worker processes.
     """
-    from monopod_tools.metrics import TR
-    from monopod_tools.runner import run
+    from monopod_bringup.runner import run
     result = run(scenario_mod.from_dict(scenario_data))
     s = result.summary
     tracking = s.get("tracking_after_stride_8", {})
@@ -369,7 +372,6 @@ def run_sweep(spec: SweepSpec, out: str | Path | None = None, workers: int | Non
 
 
 def _cli(args: argparse.Namespace) -> int:
-    from monopod_tools.cli import UsageError
     if args.workers is not None and args.workers < 1:
         raise UsageError(f"--workers must be >= 1, got {args.workers}")
     spec = load_spec(args.spec)

@@ -16,9 +16,9 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from monopod_msgs_py import convert, topics
 from monopod_msgs_py.samples import StateEstimate, StrideCommand
-from monopod_tools.bag import BagError, BagReader, BagWriter, recover
-from monopod_tools.bag import msgdef
-from monopod_tools.bag.info import bag_info, bag_info_main
+from monopod_bag import BagError, BagReader, BagWriter, recover
+from monopod_bag import msgdef
+from monopod_bag.info import bag_info, bag_info_main
 
 REPO = Path(__file__).resolve().parents[1]
 N_TICKS = 3000
@@ -271,7 +271,7 @@ _KILLED_WRITER = textwrap.dedent("""
     import sys
     import numpy as np
     from monopod_msgs_py import convert, topics
-    from monopod_tools.bag import BagWriter
+    from monopod_bag import BagWriter
     from rclpy.serialization import serialize_message
     n_stop = int(sys.argv[2])
     bag = BagWriter(sys.argv[1])
@@ -354,7 +354,7 @@ def test_recorder_node_records_until_sigint(tmp_path):
     n = 300
     sensor_names = [t.name for t in topics.SENSOR_TOPICS]
     recorder = subprocess.Popen(
-        [sys.executable, "-m", "monopod_tools.record_node", "--ros-args",
+        [sys.executable, "-m", "monopod_bag.record_node", "--ros-args",
          "-p", f"output:={tmp_path / 'rec'}"], env=_ros_env(), cwd=tmp_path,
         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
@@ -385,13 +385,13 @@ def test_player_publishes_bag(bag, tmp_path):
     names = [topics.FOOT_FORCE.name, topics.STRIDE_COMMAND.name]
     short = write_bag(tmp_path / "short", [m for m in sample_messages(200) if m[0] in names])
     recorder = subprocess.Popen(
-        [sys.executable, "-m", "monopod_tools.record_node", "--ros-args",
+        [sys.executable, "-m", "monopod_bag.record_node", "--ros-args",
          "-p", f"output:={tmp_path / 'back'}", "-p", f"topics:={names!r}".replace("'", '"')],
         env=_ros_env(), cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
         text=True)
     try:
         player = subprocess.run(
-            [sys.executable, "-c", "import sys; from monopod_tools.play_node import play_main; "
+            [sys.executable, "-c", "import sys; from monopod_bag.play_node import play_main; "
              "sys.exit(play_main(sys.argv[1:]))", str(short), "--rate", "4",
              "--wait-for-subscribers", "1", "--wait-for-topics", *names],
             env=_ros_env(), capture_output=True, text=True, timeout=120)
@@ -409,7 +409,7 @@ def test_player_publishes_bag(bag, tmp_path):
 
 
 def test_play_main_bad_input(tmp_path, capsys):
-    from monopod_tools.play_node import play_main
+    from monopod_bag.play_node import play_main
     assert play_main([str(tmp_path / "none")]) == 2
     assert "no such bag" in capsys.readouterr().err
     assert play_main([str(tmp_path), "--rate", "0"]) == 2

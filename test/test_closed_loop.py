@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 
 from monopod_sim import scenario
-from monopod_sim.scenario import CommandChange
-from monopod_tools.runner import run
+from monopod_msgs_py.samples import TargetChange
+from monopod_bringup.runner import run
 
 SPEED_BAND_MPS = 0.05
 CLEARANCE_BAND_M = 0.02
@@ -84,7 +84,7 @@ def test_5deg_random_terrain_converges():
 def test_command_changes_are_tracked():
     changes = ((10.0, 0.3, 0.32), (20.0, 0.9, 0.32), (30.0, 0.9, 0.36))
     sc = scenario.load("fig4-mars-rough").replace(
-        duration_s=40.0, commands=tuple(CommandChange(t, speed_mps=v, clearance_m=c)
+        duration_s=40.0, commands=tuple(TargetChange(t, speed_mps=v, clearance_m=c)
                                         for t, v, c in changes))
     res = run(sc)
     assert res.status == "completed"
@@ -98,7 +98,7 @@ def test_command_changes_are_tracked():
 
 def test_infeasible_clearance_is_clamped_above_the_leg_length():
     sc = scenario.load("fig4-mars-rough").replace(
-        duration_s=14.0, commands=(CommandChange(4.0, clearance_m=0.25),))
+        duration_s=14.0, commands=(TargetChange(4.0, clearance_m=0.25),))
     res = run(sc)
     assert res.status == "completed"
     last = res.controller_log[-1]

@@ -208,7 +208,7 @@ def test_config_validation():
         make(StateEstimate(0, 0, 0.3, 0, 0, False)).update(np.zeros((3, 4)))
 
 
-# Closed-loop runs on the real plant (monopod_sim via monopod_tools.runner), default sensor
+# Closed-loop runs on the real plant (monopod_sim via monopod_bringup.runner), default sensor
 # noise, ~20 m of hopping. Bounds on the body position error over the first 20 m [m]: the
 # target is 2 cm in x and y; where it is not reached the bound is what is reached (crater-moon,
 # see the estimator's docstring), so a regression still fails.
@@ -235,7 +235,7 @@ def _plant_run(cache: dict, preset: str):
         import dataclasses
 
         from monopod_sim import scenario
-        from monopod_tools.runner import run
+        from monopod_bringup.runner import run
 
         sc = dataclasses.replace(scenario.load(preset), duration_s=RUN_DURATION_S)
         cache[preset] = run(sc)

@@ -13,7 +13,7 @@ from scipy import stats
 from monopod_sim import scenario as scenario_mod
 from monopod_sim.scenario import ScenarioError
 from monopod_tools import animate, experiments as ex, plots, sweep
-from monopod_tools.runner import run
+from monopod_bringup.runner import run
 
 BODIES = ("Earth", "Mars", "Moon")
 

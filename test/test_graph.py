@@ -18,13 +18,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from monopod_control.params import ControllerSetup, TargetChange, from_parameters, \
-    to_parameters
+from monopod_bag import BagReader
+from monopod_bringup import launch, runner
+from monopod_control.params import ControllerSetup, from_parameters, to_parameters
 from monopod_msgs_py import convert, topics
 from monopod_msgs_py.contact_rule import next_in_contact
+from monopod_msgs_py.samples import TargetChange
 from monopod_sim import scenario as scenario_mod
-from monopod_tools import launch, runner
-from monopod_tools.bag import BagReader
 
 SCENARIO = "fig4-mars-rough"
 LOCKSTEP_DURATION_S = 4.0      # ~13 strides

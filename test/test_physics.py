@@ -13,8 +13,9 @@ import yaml
 
 from monopod_msgs_py.contact_rule import ContactThresholds
 from monopod_msgs_py.robot import RobotParams
+from monopod_msgs_py.sensors import SensorNoise
 from monopod_sim import contact, engine, reference, scenario, terrain
-from monopod_sim.params import (ContactModel, IntegratorParams, PlantParams, SensorNoise, Soil,
+from monopod_sim.params import (ContactModel, IntegratorParams, PlantParams, Soil,
                                 SOIL_PRESETS)
 from monopod_sim.plant import InitialState, Plant
 
@@ -292,7 +293,7 @@ def test_scenario_errors_name_the_key(data, key):
 
 
 def test_scenario_yaml_round_trip_gives_an_identical_run():
-    from monopod_tools.runner import run
+    from monopod_bringup.runner import run
     sc = scenario.load("crater-mars").replace(duration_s=1.5)
     back = scenario.from_dict(yaml.safe_load(sc.to_yaml()))
     assert back == sc

@@ -4,7 +4,7 @@ from pathlib import Path
 import yaml
 
 from monopod_sim import scenario
-from monopod_tools.runner import run
+from monopod_bringup.runner import run
 
 README = Path(__file__).resolve().parents[1] / "README.md"
 

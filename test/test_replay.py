@@ -26,13 +26,15 @@ import numpy as np
 import pytest
 import yaml
 
+from monopod_bag import BagError, BagReader, BagWriter, cdr, recover
+from monopod_bag.replay import (SENSOR_NAMES, compare_commands, recorded_commands, replay,
+                                replay_bag, scenario_path, sensor_ticks)
+from monopod_bringup import launch
+from monopod_bringup.setups import controller_setup
 from monopod_control.params import from_parameters
 from monopod_msgs_py import convert, topics
 from monopod_sim import scenario as scenario_mod
-from monopod_tools import cli, launch
-from monopod_tools.bag import BagError, BagReader, BagWriter, cdr, recover
-from monopod_tools.replay import (SENSOR_NAMES, compare_commands, recorded_commands, replay,
-                                  replay_bag, scenario_path, sensor_ticks, setup_for_scenario)
+from monopod_tools import cli
 from test_bag import assert_same
 
 REPO = Path(__file__).resolve().parents[1]
@@ -97,7 +99,7 @@ def test_replay_setup_is_the_controller_nodes(tmp_path):
     files = launch.write_params(sc, tmp_path)
     node_params = yaml.safe_load(files.control_params.read_text())
     assert from_parameters(node_params[launch.CONTROL_NODE]["ros__parameters"]) == \
-        setup_for_scenario(sc)
+        controller_setup(sc)
 
 
 def test_fast_sensor_decoding_equals_rclpy_conversion():
@@ -128,7 +130,7 @@ def test_core_replay_reproduces_recorded_commands(name):
 def fig4():
     bag = _golden("fig4-mars-rough")
     with BagReader(bag) as reader:
-        return setup_for_scenario(_scenario(bag)), sensor_ticks(reader), recorded_commands(reader)
+        return controller_setup(_scenario(bag)), sensor_ticks(reader), recorded_commands(reader)
 
 
 def _xmp(setup, **changes):

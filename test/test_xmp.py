@@ -14,7 +14,7 @@ from monopod_control.stance_log import N_COLUMNS, StanceLog
 from monopod_control.touchdown import (GroundPoint, apex_from_liftoff, center_of_mass,
                                        com_leg_length, desired_apex_height, ground_point,
                                        predict_touchdown, slope_estimate)
-from monopod_control.xmp import XmpConfig, XmpPolicy, actuator_work, cost_of_transport
+from monopod_control.xmp import XmpConfig, XmpPolicy
 from monopod_msgs_py.robot import RobotParams
 
 ROBOT = RobotParams()
@@ -243,16 +243,6 @@ def test_decision_is_fast():
     for _ in range(50):
         policy.decide(release_context())
     assert (time.perf_counter() - t0) / 50 < 1e-3
-
-
-def test_metrics_eq25():
-    t = np.linspace(0.0, 1.0, 1001)
-    torque, rate = np.ones_like(t), np.where(t < 0.5, 1.0, -1.0)
-    w = actuator_work(t, torque, rate)
-    assert w["abs"] == pytest.approx(1.0, abs=2e-3)
-    assert w["positive"] == pytest.approx(0.5, abs=2e-3)
-    assert w["net"] == pytest.approx(0.0, abs=2e-3)
-    assert cost_of_transport(4.5 * 9.81, ROBOT, 9.81, 2.0) == pytest.approx(0.5)
 
 
 # --- raibert.py ---------------------------------------------------------------------------

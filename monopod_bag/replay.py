@@ -2,8 +2,8 @@
 
 The controller is a pure function of its setup and the sensor ticks it is fed
 (docs/architecture.md), so a recorded run is a regression test: rebuild the controller from the
-scenario exactly as ``monopod launch`` does (:func:`setup_for_scenario`), feed it the bag's
-ticks (:func:`sensor_ticks`) and the commands must equal the recorded ones
+scenario exactly as ``monopod launch`` does (:func:`monopod_bringup.setups.controller_setup`),
+feed it the bag's ticks (:func:`sensor_ticks`) and the commands must equal the recorded ones
 (:func:`compare_commands`). Target changes apply by tick as in the controller node.
 """
 from __future__ import annotations
@@ -13,13 +13,12 @@ from pathlib import Path
 
 import numpy as np
 
+from monopod_bag import BagError, BagReader, cdr
+from monopod_bringup.setups import controller_setup
 from monopod_control.params import ControllerSetup, TargetSchedule
 from monopod_msgs_py import convert, topics
 from monopod_msgs_py.samples import COL, N_SENSOR_FIELDS, StrideCommand
 from monopod_sim import scenario as scenario_mod
-from monopod_sim.plant import Plant
-from monopod_tools.bag import BagError, BagReader, cdr
-from monopod_tools.runner import controller_setup
 
 SENSOR_NAMES = tuple(t.name for t in topics.SENSOR_TOPICS)
 # Sensor-tick columns each topic's CDR reader fills, in the order it returns them after the stamp.
@@ -30,13 +29,6 @@ _COLUMNS = {
     topics.IMU.name: (cdr.imu, ("accel_x", "accel_z", "gyro_y")),
 }
 _SLOT = {name: i for i, name in enumerate(SENSOR_NAMES)}
-
-
-def setup_for_scenario(sc: scenario_mod.Scenario) -> ControllerSetup:
-    """The controller setup ``monopod launch`` hands the controller node for ``sc``."""
-    # The plant only supplies the release state and the ground under it (as in launch).
-    plant = Plant(sc.plant_params(), sc.build_terrain(), sc.initial, seed=sc.seed)
-    return controller_setup(sc, plant)
 
 
 def scenario_path(bag: str | Path) -> Path | None:
@@ -148,7 +140,7 @@ def replay_bag(bag: str | Path, setup: ControllerSetup | None = None) -> tuple[
         if path is None:
             raise BagError(f"{bag}: no scenario file next to the bag ({Path(bag).name}.yaml "
                            "or scenario.yaml)")
-        setup = setup_for_scenario(scenario_mod.load(path))
+        setup = controller_setup(scenario_mod.load(path))
     with BagReader(bag) as reader:
         ticks = sensor_ticks(reader)
         recorded = recorded_commands(reader)

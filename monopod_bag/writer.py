@@ -4,7 +4,7 @@ A bag is a directory ``<bag>/`` holding ``<bag>_0.mcap`` and, once closed, ``met
 (``rosbag2_bagfile_information``, version 9), the layout ``ros2 bag record -s mcap`` produces:
 
 * MCAP header profile ``ros2``; one schema per type (encoding ``ros2msg``, data = the full
-  concatenated ``.msg`` text, :func:`monopod_tools.bag.msgdef.full_text`); one channel per topic
+  concatenated ``.msg`` text, :func:`monopod_bag.msgdef.full_text`); one channel per topic
   (message encoding ``cdr``, metadata ``offered_qos_profiles`` as a YAML string and
   ``topic_type_hash``); message ``log_time`` = receive time, ``publish_time`` = send time.
 * Before the footer, a metadata record ``rosbag2`` whose ``serialized_metadata`` is the same
@@ -14,7 +14,7 @@ Crash safety: messages are grouped in zstd-compressed chunks of ``chunk_size`` b
 (uncompressed). Each completed chunk goes to the kernel in a single unbuffered write, so a
 SIGKILL loses at most the open chunk: with the default 32 KiB about 200 sensor messages, i.e.
 about 70 ms of a 1 kHz, three-topic recording. The killed bag has no summary and no
-``metadata.yaml``; :func:`monopod_tools.bag.reader.recover` rewrites its intact chunks into a
+``metadata.yaml``; :func:`monopod_bag.reader.recover` rewrites its intact chunks into a
 new complete bag.
 """
 from __future__ import annotations
@@ -30,7 +30,7 @@ import yaml
 from mcap.writer import CompressionType, Writer
 
 from monopod_msgs_py.topics import QosSpec
-from monopod_tools.bag import msgdef
+from monopod_bag import msgdef
 
 DEFAULT_CHUNK_SIZE = 32 * 1024
 ROS_DISTRO = "jazzy"
@@ -199,7 +199,7 @@ class BagWriter:
         self._sink = _KernelSink(self.path / self.relative_path)
         self._mcap = Writer(self._sink, chunk_size=chunk_size,
                             compression=compressions[compression])
-        self._mcap.start(profile="ros2", library="monopod_tools.bag")
+        self._mcap.start(profile="ros2", library="monopod_bag")
         self._state = _State()
         self._serialize = None
         self.closed = False

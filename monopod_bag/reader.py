@@ -20,7 +20,7 @@ from mcap.reader import SeekingReader
 from mcap.records import Channel, Chunk, Message, Schema
 from mcap.stream_reader import StreamReader, breakup_chunk
 
-from monopod_tools.bag.writer import BagError, BagWriter, TopicInfo
+from monopod_bag.writer import BagError, BagWriter, TopicInfo
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 # Every way the MCAP library and its decompressors report a damaged file.

@@ -6,7 +6,7 @@ import sys
 import time
 from pathlib import Path
 
-from monopod_tools.bag.reader import BagError, BagReader
+from monopod_bag.reader import BagError, BagReader
 
 
 def _stamp(ns: int) -> str:

@@ -2,11 +2,11 @@
 
 The same controller object the ROS controller node wraps is fed the plant's sensor ticks in
 batches that end at each decision tick (docs/architecture.md), so the command sequence equals
-the lockstep node graph's. This is also the engine of sweeps and experiments.
+the lockstep node graph's. Plant and controller come from the scenario through
+:mod:`monopod_bringup.setups`. This is also the engine of sweeps and experiments.
 """
 from __future__ import annotations
 
-import dataclasses
 import json
 import time
 from dataclasses import dataclass, field
@@ -14,18 +14,14 @@ from pathlib import Path
 
 import numpy as np
 
-from monopod_control.controller import Controller, ControllerConfig
-from monopod_control.estimator import EstimatorConfig
-from monopod_control.params import ControllerSetup, TargetChange, TargetSchedule
-from monopod_control.raibert import RaibertConfig
-from monopod_control.xmp import XmpConfig
-from monopod_msgs_py.samples import SENSOR_FIELDS, StateEstimate, StrideCommand
+from monopod_bringup.metrics import stride_table, summarize
+from monopod_bringup.setups import build_plant, controller_setup, open_loop_command
+from monopod_control.controller import Controller
+from monopod_control.params import TargetSchedule
+from monopod_msgs_py.samples import SENSOR_FIELDS, StrideCommand
 from monopod_sim import engine
-from monopod_sim.plant import Plant
-from monopod_sim.scenario import Scenario, ScenarioError, build_dataclass
-from monopod_tools.metrics import stride_table, summarize
+from monopod_sim.scenario import Scenario
 
-CONTROLLER_KINDS = ("xmp", "raibert", "open_loop")
 MAX_SEGMENT_TICKS = 2048
 
 
@@ -46,9 +42,9 @@ class RunResult:
     controller_log : list of dict
         The controller's per-stride records (empty for open loop).
     strides : list of dict
-        Per-stride table (:func:`monopod_tools.metrics.stride_table`).
+        Per-stride table (:func:`monopod_bringup.metrics.stride_table`).
     summary : dict
-        Totals and tracking figures (:func:`monopod_tools.metrics.summarize`).
+        Totals and tracking figures (:func:`monopod_bringup.metrics.summarize`).
     wall_s : float
         Wall-clock time of the simulation loop.
     """
@@ -95,56 +91,6 @@ def write_csv(path: Path, rows: list[dict]) -> None:
     path.write_text("\n".join(lines) + "\n")
 
 
-def controller_config(scenario: Scenario) -> ControllerConfig:
-    """The controller configuration of a scenario's ``controller`` section.
-
-    Keys: ``kind`` (xmp, raibert, open_loop), ``speed_mps``, ``clearance_m``, and the
-    sections ``xmp``, ``raibert``, ``estimator`` with the fields of their config classes.
-    """
-    data = dict(scenario.controller)
-    kind = data.pop("kind", "xmp")
-    if kind not in CONTROLLER_KINDS:
-        raise ScenarioError(f"controller.kind: unknown controller {kind!r}; known: "
-                            + ", ".join(CONTROLLER_KINDS))
-    data.pop("touchdown_angle_rad", None)
-    data.pop("stance_torque_Nm", None)
-    xmp_fields = dict(data.pop("xmp", None) or {})
-    for key, target in (("speed_mps", "speed_target_mps"),
-                        ("clearance_m", "clearance_target_m")):
-        if key in data:
-            xmp_fields[target] = data.pop(key)
-    xmp = build_dataclass(XmpConfig, xmp_fields, "controller.xmp")
-    raibert = build_dataclass(RaibertConfig, data.pop("raibert", None), "controller.raibert")
-    estimator = build_dataclass(EstimatorConfig, data.pop("estimator", None),
-                                "controller.estimator")
-    if data:
-        raise ScenarioError(f"controller.{sorted(data)[0]}: unknown key")
-    try:
-        return ControllerConfig(algorithm=kind if kind != "open_loop" else "xmp", xmp=xmp,
-                                raibert=raibert, estimator=estimator)
-    except ValueError as exc:
-        raise ScenarioError(f"controller: {exc}") from None
-
-
-def open_loop_command(scenario: Scenario) -> tuple[float, float] | None:
-    """(gamma_td, tau_s) of an open-loop scenario, else None."""
-    data = scenario.controller
-    if data.get("kind") != "open_loop":
-        return None
-    try:
-        return float(data["touchdown_angle_rad"]), float(data["stance_torque_Nm"])
-    except (KeyError, TypeError, ValueError):
-        raise ScenarioError("controller: open_loop needs numbers touchdown_angle_rad and "
-                            "stance_torque_Nm") from None
-
-
-def initial_estimate(scenario: Scenario, plant: Plant) -> StateEstimate:
-    """What the robot knows at release: its state (apex, given speed) in the plant's frame."""
-    s = plant.state
-    return StateEstimate(t=0.0, x=float(s[0]), y=float(s[1]), vx=float(s[4]),
-                         vy=float(s[5]), in_contact=False)
-
-
 def as_received(sensors: np.ndarray) -> np.ndarray:
     """Sensor ticks as a controller receives them over ROS: times rounded to the nanosecond
     stamp (``monopod_msgs_py.convert.seconds_to_ns``, ties to even, then ``ns / 1e9``).
@@ -156,17 +102,6 @@ def as_received(sensors: np.ndarray) -> np.ndarray:
     out = sensors.copy()
     out[:, 0] = np.round(sensors[:, 0] * 1e9) / 1e9
     return out
-
-
-def controller_setup(scenario: Scenario, plant: Plant) -> ControllerSetup:
-    """Everything the scenario's controller is built from, released with the plant's initial
-    state; also what ``monopod launch`` hands the controller node as ROS parameters."""
-    config = controller_config(scenario)
-    ground = float(plant.terrain.height(scenario.initial.x_m))
-    config = dataclasses.replace(config, initial_ground_height_m=ground)
-    changes = tuple(TargetChange(c.t_s, c.speed_mps, c.clearance_m) for c in scenario.commands)
-    return ControllerSetup(config, scenario.robot, scenario.gravity_mps2, scenario.thresholds,
-                           initial_estimate(scenario, plant), scenario.sensors.rate_hz, changes)
 
 
 def run(scenario: Scenario, open_loop: tuple[float, float] | None = None,
@@ -184,8 +119,7 @@ def run(scenario: Scenario, open_loop: tuple[float, float] | None = None,
         A prebuilt controller (replay tests, custom policies with the facade's interface).
     """
     open_loop = open_loop if open_loop is not None else open_loop_command(scenario)
-    plant = Plant(scenario.plant_params(), scenario.build_terrain(), scenario.initial,
-                  seed=scenario.seed)
+    plant = build_plant(scenario)
     ctrl = schedule = None
     if open_loop is None:
         setup = controller_setup(scenario, plant)

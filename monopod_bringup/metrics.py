@@ -13,20 +13,41 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from monopod_msgs_py.robot import RobotParams
 from monopod_sim import engine
 from monopod_sim.terrain import Terrain
 
 if TYPE_CHECKING:
-    from monopod_tools.runner import RunResult
+    from monopod_bringup.runner import RunResult
 
-TR = {name: i for i, name in enumerate(engine.TRUTH_FIELDS)}
+TR = engine.TRUTH_COL
+EV = engine.EVENT_COL
 TRACKING_SETTLE_STRIDES = 8  # paper Fig 4: "after a short transient"
 CONTROLLER_COLUMNS = ("predicted_td_x", "predicted_td_y", "slope_est", "h_des", "k_eq", "b_eq",
                       "flagged")
 
 
+def cost_of_transport(work_J: float, robot: RobotParams, gravity_mps2: float,
+                      distance_m: float) -> float:
+    """CoT = W / ((M + m) g d) (eq 25)."""
+    if not distance_m > 0.0:
+        raise ValueError(f"distance_m must be > 0, got {distance_m!r}")
+    return work_J / (robot.total_mass_kg * gravity_mps2 * distance_m)
+
+
+def actuator_work(t: np.ndarray, torque: np.ndarray,
+                  leg_angle_rate: np.ndarray) -> dict[str, float]:
+    """Hip actuator work [J] from sampled torque and leg angle rate (a recorded or hardware
+    run, which has no integrated truth): ``abs`` = int |tau gdot| dt, ``positive`` (motoring
+    only) and ``net`` (spec 4.6: log all three; eq 25 uses one of them as W)."""
+    power = np.asarray(torque) * np.asarray(leg_angle_rate)
+    return {"abs": float(np.trapezoid(np.abs(power), t)),
+            "positive": float(np.trapezoid(np.maximum(power, 0.0), t)),
+            "net": float(np.trapezoid(power, t))}
+
+
 def _events(result: "RunResult", code: int) -> np.ndarray:
-    return result.events[result.events[:, 0] == code]
+    return result.events[result.events[:, EV["code"]] == code]
 
 
 def stride_table(result: "RunResult", terrain: Terrain) -> list[dict]:
@@ -39,23 +60,23 @@ def stride_table(result: "RunResult", terrain: Terrain) -> list[dict]:
     m_body, m_foot = result.scenario.robot.body_mass_kg, result.scenario.robot.foot_mass_kg
     rows = []
     for j, ev in enumerate(td, start=1):
-        t_td = ev[1]
-        t_prev = lo[j - 2, 1] if j >= 2 and j - 2 < len(lo) else 0.0
-        t_lo = lo[j - 1, 1] if j - 1 < len(lo) else np.nan
+        t_td = ev[EV["t"]]
+        t_prev = lo[j - 2, EV["t"]] if j >= 2 and j - 2 < len(lo) else 0.0
+        t_lo = lo[j - 1, EV["t"]] if j - 1 < len(lo) else np.nan
         a, b = np.searchsorted(t, t_prev), np.searchsorted(t, t_td, side="right")
         if b <= a:
             continue
         k = a + int(np.argmax(truth[a:b, TR["y"]]))
         body_x, body_y = truth[k, TR["x"]], truth[k, TR["y"]]
-        rel_x, rel_y = ev[4] - ev[2], ev[5] - ev[3]
+        rel_x, rel_y = ev[EV["x_ft"]] - ev[EV["x"]], ev[EV["y_ft"]] - ev[EV["y"]]
         cmd = result.commands[j - 1] if j - 1 < len(result.commands) else None
         w = truth[a:np.searchsorted(t, t_lo if np.isfinite(t_lo) else t[-1], side="right")]
         row = {
             "stride": j,
             "t_touchdown": t_td,
-            "touchdown_x_actual": ev[10],
-            "touchdown_y_actual": ev[11],
-            "slope_true_rad": ev[12],
+            "touchdown_x_actual": ev[EV["x_g"]],
+            "touchdown_y_actual": ev[EV["y_g"]],
+            "slope_true_rad": ev[EV["slope"]],
             "gamma_td_commanded": cmd.touchdown_angle if cmd else np.nan,
             "gamma_td_actual": float(np.arctan2(rel_x, -rel_y)),
             "tau_s": cmd.stance_torque if cmd else np.nan,
@@ -86,7 +107,6 @@ def summarize(result: "RunResult", terrain: Terrain) -> dict:
     truth = result.truth
     first, last = truth[0], truth[-1]
     g = sc.gravity_mps2
-    weight = sc.robot.total_mass_kg * g
     distance = float(last[TR["x"]] - first[TR["x"]])
     losses = {
         "actuator_work_abs_J": last[TR["W_abs"]],
@@ -109,9 +129,10 @@ def summarize(result: "RunResult", terrain: Terrain) -> dict:
         "mean_speed_mps": distance / duration if duration > 0 else 0.0,
         **{k: float(v) for k, v in losses.items()},
         "energy_balance_residual_J": float(balance),
-        "cot_abs": float(losses["actuator_work_abs_J"] / (weight * distance))
+        "cot_abs": float(cost_of_transport(losses["actuator_work_abs_J"], sc.robot, g, distance))
         if distance > 0 else None,
-        "cot_positive": float(losses["actuator_work_positive_J"] / (weight * distance))
+        "cot_positive": float(cost_of_transport(losses["actuator_work_positive_J"], sc.robot, g,
+                                                distance))
         if distance > 0 else None,
         "wall_s": result.wall_s,
         "realtime_factor": duration / result.wall_s if result.wall_s > 0 else None,

@@ -22,16 +22,17 @@ import time
 import rclpy
 from rclpy.duration import Duration
 from rcl_interfaces.msg import ParameterDescriptor
-from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import Executor, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile
 
+from monopod_bag import BagError, BagReader
+from monopod_bag.cdr import stamp_ns
+from monopod_bag.reader import message_class
 from monopod_msgs_py import topics as contract
 from monopod_msgs_py.convert import ns_to_time, time_to_ns
-from monopod_tools.bag import BagError, BagReader
-from monopod_tools.bag.cdr import stamp_ns
-from monopod_tools.bag.reader import message_class
+from monopod_msgs_py.node_main import run_node
 
 _ACK_TIMEOUT_S = 5.0
 _SENSOR_NAMES = [t.name for t in contract.SENSOR_TOPICS]
@@ -235,27 +236,20 @@ class BagPlayer(Node):
         return sent
 
 
-def _run(args: list[str] | None, overrides: list[Parameter]) -> int:
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = BagPlayer(parameter_overrides=overrides)
-        if node.wait_for_subscribers():
-            sent = node.play()
-            node.get_logger().info(f"played {sent} messages"
-                                   + (f", {node.missed_commands} commands missed"
-                                      if node.lockstep else ""))
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except BagError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    finally:
-        if node is not None:
-            node.reader.close()
-            node.destroy_node()
-        rclpy.try_shutdown()
+def _play(node: BagPlayer, _executor: None) -> int:
+    if node.wait_for_subscribers():
+        sent = node.play()
+        node.get_logger().info(f"played {sent} messages"
+                               + (f", {node.missed_commands} commands missed"
+                                  if node.lockstep else ""))
     return 0
+
+
+def _run(args: list[str] | None, overrides: list[Parameter]) -> int:
+    # No executor here: lockstep play spins its own while it waits for commands.
+    return run_node(lambda: BagPlayer(parameter_overrides=overrides), label="error", args=args,
+                    body=_play, executor=None, bad_input=(BagError,),
+                    close=lambda node: node.reader.close())
 
 
 def play_main(argv: list[str] | None = None) -> int:

@@ -4,7 +4,7 @@ Messages are stored as received (raw CDR, no decoding), with ``log_time`` = rece
 clock, as rmw stamps it) and ``publish_time`` = the message's header stamp, read straight from
 the CDR bytes (messages without a leading stamp, e.g. ``MarkerArray``, use the receive time).
 The EventsExecutor cannot deliver rmw message info, hence no source timestamps. SIGINT / SIGTERM close the bag properly; after a SIGKILL the bag loses at most one open
-chunk and :func:`monopod_tools.bag.recover` rebuilds it.
+chunk and :func:`monopod_bag.recover` rebuilds it.
 """
 from __future__ import annotations
 
@@ -13,17 +13,15 @@ import dataclasses
 import sys
 import time
 
-import rclpy
 from rcl_interfaces.msg import ParameterDescriptor
-from rclpy.executors import ExternalShutdownException
-from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
+from monopod_bag import BagError, BagWriter
+from monopod_bag.cdr import stamp_ns
+from monopod_bag.writer import DEFAULT_CHUNK_SIZE
 from monopod_msgs_py import topics as contract
-from monopod_tools.bag import BagError, BagWriter
-from monopod_tools.bag.cdr import stamp_ns
-from monopod_tools.bag.writer import DEFAULT_CHUNK_SIZE
+from monopod_msgs_py.node_main import run_node
 
 
 # Ten seconds of ticks: a recorder starved of CPU on a loaded machine fell more than a second
@@ -97,26 +95,8 @@ class BagRecorder(Node):
 
 
 def _run(args: list[str] | None, overrides: list[Parameter]) -> int:
-    rclpy.init(args=args)
-    node = None
-    executor = EventsExecutor()
-    try:
-        node = BagRecorder(parameter_overrides=overrides)
-        executor.add_node(node)
-        while rclpy.ok():
-            executor.spin_once(timeout_sec=0.1)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except BagError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    finally:
-        executor.shutdown()
-        if node is not None:
-            node.close()
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node(lambda: BagRecorder(parameter_overrides=overrides), label="error", args=args,
+                    executor="events", bad_input=(BagError,), close=BagRecorder.close)
 
 
 def record_main(argv: list[str] | None = None) -> int:

@@ -1,40 +1,36 @@
-"""``monopod launch``: the node graph (simulator, controller, recorder) as separate processes.
+"""The node graph (simulator, controller, recorder) as separate processes (``monopod launch``).
 
-Writes into ``--out``: ``scenario.yaml`` (the run), ``monopod_sim.params.yaml`` and
+Writes into the output directory: ``scenario.yaml`` (the run), ``monopod_sim.params.yaml`` and
 ``monopod_control.params.yaml`` (``--ros-args --params-file``; the controller's setup is built
-exactly as the headless runner builds it, :func:`monopod_tools.runner.controller_setup`), the
+exactly as the headless runner builds it, :func:`monopod_bringup.setups.controller_setup`), the
 bag (``bag/``) and the ROS logs (``log/``). Every process gets the parent's environment (the
 venv's library path) plus loopback-only DDS and a fresh ``ROS_DOMAIN_ID``, so concurrent graphs
 never see each other. The graph ends when the simulator exits, or on Ctrl-C: simulator first,
 then controller, recorder last with SIGINT so that the bag is closed properly.
 
-On a real ROS 2 install ``launch/monopod.launch.py`` starts the same nodes.
+On a real ROS 2 install ``launch/monopod.launch.py`` (installed as
+``share/monopod/launch/monopod.launch.py``) starts the same nodes.
 """
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import random
 import signal
 import subprocess
 import sys
-import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Sequence
 
 import yaml
 
+from monopod_bringup.setups import controller_setup, open_loop_command
 from monopod_control.params import to_parameters
-from monopod_msgs_py import topics as contract
 from monopod_sim import scenario as scenario_mod
-from monopod_sim.plant import Plant
-from monopod_tools.cli import UsageError
-from monopod_tools.runner import controller_setup, open_loop_command
 
 SIM_MODULE, CONTROL_MODULE, RECORD_MODULE = (
-    "monopod_sim.node", "monopod_control.node", "monopod_tools.record_node")
+    "monopod_sim.node", "monopod_control.node", "monopod_bag.record_node")
 SIM_NODE, CONTROL_NODE = "monopod_sim", "monopod_control"
 # Domains launch picks from; 0 (the default everyone shares) is avoided on purpose.
 DOMAIN_RANGE = (100, 199)
@@ -60,15 +56,14 @@ def write_params(sc: scenario_mod.Scenario, out: str | Path, mode: str = "lockst
     ``sim_parameters`` adds or overrides simulator parameters (``command_timeout_s``, ...).
     """
     if open_loop_command(sc) is not None:
-        raise UsageError("open-loop scenarios have no controller node; use monopod simulate")
+        raise scenario_mod.ScenarioError(
+            "open-loop scenarios have no controller node; use monopod simulate")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     files = GraphFiles(out, out / "scenario.yaml", out / f"{SIM_NODE}.params.yaml",
                        out / f"{CONTROL_NODE}.params.yaml", out / "bag", out / "log")
     files.scenario.write_text(sc.to_yaml())
-    # The plant only supplies the release state and the ground under it, as in the runner.
-    plant = Plant(sc.plant_params(), sc.build_terrain(), sc.initial, seed=sc.seed)
-    control = to_parameters(controller_setup(sc, plant))
+    control = to_parameters(controller_setup(sc))
     sim = {"scenario": str(files.scenario.resolve()), "mode": mode,
            "wait_for_subscribers": 2 if record else 1, **sim_parameters}
     for path, node, values in ((files.sim_params, SIM_NODE, sim),
@@ -161,53 +156,3 @@ def launch(sc: scenario_mod.Scenario, out: str | Path, mode: str = "lockstep",
     finally:
         codes = graph.stop()
     return graph, codes
-
-
-def _report(graph: Graph, codes: dict[str, int], record: bool) -> None:
-    print("exit codes: " + ", ".join(f"{k} {v}" for k, v in codes.items()))
-    if record and (graph.files.bag / "metadata.yaml").is_file():
-        from monopod_tools.bag import BagReader
-        with BagReader(graph.files.bag) as bag:
-            counts = ", ".join(f"{name} {info.message_count}"
-                               for name, info in sorted(bag.topics.items()))
-            print(f"bag {graph.files.bag}: {bag.message_count} messages ({counts})")
-
-
-def _run(args: argparse.Namespace) -> int:
-    sc = scenario_mod.load(args.scenario)
-    if args.duration is not None:
-        if not args.duration > 0:
-            raise UsageError(f"--duration must be > 0, got {args.duration}")
-        sc = sc.replace(duration_s=args.duration)
-    if args.domain_id is not None and not 0 <= args.domain_id <= 232:
-        raise UsageError(f"--domain-id must be in 0..232, got {args.domain_id}")
-    record = not args.no_record
-    missing = [t.name for t in contract.SENSOR_TOPICS
-               if args.record_topics and t.name not in args.record_topics]
-    if missing:
-        # The simulator counts the recorder among the sensor subscribers it waits for.
-        raise UsageError(f"--record-topics must include the sensor topics; missing "
-                         f"{', '.join(missing)}")
-    start = time.monotonic()
-    graph, codes = launch(sc, args.out, args.mode, record, args.domain_id, args.record_topics)
-    print(f"graph ran {time.monotonic() - start:.1f} s wall")
-    _report(graph, codes, record)
-    return codes.get("simulator", 1)
-
-
-def register(sub: argparse._SubParsersAction) -> None:
-    """Add ``launch``."""
-    p = sub.add_parser("launch", help="run simulator, controller and recorder as a ROS 2 graph")
-    p.add_argument("scenario", help="scenario YAML file or preset name")
-    p.add_argument("--mode", choices=["lockstep", "realtime"], default="lockstep",
-                   help="lockstep: wait for each command (deterministic); realtime: wall clock")
-    p.add_argument("--duration", type=float, help="override duration_s [s]")
-    p.add_argument("--out", default="out/launch", help="params files, bag and logs go here")
-    p.add_argument("--no-record", action="store_true", help="do not start the recorder")
-    p.add_argument("--record-topics", nargs="+", default=[], metavar="TOPIC",
-                   help="record only these topics (default: every contract topic); the "
-                        "sensor topics must be among them, the simulator waits for their "
-                        "recorder subscription")
-    p.add_argument("--domain-id", type=int,
-                   help=f"ROS_DOMAIN_ID (default: random in {DOMAIN_RANGE[0]}..{DOMAIN_RANGE[1]})")
-    p.set_defaults(func=_run)

@@ -3,10 +3,10 @@ from __future__ import annotations
 
 import argparse
 
-from monopod_tools.bag.info import bag_info_main
-from monopod_tools.bag.reader import recover
-from monopod_tools.bag.writer import BagError
-from monopod_tools.cli import UsageError
+from monopod_bag.info import bag_info_main
+from monopod_bag.reader import recover
+from monopod_bag.writer import BagError
+from monopod_tools.errors import UsageError
 
 
 def _recover(args: argparse.Namespace) -> int:
@@ -22,7 +22,7 @@ def _recover(args: argparse.Namespace) -> int:
 def _plot(args: argparse.Namespace) -> int:
     # Imported on use: plotting loads matplotlib, the plant and the controller, which the
     # other bag commands do not need.
-    from monopod_tools.bag.plot import plot_main
+    from monopod_tools.bag_plot import plot_main
     return plot_main(args)
 
 
@@ -50,8 +50,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--scenario", help="scenario file for the ground under the body (default: "
                                       "BAG.yaml or scenario.yaml next to the bag)")
     p.set_defaults(func=_plot)
-    from monopod_tools.play_node import play_main
-    from monopod_tools.record_node import record_main
+    from monopod_bag.play_node import play_main
+    from monopod_bag.record_node import record_main
     for name, main, text in (("record", record_main, "record contract topics into a bag"),
                              ("play", play_main, "publish a bag's topics with their timing")):
         p = sub.add_parser(name, help=text, add_help=False)

@@ -1,0 +1,61 @@
+"""``monopod launch``: run simulator, controller and recorder as a ROS 2 graph
+(:mod:`monopod_bringup.launch`), then report exit codes and what the bag holds."""
+from __future__ import annotations
+
+import argparse
+import time
+
+from monopod_bag import BagReader
+from monopod_bringup.launch import DOMAIN_RANGE, Graph, launch
+from monopod_msgs_py import topics as contract
+from monopod_sim import scenario as scenario_mod
+from monopod_tools.errors import UsageError
+
+
+def _report(graph: Graph, codes: dict[str, int], record: bool) -> None:
+    print("exit codes: " + ", ".join(f"{k} {v}" for k, v in codes.items()))
+    if record and (graph.files.bag / "metadata.yaml").is_file():
+        with BagReader(graph.files.bag) as bag:
+            counts = ", ".join(f"{name} {info.message_count}"
+                               for name, info in sorted(bag.topics.items()))
+            print(f"bag {graph.files.bag}: {bag.message_count} messages ({counts})")
+
+
+def _run(args: argparse.Namespace) -> int:
+    sc = scenario_mod.load(args.scenario)
+    if args.duration is not None:
+        if not args.duration > 0:
+            raise UsageError(f"--duration must be > 0, got {args.duration}")
+        sc = sc.replace(duration_s=args.duration)
+    if args.domain_id is not None and not 0 <= args.domain_id <= 232:
+        raise UsageError(f"--domain-id must be in 0..232, got {args.domain_id}")
+    record = not args.no_record
+    missing = [t.name for t in contract.SENSOR_TOPICS
+               if args.record_topics and t.name not in args.record_topics]
+    if missing:
+        # The simulator counts the recorder among the sensor subscribers it waits for.
+        raise UsageError(f"--record-topics must include the sensor topics; missing "
+                         f"{', '.join(missing)}")
+    start = time.monotonic()
+    graph, codes = launch(sc, args.out, args.mode, record, args.domain_id, args.record_topics)
+    print(f"graph ran {time.monotonic() - start:.1f} s wall")
+    _report(graph, codes, record)
+    return codes.get("simulator", 1)
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add ``launch``."""
+    p = sub.add_parser("launch", help="run simulator, controller and recorder as a ROS 2 graph")
+    p.add_argument("scenario", help="scenario YAML file or preset name")
+    p.add_argument("--mode", choices=["lockstep", "realtime"], default="lockstep",
+                   help="lockstep: wait for each command (deterministic); realtime: wall clock")
+    p.add_argument("--duration", type=float, help="override duration_s [s]")
+    p.add_argument("--out", default="out/launch", help="params files, bag and logs go here")
+    p.add_argument("--no-record", action="store_true", help="do not start the recorder")
+    p.add_argument("--record-topics", nargs="+", default=[], metavar="TOPIC",
+                   help="record only these topics (default: every contract topic); the "
+                        "sensor topics must be among them, the simulator waits for their "
+                        "recorder subscription")
+    p.add_argument("--domain-id", type=int,
+                   help=f"ROS_DOMAIN_ID (default: random in {DOMAIN_RANGE[0]}..{DOMAIN_RANGE[1]})")
+    p.set_defaults(func=_run)
