@@ -152,3 +152,22 @@ def test_terrain_normal():
 
 def test_clock():
     assert convert.clock_msg(0.003).clock.nanosec == 3_000_000
+
+
+def test_driver_law_is_the_engines():
+    """The simulator's engine runs the contract's driver law (monopod_msgs_py.driver)."""
+    import numpy as np
+    from monopod_msgs_py import driver
+    from monopod_msgs_py.samples import COL
+    from monopod_sim import engine
+    from monopod_sim.params import PlantParams
+    params = PlantParams()
+    p, d, limit = params.vector(), params.driver, params.robot.torque_limit_Nm
+    row = np.zeros(N_SENSOR_FIELDS)
+    row[COL["leg_angle"]], row[COL["leg_angle_rate"]] = 0.05, -0.3
+    for in_contact in (False, True):
+        for cmd in ((0.1, -1.4), (1.0, -20.0), driver.SAFE_COMMAND):
+            want = driver.hip_torque(in_contact, *cmd, 0.05, -0.3, d.kp_Nm_per_rad,
+                                     d.kd_Nms_per_rad, limit)
+            assert engine.driver_torque(row, in_contact, np.array(cmd), p) == want
+            assert abs(want) <= limit
