@@ -100,6 +100,6 @@ def controller_setup(scenario: Scenario, plant: Plant | None = None) -> Controll
     config = controller_config(scenario)
     ground = float(plant.terrain.height(scenario.initial.x_m))
     config = dataclasses.replace(config, initial_ground_height_m=ground)
-    return ControllerSetup(config, scenario.robot, scenario.gravity_mps2, scenario.thresholds,
-                           initial_estimate(plant), scenario.sensors.rate_hz,
-                           scenario.commands)
+    return ControllerSetup(config, scenario.robot, scenario.gravity_mps2,
+                           scenario.contact_thresholds, initial_estimate(plant),
+                           scenario.sensors.rate_hz, scenario.commands)
