@@ -11,6 +11,7 @@ import dataclasses
 import typing
 
 from monopod_control.controller import ALGORITHMS, ControllerConfig
+from monopod_control.feasibility import gait_limits
 from monopod_control.params import ControllerSetup
 from monopod_msgs_py.samples import StateEstimate
 from monopod_sim.plant import Plant
@@ -89,6 +90,18 @@ def initial_estimate(plant: Plant) -> StateEstimate:
     return StateEstimate(t=0.0, x=body.x, y=body.y, vx=body.vx, vy=body.vy, in_contact=False)
 
 
+def check_feasible(scenario: Scenario, config: ControllerConfig) -> None:
+    """Refuse a scenario whose initial targets lie beyond the robot's gait limits on this
+    body (:mod:`monopod_control.feasibility`). Later changes beyond them (``commands``) are
+    clamped during the run, logged and reported (``infeasible`` in the summary)."""
+    speed, clearance = config.xmp.speed_target_mps, config.xmp.clearance_target_m
+    limits = gait_limits(scenario.robot, scenario.gravity_mps2, clearance, config.xmp,
+                         config.min_foot_clearance_m)
+    problem = limits.check(speed, clearance)
+    if problem is not None:
+        raise ScenarioError(f"controller: {problem}")
+
+
 def controller_setup(scenario: Scenario, plant: Plant | None = None) -> ControllerSetup:
     """Everything the scenario's controller is built from, released with the plant's initial
     state; also what ``monopod launch`` hands the controller node as ROS parameters.
@@ -100,6 +113,7 @@ def controller_setup(scenario: Scenario, plant: Plant | None = None) -> Controll
     config = controller_config(scenario)
     ground = float(plant.terrain.height(scenario.initial.x_m))
     config = dataclasses.replace(config, initial_ground_height_m=ground)
+    check_feasible(scenario, config)
     return ControllerSetup(config, scenario.robot, scenario.gravity_mps2,
                            scenario.contact_thresholds, initial_estimate(plant),
                            scenario.sensors.rate_hz, scenario.commands)
