@@ -56,11 +56,18 @@ EV_STICK_LIMIT, EV_LEAVE_SLOW = 6, 7
 # first clears the surface, after which it is the surface again. Without this a foot that
 # never leaves the ground (standing, a bounce that only unloads the leg) sinks forever.
 EV_SURFACE_CLEAR = 8
-MAX_ACTIVE_EVENTS = 3
+# Re-loading: in restitution the penetration exceeds the impact's maximum compression again
+# (a foot that rebounds and is driven back in, e.g. by the body landing after the foot's
+# impact spike). The soil then follows its virgin (compression) law again from y_c,max, where
+# the two laws give the same force (eq 5), and the next maximum compression sets a new
+# permanent depth (eq 6). Without it a re-loaded soil stayed on the stiffer restitution law
+# for the rest of the impact.
+EV_RELOAD = 9
+MAX_ACTIVE_EVENTS = 4
 # Event-log columns: the code, the time, the 8 mechanical states (S_X..S_VYF) at the event,
 # the contact point (x_g, y_g), the contact-frame slope phi [rad], and two event-specific values:
 # touchdown: impact index i, y_e before; max compression: y_g, new y_e; impact end: y_e,
-# lambda_r; slip: F_parallel, 0; stick: stick flag, 0.
+# lambda_r; slip: F_parallel, 0; stick: stick flag, 0; re-loading: y_c,max, y_e.
 EVENT_FIELDS = ("code", "t", "x", "y", "x_ft", "y_ft", "vx", "vy", "vx_ft", "vy_ft", "x_g", "y_g",
                 "slope", "aux1", "aux2")
 EVENT_COL = {name: i for i, name in enumerate(EVENT_FIELDS)}
@@ -152,9 +159,11 @@ def event_value(kind: int, s: np.ndarray, h: np.ndarray, p: np.ndarray, table: n
         return touchdown_gap(s, table, x0, dx, memory)
     if kind == EV_SURFACE_CLEAR:
         return -(hole_gap(s, h, table, x0, dx, memory) + memory[int(h[H_CELL]), MEM_YE])
-    _, _, f_n, _, f_par, v_t, _, ydot_g = ground_force(s, h, p)
+    _, _, f_n, _, f_par, v_t, y_g, ydot_g = ground_force(s, h, p)
     if kind == EV_MAX_COMPRESSION:
         return -ydot_g
+    if kind == EV_RELOAD:
+        return y_g - h[H_YCMAX]
     if kind == EV_IMPACT_END:
         return p[P_FEND] - f_n
     if kind == EV_SLIP:
@@ -175,16 +184,22 @@ def active_events(h: np.ndarray, out: np.ndarray) -> int:
             out[1] = EV_SURFACE_CLEAR
             return 2
         return 1
-    out[0] = EV_MAX_COMPRESSION if h[H_BRANCH] == COMPRESSION else EV_IMPACT_END
+    n = 1
+    if h[H_BRANCH] == COMPRESSION:
+        out[0] = EV_MAX_COMPRESSION
+    else:
+        out[0] = EV_IMPACT_END
+        out[1] = EV_RELOAD
+        n = 2
     if h[H_STICK] == 1.0:
-        out[1] = EV_SLIP
-        return 2
+        out[n] = EV_SLIP
+        return n + 1
     if h[H_SLOW] == 1.0:
-        out[1] = EV_STICK_LIMIT
-        out[2] = EV_LEAVE_SLOW
-        return 3
-    out[1] = EV_STICK
-    return 2
+        out[n] = EV_STICK_LIMIT
+        out[n + 1] = EV_LEAVE_SLOW
+        return n + 2
+    out[n] = EV_STICK
+    return n + 1
 
 
 @kernel
@@ -302,6 +317,9 @@ def apply_event(kind: int, t: float, s: np.ndarray, h: np.ndarray, p: np.ndarray
         h[H_YE] = final_depth(y_g, h[H_YE_PREV], h[H_LAMC], h[H_LAMR], p[P_N])
         h[H_BRANCH] = RESTITUTION
         return log_event(EV_MAX_COMPRESSION, t, s, h, y_g, h[H_YE], events, c)
+    if kind == EV_RELOAD:
+        h[H_BRANCH] = COMPRESSION
+        return log_event(EV_RELOAD, t, s, h, h[H_YCMAX], h[H_YE], events, c)
     if kind == EV_IMPACT_END:
         cell = int(h[H_CELL])
         memory[cell, MEM_I] = h[H_IMPACT_I]
