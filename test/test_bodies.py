@@ -16,8 +16,8 @@ import pytest
 
 from monopod_sim import scenario
 from monopod_sim.params import GRAVITY_PRESETS_MPS2
-from monopod_sim.scenario import CommandChange
-from monopod_tools.runner import RunResult, run
+from monopod_msgs_py.samples import TargetChange
+from monopod_bringup.runner import RunResult, run
 
 SPEED_BAND_MPS = 0.05
 CLEARANCE_BAND_M = 0.02
@@ -37,7 +37,7 @@ def _duration(g: float) -> float:
 
 @functools.lru_cache(maxsize=None)
 def body_run(g: float, soil: str, inclination_deg: float,
-             commands: tuple[CommandChange, ...] = ()) -> RunResult:
+             commands: tuple[TargetChange, ...] = ()) -> RunResult:
     """x-MP on flat (inclination 0) or rough ground of seed 0 at gravity ``g``."""
     base = scenario.load("flat-stiff")
     duration = _duration(g)
@@ -91,9 +91,9 @@ def test_tracks_on_2deg_rough_ground_on_every_soil(body, soil):
     assert speed <= SPEED_BAND_MPS and clearance <= CLEARANCE_BAND_M, (speed, clearance)
 
 
-@pytest.mark.parametrize("step", [CommandChange(8.0, speed_mps=1.2),
-                                  CommandChange(8.0, clearance_m=0.36),
-                                  CommandChange(8.0, speed_mps=0.2)],
+@pytest.mark.parametrize("step", [TargetChange(8.0, speed_mps=1.2),
+                                  TargetChange(8.0, clearance_m=0.36),
+                                  TargetChange(8.0, speed_mps=0.2)],
                          ids=["speed+0.6", "clearance+0.04", "speed-0.4"])
 @pytest.mark.parametrize("body", ["earth", "mars", "moon"])
 def test_back_inside_the_bands_within_8_strides_of_a_command_step(body, step):
