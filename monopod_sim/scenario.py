@@ -19,6 +19,7 @@ from typing import Any
 
 import yaml
 
+from monopod_msgs_py import yaml12
 from monopod_msgs_py.contact_rule import ContactThresholds
 from monopod_msgs_py.robot import RobotParams
 from monopod_sim import terrain as terrain_mod
@@ -258,9 +259,9 @@ def load(source: str | Path) -> Scenario:
         if not path.is_file():
             raise ScenarioError(f"scenario {text_source!r}: no such file or preset; presets: "
                                 + ", ".join(preset_names()))
-        text = path.read_text()
+        text = path.read_bytes()  # bytes: a binary file is a YAMLError below, not a traceback
     try:
-        data = yaml.safe_load(text)
+        data = yaml12.load(text)  # YAML 1.2 floats: `k_g: 4e5` is a number
     except yaml.YAMLError as exc:
         raise ScenarioError(f"scenario {text_source}: invalid YAML ({exc})".replace("\n", " ")) \
             from None

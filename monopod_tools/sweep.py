@@ -34,6 +34,7 @@ from typing import Any, Callable, Iterable, Iterator
 import numpy as np
 import yaml
 
+from monopod_msgs_py import yaml12
 from monopod_sim import scenario as scenario_mod
 from monopod_sim.scenario import Scenario, ScenarioError
 
@@ -88,7 +89,7 @@ def load_spec(path: str | Path) -> SweepSpec:
     if not path.is_file():
         raise ScenarioError(f"sweep spec {str(path)!r}: no such file")
     try:
-        data = yaml.safe_load(path.read_text())
+        data = yaml12.load(path.read_bytes())  # YAML 1.2 floats; binary -> YAMLError
     except yaml.YAMLError as exc:
         raise ScenarioError(f"sweep spec {path}: invalid YAML ({exc})".replace("\n", " ")) \
             from None
