@@ -14,8 +14,7 @@ def _recover(args: argparse.Namespace) -> int:
         res = recover(args.bag, args.out)
     except BagError as exc:
         raise UsageError(str(exc)) from None
-    state = "was complete" if res.complete_source else "was damaged"
-    print(f"recovered {res.message_count} messages into {res.path} (source {state})")
+    print(res.report())
     return 0
 
 

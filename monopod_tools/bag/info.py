@@ -25,10 +25,11 @@ def _size(n: int) -> str:
 def bag_info(bag: str | Path) -> str:
     """Human-readable summary of a bag (raises BagError)."""
     with BagReader(bag) as reader:
+        reader.verify()  # every chunk CRC, data and summary CRCs: damage is exit 2, not a listing
         topics = sorted(reader.topics.values(), key=lambda t: t.name)
         duration = (reader.end_ns - reader.start_ns) / 1e9 if reader.message_count else 0.0
         lines = [
-            f"Files:             {reader.path.name}",
+            f"Files:             {', '.join(p.name for p in reader.paths)}",
             f"Bag size:          {_size(reader.size_bytes)}",
             "Storage id:        mcap",
             f"Duration:          {duration:.9f}s",

@@ -6,26 +6,23 @@ traceback from deep inside the MCAP library.
 """
 from __future__ import annotations
 
+import heapq
 import importlib
-import struct
-import zlib
+import itertools
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Iterable, Iterator
 
 import yaml
-import zstandard
-from mcap.exceptions import McapError
 from mcap.reader import SeekingReader
-from mcap.records import Channel, Chunk, Message, Schema
-from mcap.stream_reader import StreamReader, breakup_chunk
+from mcap.records import Channel, Schema
 
+from monopod_msgs_py import yaml12
+from monopod_tools.bag.rosbag2_meta import (bag_files, parse_profiles, read_metadata,
+                                            topic_qos_from_metadata)
+from monopod_tools.bag.scan import DAMAGE as _DAMAGE
+from monopod_tools.bag.scan import MCAP_MAGIC, ChunkReport, describe, intact_records, scan
 from monopod_tools.bag.writer import BagError, BagWriter, TopicInfo
-
-MCAP_MAGIC = b"\x89MCAP0\r\n"
-# Every way the MCAP library and its decompressors report a damaged file.
-_DAMAGE = (McapError, ValueError, struct.error, zlib.error, zstandard.ZstdError, EOFError,
-           KeyError, IndexError, MemoryError)
 
 
 @dataclass(frozen=True)
@@ -46,36 +43,16 @@ def _damage(path: Path, exc: BaseException) -> BagError:
 
 
 def mcap_path(bag: str | Path) -> Path:
-    """The MCAP file of a bag directory (via ``metadata.yaml`` if present) or of a file path."""
-    path = Path(bag)
-    if path.is_file():
-        return path
-    if not path.exists():
-        raise BagError(f"{path}: no such bag")
-    meta = path / "metadata.yaml"
-    if meta.is_file():
-        try:
-            info = yaml.safe_load(meta.read_text())["rosbag2_bagfile_information"]
-            files = info["relative_file_paths"]
-        except (yaml.YAMLError, KeyError, TypeError) as exc:
-            raise BagError(f"{meta}: not a rosbag2 metadata file ({type(exc).__name__})") \
-                from None
-        if info.get("storage_identifier") != "mcap":
-            raise BagError(f"{path}: storage {info.get('storage_identifier')!r} is not "
-                           "supported (only mcap)")
-        if len(files) != 1:
-            raise BagError(f"{path}: split bags ({len(files)} files) are not supported")
-        file = path / Path(files[0]).name
-        if not file.is_file():
-            raise BagError(f"{path}: metadata.yaml names {file.name}, which is missing")
-        return file
-    candidates = sorted(path.glob("*.mcap"))
-    if len(candidates) != 1:
-        raise BagError(f"{path}: not a bag (no metadata.yaml and {len(candidates)} .mcap files)")
-    return candidates[0]
+    """The MCAP file of a single-file bag (BagError for split bags: use :func:`bag_files`)."""
+    files = bag_files(bag)
+    if len(files) != 1:
+        raise BagError(f"{bag}: split bag of {len(files)} files; open it with BagReader")
+    return files[0]
 
 
 def _check_complete(path: Path) -> None:
+    if not path.is_file():
+        raise BagError(f"{path}: no such file")
     size = path.stat().st_size
     with path.open("rb") as f:
         head = f.read(len(MCAP_MAGIC))
@@ -88,6 +65,40 @@ def _check_complete(path: Path) -> None:
                        "disk filled); `monopod bag recover` salvages the complete chunks")
 
 
+class _McapFile:
+    """One MCAP file of a bag, opened through its (CRC-checked) summary."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        _check_complete(path)
+        self.file = path.open("rb")
+        try:
+            self.reader = SeekingReader(self.file, validate_crcs=True)
+            summary = self.reader.get_summary()
+        except _DAMAGE as exc:
+            self.file.close()
+            raise _damage(path, exc) from None
+        if summary is None or summary.statistics is None:
+            self.file.close()
+            raise BagError(f"{path}: recording was not closed (no MCAP summary: the recorder "
+                           "was killed?); `monopod bag recover` writes a closed copy")
+        self.summary = summary
+        self.types = {cid: summary.schemas[ch.schema_id].name
+                      if ch.schema_id in summary.schemas else ""
+                      for cid, ch in summary.channels.items()}
+
+    def raw_messages(self, topics: list[str] | None, start_ns: int | None, end_ns: int | None,
+                     log_time_order: bool) -> Iterator[BagMessage]:
+        try:
+            for _, channel, message in self.reader.iter_messages(
+                    topics=topics, start_time=start_ns, end_time=end_ns,
+                    log_time_order=log_time_order):
+                yield BagMessage(channel.topic, self.types[channel.id], message.log_time,
+                                 message.publish_time, message.data)
+        except _DAMAGE as exc:
+            raise _damage(self.path, exc) from None
+
+
 def message_class(ros_type: str) -> type:
     """The rclpy message class of ``pkg/msg/Type`` (BagError if not installed)."""
     try:
@@ -98,81 +109,89 @@ def message_class(ros_type: str) -> type:
 
 
 class BagReader:
-    """Random-access reader of one complete bag.
+    """Random-access reader of one complete bag, single-file or split (several ``.mcap``).
 
     Parameters
     ----------
     bag : str or Path
-        Bag directory or ``.mcap`` file.
+        Bag directory (with or without ``metadata.yaml``) or ``.mcap`` file.
     """
 
     def __init__(self, bag: str | Path) -> None:
-        self.path = mcap_path(bag)
-        _check_complete(self.path)
-        self._file = self.path.open("rb")
+        self.bag_path = Path(bag)
+        self.paths = bag_files(bag)
+        self.path = self.paths[0] if len(self.paths) == 1 else self.bag_path
+        self.metadata_info = (read_metadata(self.bag_path)
+                              if (self.bag_path / "metadata.yaml").is_file() else None)
+        self._files: list[_McapFile] = []
         try:
-            self._reader = SeekingReader(self._file, validate_crcs=True)
-            summary = self._reader.get_summary()
-        except _DAMAGE as exc:
-            self._file.close()
-            raise _damage(self.path, exc) from None
-        if summary is None or summary.statistics is None:
-            self._file.close()
-            raise BagError(f"{self.path}: MCAP file has no summary/statistics section")
-        self._summary = summary
-        self._types = {cid: summary.schemas[ch.schema_id].name if ch.schema_id else ""
-                       for cid, ch in summary.channels.items()}
+            for p in self.paths:
+                self._files.append(_McapFile(p))
+        except BagError:
+            self.close()
+            raise
+        self._summary = self._files[0].summary  # first file's (tests read its chunk index)
         self._classes: dict[str, type] = {}
 
     # -- summary -------------------------------------------------------------------------------
 
     @property
     def topics(self) -> dict[str, TopicInfo]:
-        """Topics by name with type, offered QoS, type hash and message count."""
-        counts = self._summary.statistics.channel_message_counts
-        out = {}
-        for cid, ch in self._summary.channels.items():
-            qos = yaml.safe_load(ch.metadata.get("offered_qos_profiles") or "[]") or []
-            out[ch.topic] = TopicInfo(ch.topic, self._types[cid], qos,
-                                      ch.metadata.get("topic_type_hash", ""),
-                                      counts.get(cid, 0))
+        """Topics by name with type, offered QoS, type hash and message count (all files)."""
+        meta_qos = topic_qos_from_metadata(self.metadata_info)
+        out: dict[str, TopicInfo] = {}
+        for f in self._files:
+            counts = f.summary.statistics.channel_message_counts
+            for cid, ch in f.summary.channels.items():
+                if ch.topic not in out:
+                    # The channel's own QoS first (what the MCAP says), else metadata.yaml's.
+                    qos = parse_profiles(ch.metadata.get("offered_qos_profiles")) \
+                        or meta_qos.get(ch.topic, [])
+                    out[ch.topic] = TopicInfo(ch.topic, f.types[cid], qos,
+                                              ch.metadata.get("topic_type_hash", ""), 0)
+                out[ch.topic].message_count += counts.get(cid, 0)
         return out
 
     @property
     def message_count(self) -> int:
         """Total number of messages."""
-        return self._summary.statistics.message_count
+        return sum(f.summary.statistics.message_count for f in self._files)
 
     @property
     def start_ns(self) -> int:
         """Earliest log time [ns]."""
-        return self._summary.statistics.message_start_time
+        starts = [f.summary.statistics.message_start_time for f in self._files
+                  if f.summary.statistics.message_count]
+        return min(starts, default=0)
 
     @property
     def end_ns(self) -> int:
         """Latest log time [ns]."""
-        return self._summary.statistics.message_end_time
+        return max((f.summary.statistics.message_end_time for f in self._files
+                    if f.summary.statistics.message_count), default=0)
 
     @property
     def size_bytes(self) -> int:
-        """Size of the MCAP file [bytes]."""
-        return self.path.stat().st_size
+        """Size of the MCAP file(s) [bytes]."""
+        return sum(p.stat().st_size for p in self.paths)
 
     def schema_text(self, ros_type: str) -> str:
         """Stored message definition of a type."""
-        for schema in self._summary.schemas.values():
-            if schema.name == ros_type:
-                return schema.data.decode()
+        for f in self._files:
+            for schema in f.summary.schemas.values():
+                if schema.name == ros_type:
+                    return schema.data.decode()
         raise BagError(f"{self.path}: no schema for {ros_type}")
 
     def bag_metadata(self) -> dict[str, Any] | None:
         """The ``serialized_metadata`` of the ``rosbag2`` metadata record, if any."""
+        f = self._files[0]
         try:
-            for record in self._reader.iter_metadata():
+            for record in f.reader.iter_metadata():
                 if record.name == "rosbag2" and "serialized_metadata" in record.metadata:
-                    return yaml.safe_load(record.metadata["serialized_metadata"])
-        except _DAMAGE as exc:
-            raise _damage(self.path, exc) from None
+                    return yaml12.load(record.metadata["serialized_metadata"])
+        except _DAMAGE + (yaml.YAMLError,) as exc:
+            raise _damage(f.path, exc) from None
         return None
 
     # -- messages ------------------------------------------------------------------------------
@@ -195,17 +214,19 @@ class BagReader:
         """
         wanted = None if topics is None else list(topics)
         if wanted is not None:
-            missing = sorted(set(wanted) - {ch.topic for ch in self._summary.channels.values()})
+            known = {ch.topic for f in self._files for ch in f.summary.channels.values()}
+            missing = sorted(set(wanted) - known)
             if missing:
                 raise BagError(f"{self.path}: no topic {', '.join(missing)} in the bag")
-        try:
-            for _, channel, message in self._reader.iter_messages(
-                    topics=wanted, start_time=start_ns, end_time=end_ns,
-                    log_time_order=log_time_order):
-                yield BagMessage(channel.topic, self._types[channel.id], message.log_time,
-                                 message.publish_time, message.data)
-        except _DAMAGE as exc:
-            raise _damage(self.path, exc) from None
+        streams = [f.raw_messages(wanted, start_ns, end_ns, log_time_order)
+                   for f in self._files]
+        if len(streams) == 1:
+            yield from streams[0]
+        elif log_time_order:
+            # Split files follow each other in time, but a merge costs little and is exact.
+            yield from heapq.merge(*streams, key=lambda m: m.log_time_ns)
+        else:
+            yield from itertools.chain(*streams)
 
     def decode(self, message: BagMessage) -> Any:
         """The rclpy message object of a stored message."""
@@ -225,9 +246,27 @@ class BagReader:
         for m in self.raw_messages(topics, start_ns, end_ns):
             yield m, self.decode(m)
 
+    def verify(self) -> None:
+        """Check every chunk CRC and the data and summary CRCs of every file.
+
+        Raises
+        ------
+        BagError
+            One line naming the first damaged chunk (index, offset, log-time range).
+        """
+        for f in self._files:
+            try:
+                report = scan(f.path)
+            except (OSError, ValueError) as exc:
+                raise BagError(f"{f.path}: {exc}") from None
+            problem = report.problem(self.start_ns)
+            if problem is not None:
+                raise BagError(f"{f.path}: {problem}")
+
     def close(self) -> None:
-        """Close the file."""
-        self._file.close()
+        """Close the file(s)."""
+        for f in self._files:
+            f.file.close()
 
     def __enter__(self) -> "BagReader":
         return self
@@ -240,72 +279,123 @@ class BagReader:
 
 @dataclass(frozen=True)
 class RecoverResult:
-    """Outcome of :func:`recover`."""
+    """Outcome of :func:`recover`: what was saved and, exactly, what was not."""
 
     path: Path
     message_count: int
-    complete_source: bool
+    complete_source: bool               # closed by its writer and undamaged: nothing lost
+    closed_source: bool                 # had a summary (False: the recorder was killed)
+    chunks_total: int                   # chunks (and unreadable regions) found
+    lost_chunks: tuple[ChunkReport, ...]  # damaged chunks, unreadable regions
+    lost_messages: int | None           # None: not known (a lost chunk without its index)
+    expected_messages: int | None       # the source's own count, when it had statistics
+    start_ns: int | None                # first recovered log time, for relative times
+    end_ns: int | None                  # last recovered log time
+    notes: tuple[str, ...] = ()
 
-
-def _readable_records(path: Path) -> Iterator[Schema | Channel | Message]:
-    """Schemas, channels and messages of every intact chunk, in file order, up to the damage."""
-    with path.open("rb") as f:
-        stream = StreamReader(f, emit_chunks=True, validate_crcs=False)
-        try:
-            for record in stream.records:
-                if isinstance(record, Chunk):
-                    # A chunk is all or nothing: its CRC covers the whole uncompressed data.
-                    yield from (r for r in breakup_chunk(record, validate_crc=True)
-                                if isinstance(r, (Schema, Channel, Message)))
-                elif isinstance(record, (Schema, Channel, Message)):
-                    yield record
-        except _DAMAGE:
-            return  # the readable prefix ends here
+    def report(self) -> str:
+        """One line for the user: what was recovered, what was lost, never "complete" if not."""
+        head = f"recovered {self.message_count} messages into {self.path}"
+        if self.complete_source:
+            return f"{head}; source was complete and undamaged: nothing lost"
+        parts = []
+        if self.lost_chunks:
+            named = ", ".join(describe(c, self.start_ns) for c in self.lost_chunks[:3])
+            more = f" and {len(self.lost_chunks) - 3} more" if len(self.lost_chunks) > 3 else ""
+            parts.append(f"source was damaged: lost {len(self.lost_chunks)} of "
+                         f"{self.chunks_total} chunks: {named}{more}")
+        if self.lost_messages is not None and self.expected_messages:
+            parts.append(f"{self.lost_messages} of {self.expected_messages} messages lost "
+                         f"({100.0 * self.lost_messages / self.expected_messages:.2f} %)")
+        elif self.lost_messages is not None and self.lost_chunks:
+            parts.append(f"{self.lost_messages} messages lost in them")
+        elif self.lost_chunks:
+            parts.append("their message count is unknown (indexes destroyed)")
+        if not self.closed_source:
+            last = "" if self.end_ns is None or self.start_ns is None else \
+                f" (after log time +{(self.end_ns - self.start_ns) / 1e9:.3f} s)"
+            parts.append("source was not closed (recorder killed?): every chunk it wrote is "
+                         f"recovered; the chunk open at the kill{last} was never written")
+        parts.extend(self.notes)
+        return "; ".join([head] + parts)
 
 
 def recover(bag: str | Path, out: str | Path | None = None) -> RecoverResult:
-    """Copy the readable prefix of a (possibly truncated) bag into a new, complete bag.
+    """Copy every intact chunk of a damaged or unfinished bag into a new, closed bag.
+
+    Every chunk whose CRC (or, without one, structure) checks out is copied, also those after
+    a damaged one (:mod:`monopod_tools.bag.scan` resynchronises on the next chunk).
 
     Parameters
     ----------
     bag : str or Path
-        Damaged bag directory or ``.mcap`` file.
+        Damaged bag directory or ``.mcap`` file; a split bag's files are joined.
     out : str or Path, optional
         New bag directory; default ``<bag>_recovered`` next to the source.
 
     Returns
     -------
     RecoverResult
-        Where the new bag is and how many messages it holds.
+        Where the new bag is, how many messages it holds and what was lost.
     """
-    src = mcap_path(bag)
-    try:
-        _check_complete(src)
-        complete = True
-    except BagError:
-        complete = False
-    bag_dir = Path(bag) if Path(bag).is_dir() else src.with_suffix("")
+    srcs = bag_files(bag)
+    reports = []
+    for src in srcs:
+        try:
+            reports.append(scan(src))
+        except ValueError as exc:
+            raise BagError(f"{src}: {exc}, nothing to recover") from None
+        except OSError as exc:
+            raise BagError(f"{src}: cannot read ({exc.strerror})") from None
+    bag_dir = Path(bag) if Path(bag).is_dir() else srcs[0].with_suffix("")
     dest = Path(out) if out is not None else bag_dir.with_name(bag_dir.name + "_recovered")
-    with src.open("rb") as f:
-        if f.read(len(MCAP_MAGIC)) != MCAP_MAGIC:
-            raise BagError(f"{src}: not an MCAP file, nothing to recover")
-    schemas: dict[int, Schema] = {}
-    channels: dict[int, Channel] = {}
+    meta_qos: dict[str, list[dict[str, Any]]] = {}
+    if (bag_dir / "metadata.yaml").is_file():
+        try:
+            meta_qos = topic_qos_from_metadata(read_metadata(bag_dir))
+        except BagError:
+            pass  # a damaged metadata.yaml is one of the things recover repairs
+    start = end = None
     with BagWriter(dest) as writer:
-        for record in _readable_records(src):
-            if isinstance(record, Schema):
-                schemas[record.id] = record
-            elif isinstance(record, Channel):
-                channels[record.id] = record
-                schema = schemas.get(record.schema_id)
-                if schema is None:
-                    continue  # schemaless channels cannot be decoded by ROS tools
-                qos = yaml.safe_load(record.metadata.get("offered_qos_profiles") or "[]") or []
-                writer.add_topic(record.topic, schema.name, definition=schema.data.decode(),
-                                 offered_qos=qos,
-                                 type_hash=record.metadata.get("topic_type_hash", ""))
-            elif record.channel_id in channels and channels[record.channel_id].schema_id in schemas:
-                writer.write(channels[record.channel_id].topic, record.data, record.log_time,
-                             record.publish_time)
+        for src, report in zip(srcs, reports):
+            schemas: dict[int, Schema] = dict(report.summary_schemas)
+            channels: dict[int, Channel] = {}
+            for ch in report.summary_channels.values():
+                _add_channel(writer, ch, schemas, meta_qos, channels)
+            for record in intact_records(src, report):
+                if isinstance(record, Schema):
+                    schemas[record.id] = record
+                elif isinstance(record, Channel):
+                    _add_channel(writer, record, schemas, meta_qos, channels)
+                elif record.channel_id in channels:
+                    writer.write(channels[record.channel_id].topic, record.data,
+                                 record.log_time, record.publish_time)
+                    start = record.log_time if start is None else min(start, record.log_time)
+                    end = record.log_time if end is None else max(end, record.log_time)
         count = writer.message_count
-    return RecoverResult(dest, count, complete)
+    lost = tuple(c for r in reports for c in r.damaged)
+    closed = all(r.closed for r in reports)
+    expected = sum(r.statistics.message_count for r in reports) if closed else None
+    if expected is not None:
+        lost_messages: int | None = expected - count
+    elif all(c.message_count is not None for c in lost):
+        lost_messages = sum(c.message_count for c in lost)
+    else:
+        lost_messages = None
+    notes = tuple(f"{r.path.name}: {r.problem(start)}" for r in reports
+                  if not r.damaged and r.closed and r.problem(start) is not None)
+    complete = closed and not lost and not notes and lost_messages == 0
+    return RecoverResult(dest, count, complete, closed, sum(len(r.chunks) for r in reports),
+                         lost, lost_messages, expected, start, end, notes)
+
+
+def _add_channel(writer: BagWriter, record: Channel, schemas: dict[int, Schema],
+                 meta_qos: dict[str, list[dict[str, Any]]], channels: dict[int, Channel]) -> None:
+    schema = schemas.get(record.schema_id)
+    if schema is None or record.id in channels:
+        return  # schemaless channels cannot be decoded by ROS tools
+    qos = parse_profiles(record.metadata.get("offered_qos_profiles")) \
+        or meta_qos.get(record.topic, [])
+    writer.add_topic(record.topic, schema.name, definition=schema.data.decode(),
+                     offered_qos=qos, type_hash=record.metadata.get("topic_type_hash", ""))
+    channels[record.id] = record
