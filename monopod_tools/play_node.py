@@ -16,12 +16,12 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import math
 import sys
 import time
 
 import rclpy
 from rclpy.duration import Duration
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -32,6 +32,8 @@ from monopod_msgs_py.convert import ns_to_time, time_to_ns
 from monopod_tools.bag import BagError, BagReader
 from monopod_tools.bag.cdr import stamp_ns
 from monopod_tools.bag.reader import message_class
+from monopod_tools.bag.rosbag2_meta import playback_qos
+from monopod_tools.node_params import ParamError, check_ros_argv, declare, init_ros
 
 _ACK_TIMEOUT_S = 5.0
 _SENSOR_NAMES = [t.name for t in contract.SENSOR_TOPICS]
@@ -44,11 +46,16 @@ def _qos(info) -> QoSProfile:
             # Deeper writer history than the contract's, as the simulator's (topics.py).
             return dataclasses.replace(topic.qos, depth=contract.SENSOR_WRITER_DEPTH).profile()
         return topic.qos.profile()
-    if info.qos:
-        q = info.qos[0]
-        return contract.QosSpec(reliability=q["reliability"], durability=q["durability"],
-                                history=q["history"], depth=max(1, q["depth"])).profile()
-    return contract.DIAGNOSTIC_QOS.profile()
+    # Bags from rosbag2 or other recorders: the QoS their publishers offered, in whichever
+    # form the bag's version stores it (rmw integers up to v8, names from v9).
+    return playback_qos(info.qos, contract.DIAGNOSTIC_QOS).profile()
+
+
+def _message_class(info) -> type:
+    try:
+        return message_class(info.ros_type)
+    except BagError as exc:
+        raise BagError(f"topic {info.name}: {exc}; leave it out with --topics") from None
 
 
 class BagPlayer(Node):
@@ -83,26 +90,31 @@ class BagPlayer(Node):
     def __init__(self, **kwargs) -> None:
         super().__init__("monopod_player", **kwargs)
 
-        def param(name, default, description):
-            return self.declare_parameter(
-                name, default, ParameterDescriptor(description=description)).value
-
-        self.reader = BagReader(param("bag", "", "bag directory or .mcap file"))
-        self.rate = param("rate", 1.0, "playback speed factor (> 0)")
-        self.clock = param("clock", False, "publish /clock from the bag's log times")
-        self.clock_period_ns = int(1e9 / param("clock_rate_hz", 100.0, "/clock rate [Hz]"))
-        self.loop = param("loop", False, "start over at the end of the bag")
-        wanted = param("topics", Parameter.Type.STRING_ARRAY, "topics to play (default: all)") or []
-        self.min_subscribers = param("wait_for_subscribers", 0,
-                                     "matched subscriptions to wait for per topic")
-        wait_topics = param("wait_for_topics", Parameter.Type.STRING_ARRAY,
-                            "topics to wait on (default: all played)") or []
-        self.lockstep = param("lockstep", False,
-                              "play sensor topics, waiting for the controller at decisions")
-        self.lockstep_timeout_s = param("lockstep_timeout_s", 10.0,
-                                        "lockstep: wall time to wait for a command [s]")
-        if not self.rate > 0.0:
-            raise BagError(f"rate must be > 0, got {self.rate}")
+        finite = math.isfinite
+        self.rate = declare(self, "rate", 1.0, "playback speed factor (> 0)", float,
+                            lambda v: v > 0 and finite(v), "> 0")
+        self.clock = declare(self, "clock", False, "publish /clock from the bag's log times",
+                             bool)
+        clock_rate = declare(self, "clock_rate_hz", 100.0, "/clock rate [Hz]", float,
+                             lambda v: 0 < v <= 1e6, "in (0, 1e6] Hz")
+        self.clock_period_ns = int(1e9 / clock_rate)
+        self.loop = declare(self, "loop", False, "start over at the end of the bag", bool)
+        wanted = declare(self, "topics", None, "topics to play (default: all)", list)
+        self.min_subscribers = declare(self, "wait_for_subscribers", 0,
+                                       "matched subscriptions to wait for per topic", int,
+                                       lambda v: v >= 0, ">= 0")
+        wait_topics = declare(self, "wait_for_topics", None,
+                              "topics to wait on (default: all played)", list)
+        self.lockstep = declare(self, "lockstep", False,
+                                "play sensor topics, waiting for the controller at decisions",
+                                bool)
+        self.lockstep_timeout_s = declare(self, "lockstep_timeout_s", 10.0,
+                                          "lockstep: wall time to wait for a command [s]",
+                                          float, lambda v: 0 < v < 1e6, "in (0, 1e6) s")
+        bag = declare(self, "bag", "", "bag directory or .mcap file", str,
+                      lambda v: bool(v.strip()), "(a bag directory or .mcap file)")
+        # Opened last: every parameter is checked before any file is touched.
+        self.reader = BagReader(bag)
         available = self.reader.topics
         if self.lockstep:
             self._check_lockstep(list(wanted), available)
@@ -116,7 +128,7 @@ class BagPlayer(Node):
             self.clock_pub = self.create_publisher(contract.CLOCK.msg_class(),
                                                    contract.CLOCK.name,
                                                    contract.CLOCK.qos.profile())
-        self.pubs = {name: self.create_publisher(message_class(available[name].ros_type), name,
+        self.pubs = {name: self.create_publisher(_message_class(available[name]), name,
                                                  _qos(available[name]))
                      for name in self.topics}
         self.wait_topics = list(wait_topics) or self.topics
@@ -236,7 +248,11 @@ class BagPlayer(Node):
 
 
 def _run(args: list[str] | None, overrides: list[Parameter]) -> int:
-    rclpy.init(args=args)
+    try:
+        init_ros(args)
+    except ParamError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     node = None
     try:
         node = BagPlayer(parameter_overrides=overrides)
@@ -247,20 +263,23 @@ def _run(args: list[str] | None, overrides: list[Parameter]) -> int:
                                       if node.lockstep else ""))
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except BagError as exc:
+    except (BagError, ParamError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     finally:
         if node is not None:
-            node.reader.close()
+            if hasattr(node, "reader"):
+                node.reader.close()
             node.destroy_node()
         rclpy.try_shutdown()
     return 0
 
 
-def play_main(argv: list[str] | None = None) -> int:
-    """Command line ``monopod play BAG [--rate R] [--clock] [--loop] ...``; exit 2 on bad input."""
-    parser = argparse.ArgumentParser(prog="monopod play", description="Play a rosbag2 bag.")
+DESCRIPTION = "Play a rosbag2 bag: republish its messages with their recorded timing."
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The options of ``monopod play`` (shared by the ``monopod`` CLI and :func:`play_main`)."""
     parser.add_argument("bag", help="bag directory or .mcap file")
     parser.add_argument("--rate", type=float, default=1.0, help="speed factor (default 1)")
     parser.add_argument("--clock", action="store_true", help="publish /clock from the bag")
@@ -273,9 +292,15 @@ def play_main(argv: list[str] | None = None) -> int:
     parser.add_argument("--lockstep", action="store_true",
                         help="play the sensor topics to a live controller, waiting for its "
                              "command at each recorded decision tick")
-    args = parser.parse_args(argv)
-    if not args.rate > 0:
-        print(f"error: --rate must be > 0, got {args.rate}", file=sys.stderr)
+
+
+def run_args(args: argparse.Namespace) -> int:
+    """Play with parsed :func:`add_arguments` options; exit 0, or 2 on bad input."""
+    if not (args.rate > 0 and math.isfinite(args.rate)):
+        print(f"error: --rate must be a finite number > 0, got {args.rate}", file=sys.stderr)
+        return 2
+    if args.wait_for_subscribers < 0:
+        print("error: --wait-for-subscribers must be >= 0", file=sys.stderr)
         return 2
     overrides = [Parameter("bag", value=args.bag), Parameter("rate", value=args.rate),
                  Parameter("clock", value=args.clock), Parameter("loop", value=args.loop),
@@ -288,9 +313,22 @@ def play_main(argv: list[str] | None = None) -> int:
     return _run(None, overrides)
 
 
+def play_main(argv: list[str] | None = None) -> int:
+    """Command line ``monopod play BAG [--rate R] [--clock] [--loop] ...``; exit 2 on bad input."""
+    parser = argparse.ArgumentParser(prog="monopod play", description=DESCRIPTION)
+    add_arguments(parser)
+    return run_args(parser.parse_args(argv))
+
+
 def main(args: list[str] | None = None) -> int:
     """Console script ``monopod_play``: ROS arguments only (``--ros-args -p bag:=...``)."""
-    return _run(sys.argv if args is None else args, [])
+    argv = sys.argv if args is None else args
+    try:
+        check_ros_argv(argv, "monopod_play")
+    except ParamError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    return _run(argv, [])
 
 
 if __name__ == "__main__":

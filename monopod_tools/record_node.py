@@ -3,8 +3,13 @@
 Messages are stored as received (raw CDR, no decoding), with ``log_time`` = receive time (system
 clock, as rmw stamps it) and ``publish_time`` = the message's header stamp, read straight from
 the CDR bytes (messages without a leading stamp, e.g. ``MarkerArray``, use the receive time).
-The EventsExecutor cannot deliver rmw message info, hence no source timestamps. SIGINT / SIGTERM close the bag properly; after a SIGKILL the bag loses at most one open
-chunk and :func:`monopod_tools.bag.recover` rebuilds it.
+The EventsExecutor cannot deliver rmw message info, hence no source timestamps.
+
+SIGINT / SIGTERM close the bag properly. After a SIGKILL the file on disk is a valid MCAP file
+without summary holding every completed chunk; the chunk open at the kill is lost, at most
+``chunk_size`` bytes and, as a stale chunk is written every 20 ms once its first message is
+``chunk_duration_s`` (80 ms) old, at most about 100 ms of receive time.
+:func:`monopod_tools.bag.recover` turns the file into a closed bag.
 """
 from __future__ import annotations
 
@@ -14,7 +19,6 @@ import sys
 import time
 
 import rclpy
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
@@ -23,13 +27,17 @@ from rclpy.parameter import Parameter
 from monopod_msgs_py import topics as contract
 from monopod_tools.bag import BagError, BagWriter
 from monopod_tools.bag.cdr import stamp_ns
-from monopod_tools.bag.writer import DEFAULT_CHUNK_SIZE
+from monopod_tools.bag.writer import DEFAULT_CHUNK_DURATION_S, DEFAULT_CHUNK_SIZE
+from monopod_tools.node_params import ParamError, check_ros_argv, declare, init_ros
 
 
 # Ten seconds of ticks: a recorder starved of CPU on a loaded machine fell more than a second
 # behind a lockstep simulator and lost the samples its queue could not hold.
 _RECORD_DEPTH = 10_000
 _STAMP_TYPES = ("std_msgs/Header", "builtin_interfaces/Time")
+# Wall-clock period of the stale-chunk check; the timer runs on the system clock, as the
+# log times (receive times) do, also when the graph uses sim time.
+_FLUSH_PERIOD_S = 0.02
 
 
 def _starts_with_stamp(msg_class: type) -> bool:
@@ -48,25 +56,29 @@ class BagRecorder(Node):
     topics : list of str
         Topics to record (default: every topic of the contract, each with its contract QoS).
     chunk_size : int
-        MCAP chunk size [bytes]; what a SIGKILL can lose.
+        MCAP chunk size [bytes]; bounds what a SIGKILL can lose.
+    chunk_duration_s : float
+        A chunk is written once its messages span this long or its first one is this old
+        (checked every 20 ms) [s]; bounds what a SIGKILL can lose in time.
     """
 
     def __init__(self, **kwargs) -> None:
         super().__init__("monopod_recorder", **kwargs)
-        output = self.declare_parameter(
-            "output", "", ParameterDescriptor(description="bag directory to create")).value
-        names = self.declare_parameter(
-            "topics", [t.name for t in contract.ALL_TOPICS],
-            ParameterDescriptor(description="topics to record (contract topics only)")).value
-        chunk_size = self.declare_parameter(
-            "chunk_size", DEFAULT_CHUNK_SIZE,
-            ParameterDescriptor(description="MCAP chunk size in bytes")).value
+        output = declare(self, "output", "", "bag directory to create", str)
+        names = declare(self, "topics", [t.name for t in contract.ALL_TOPICS],
+                        "topics to record (contract topics only)", list,
+                        lambda v: len(v) > 0, "(non-empty)")
+        chunk_size = declare(self, "chunk_size", DEFAULT_CHUNK_SIZE,
+                             "MCAP chunk size in bytes", int, lambda v: v >= 1, ">= 1")
+        chunk_duration = declare(self, "chunk_duration_s", DEFAULT_CHUNK_DURATION_S,
+                                 "log-time span after which a chunk is written [s]", float,
+                                 lambda v: 0 < v <= 3600, "in (0, 3600] s")
         unknown = [n for n in names if n not in contract.BY_NAME]
         if unknown:
             raise BagError(f"cannot record {', '.join(unknown)}: not a contract topic "
                            f"(known: {', '.join(contract.BY_NAME)})")
         output = output or time.strftime("monopod_%Y%m%d-%H%M%S", time.gmtime())
-        self.bag = BagWriter(output, chunk_size=chunk_size)
+        self.bag = BagWriter(output, chunk_size=chunk_size, chunk_duration_s=chunk_duration)
         # Sensor topics last: the simulator starts once the recorder is on them, and the
         # earlier subscriptions (stride commands above all) have then had time to match.
         for name in sorted(names, key=lambda n: contract.BY_NAME[n].direction
@@ -78,7 +90,13 @@ class BagRecorder(Node):
             qos = dataclasses.replace(topic.qos, depth=max(topic.qos.depth, _RECORD_DEPTH))
             self.create_subscription(topic.msg_class(), topic.name, self._writer_for(topic.name),
                                      qos.profile(), raw=True)
+        # The open chunk goes to disk once its first message is chunk_duration_s old, even if
+        # nothing else arrives: a SIGKILL then loses at most that much (plus one period).
+        self._flush_timer = self.create_timer(_FLUSH_PERIOD_S, self._flush_stale)
         self.get_logger().info(f"recording {len(names)} topics to {self.bag.path}")
+
+    def _flush_stale(self) -> None:
+        self.bag.flush_stale(time.time_ns())
 
     def _writer_for(self, name: str):
         write = self.bag.write
@@ -97,7 +115,11 @@ class BagRecorder(Node):
 
 
 def _run(args: list[str] | None, overrides: list[Parameter]) -> int:
-    rclpy.init(args=args)
+    try:
+        init_ros(args)
+    except ParamError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     node = None
     executor = EventsExecutor()
     try:
@@ -107,7 +129,7 @@ def _run(args: list[str] | None, overrides: list[Parameter]) -> int:
             executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except BagError as exc:
+    except (BagError, ParamError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     finally:
@@ -119,28 +141,53 @@ def _run(args: list[str] | None, overrides: list[Parameter]) -> int:
     return 0
 
 
-def record_main(argv: list[str] | None = None) -> int:
-    """Command line ``monopod record [-o BAG] [TOPIC ...]``; exit 0, or 2 on bad input."""
-    parser = argparse.ArgumentParser(prog="monopod record",
-                                     description="Record contract topics into a rosbag2 bag.")
+DESCRIPTION = "Record contract topics into a rosbag2 bag (Ctrl-C or SIGTERM ends it)."
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The options of ``monopod record`` (shared by the ``monopod`` CLI and
+    :func:`record_main`)."""
     parser.add_argument("topics", nargs="*", help="topics (default: all contract topics)")
     parser.add_argument("-o", "--output", default="", help="bag directory to create")
     parser.add_argument("--chunk-size", type=int, default=DEFAULT_CHUNK_SIZE,
                         help="MCAP chunk size in bytes (default %(default)s)")
-    args = parser.parse_args(argv)
+    parser.add_argument("--chunk-duration", type=float, default=DEFAULT_CHUNK_DURATION_S,
+                        metavar="S", help="close a chunk after this much log time [s] "
+                                          "(default %(default)s): what a SIGKILL can lose")
+
+
+def run_args(args: argparse.Namespace) -> int:
+    """Record with parsed :func:`add_arguments` options; exit 0, or 2 on bad input."""
     if args.chunk_size < 1:
         print("error: --chunk-size must be >= 1", file=sys.stderr)
         return 2
+    if not 0 < args.chunk_duration <= 3600:
+        print("error: --chunk-duration must be in (0, 3600] s", file=sys.stderr)
+        return 2
     overrides = [Parameter("output", value=args.output),
-                 Parameter("chunk_size", value=args.chunk_size)]
+                 Parameter("chunk_size", value=args.chunk_size),
+                 Parameter("chunk_duration_s", value=float(args.chunk_duration))]
     if args.topics:
         overrides.append(Parameter("topics", value=list(args.topics)))
     return _run(None, overrides)
 
 
+def record_main(argv: list[str] | None = None) -> int:
+    """Command line ``monopod record [-o BAG] [TOPIC ...]``; exit 0, or 2 on bad input."""
+    parser = argparse.ArgumentParser(prog="monopod record", description=DESCRIPTION)
+    add_arguments(parser)
+    return run_args(parser.parse_args(argv))
+
+
 def main(args: list[str] | None = None) -> int:
     """Console script ``monopod_record``: ROS arguments only (``--ros-args -p output:=...``)."""
-    return _run(sys.argv if args is None else args, [])
+    argv = sys.argv if args is None else args
+    try:
+        check_ros_argv(argv, "monopod_record")
+    except ParamError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    return _run(argv, [])
 
 
 if __name__ == "__main__":

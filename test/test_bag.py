@@ -19,6 +19,7 @@ from monopod_msgs_py.samples import StateEstimate, StrideCommand
 from monopod_tools.bag import BagError, BagReader, BagWriter, recover
 from monopod_tools.bag import msgdef
 from monopod_tools.bag.info import bag_info, bag_info_main
+from monopod_tools.bag.writer import DEFAULT_CHUNK_DURATION_S
 
 REPO = Path(__file__).resolve().parents[1]
 N_TICKS = 3000
@@ -302,10 +303,13 @@ def test_sigkill_mid_recording_then_recover(tmp_path):
         proc.wait()
     assert proc.returncode == -signal.SIGKILL
     assert not (tmp_path / "killed" / "metadata.yaml").exists()
-    with pytest.raises(BagError, match="truncated"):
+    with pytest.raises(BagError, match="not closed"):
         BagReader(tmp_path / "killed")
     result = recover(tmp_path / "killed")
-    assert result.message_count >= 0.95 * n
+    assert not result.complete_source and not result.closed_source and not result.lost_chunks
+    assert "not closed" in result.report() and "complete" not in result.report()
+    # lost: only the open chunk, i.e. at most chunk_duration_s of log time (3 messages per ms)
+    assert n - result.message_count <= 3 * (DEFAULT_CHUNK_DURATION_S * 1000 + 1)
     with BagReader(result.path) as reader:
         assert reader.message_count == result.message_count
         stamps = [m.log_time_ns for m in reader.raw_messages([topics.IMU.name])]

@@ -3,7 +3,9 @@ from __future__ import annotations
 
 import argparse
 
-from monopod_tools.bag.info import bag_info_main
+from monopod_tools.bag.info import __doc__ as info_doc
+from monopod_tools.bag.info import add_arguments as info_arguments
+from monopod_tools.bag.info import run_args as info_run
 from monopod_tools.bag.reader import recover
 from monopod_tools.bag.writer import BagError
 from monopod_tools.cli import UsageError
@@ -25,20 +27,22 @@ def _plot(args: argparse.Namespace) -> int:
     return plot_main(args)
 
 
-def _passthrough(main):
-    return lambda args: main(args.rest)
-
-
 def register(sub: argparse._SubParsersAction) -> None:
     """Add ``bag``, ``record`` and ``play``."""
-    bag = sub.add_parser("bag", help="inspect, repair or plot rosbag2 (MCAP) bags")
+    bag = sub.add_parser("bag", help="inspect, repair or plot rosbag2 (MCAP) bags",
+                         description="Inspect, repair or plot rosbag2 (MCAP) bags.")
     bag_sub = bag.add_subparsers(dest="bag_command", metavar="ACTION")
     bag_sub.required = True
-    p = bag_sub.add_parser("info", help="topics, types, counts, duration (like ros2 bag info)",
-                           add_help=False)
-    p.add_argument("rest", nargs=argparse.REMAINDER)
-    p.set_defaults(func=_passthrough(bag_info_main))
-    p = bag_sub.add_parser("recover", help="salvage the readable prefix of a damaged bag")
+    p = bag_sub.add_parser("info", help="topics, types, counts, duration (like ros2 bag info); "
+                                        "verifies every CRC",
+                           description=info_doc)
+    info_arguments(p)
+    p.set_defaults(func=info_run)
+    p = bag_sub.add_parser("recover", help="salvage every intact chunk of a damaged or "
+                                           "unfinished bag",
+                           description="Copy every intact chunk of a damaged or unfinished "
+                                       "(killed) bag into a new, closed bag and say exactly "
+                                       "what was lost.")
     p.add_argument("bag")
     p.add_argument("--out", help="new bag directory (default BAG_recovered)")
     p.set_defaults(func=_recover)
@@ -49,10 +53,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--scenario", help="scenario file for the ground under the body (default: "
                                       "BAG.yaml or scenario.yaml next to the bag)")
     p.set_defaults(func=_plot)
-    from monopod_tools.play_node import play_main
-    from monopod_tools.record_node import record_main
-    for name, main, text in (("record", record_main, "record contract topics into a bag"),
-                             ("play", play_main, "publish a bag's topics with their timing")):
-        p = sub.add_parser(name, help=text, add_help=False)
-        p.add_argument("rest", nargs=argparse.REMAINDER)
-        p.set_defaults(func=_passthrough(main))
+    from monopod_tools import play_node, record_node
+    for name, module, text in (("record", record_node, "record contract topics into a bag"),
+                               ("play", play_node, "publish a bag's topics with their timing")):
+        p = sub.add_parser(name, help=text, description=module.DESCRIPTION)
+        module.add_arguments(p)
+        p.set_defaults(func=module.run_args)

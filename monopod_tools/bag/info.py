@@ -45,14 +45,23 @@ def bag_info(bag: str | Path) -> str:
         return "\n".join(lines)
 
 
-def bag_info_main(argv: list[str] | None = None) -> int:
-    """Command line: ``bag_info BAG``; exit 0, or 2 with a one-line error."""
-    parser = argparse.ArgumentParser(prog="monopod bag info", description=__doc__)
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The options of ``monopod bag info``."""
     parser.add_argument("bag", help="bag directory or .mcap file")
-    args = parser.parse_args(argv)
+
+
+def run_args(args: argparse.Namespace) -> int:
+    """Print the info of ``args.bag``; exit 0, or 2 with a one-line error."""
     try:
         print(bag_info(args.bag))
     except BagError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     return 0
+
+
+def bag_info_main(argv: list[str] | None = None) -> int:
+    """Command line: ``bag_info BAG``; exit 0, or 2 with a one-line error."""
+    parser = argparse.ArgumentParser(prog="monopod bag info", description=__doc__)
+    add_arguments(parser)
+    return run_args(parser.parse_args(argv))

@@ -19,7 +19,6 @@ new complete bag.
 """
 from __future__ import annotations
 
-import io
 import os
 import shutil
 from dataclasses import dataclass, field
@@ -27,12 +26,17 @@ from pathlib import Path
 from typing import Any
 
 import yaml
+from mcap.data_stream import RecordBuilder
+from mcap.records import DataEnd, Footer
 from mcap.writer import CompressionType, Writer
 
 from monopod_msgs_py.topics import QosSpec
 from monopod_tools.bag import msgdef
 
 DEFAULT_CHUNK_SIZE = 32 * 1024
+DEFAULT_CHUNK_DURATION_S = 0.08
+"""Log-time span after which the open chunk is written out, whatever its size [s]."""
+MCAP_MAGIC = b"\x89MCAP0\r\n"
 ROS_DISTRO = "jazzy"
 METADATA_VERSION = 9
 _ZERO_DURATION = {"sec": 0, "nsec": 0}  # rmw "unspecified" = the middleware default
@@ -92,28 +96,85 @@ class _Span:
         self.count += 1
 
 
+def _provisional_tail() -> bytes:
+    """DataEnd (no CRC) + Footer (no summary) + magic: what makes a partial file valid MCAP."""
+    builder = RecordBuilder()
+    DataEnd(data_section_crc=0).write(builder)
+    Footer(summary_start=0, summary_offset_start=0, summary_crc=0).write(builder)
+    return bytes(builder.end()) + MCAP_MAGIC
+
+
 class _KernelSink:
-    """Write-through file: every write the MCAP writer makes reaches the kernel at once.
+    """Write-through file that is a readable MCAP file after every completed chunk.
 
     ``mcap.writer.Writer`` wraps raw files in a BufferedWriter, which would keep completed
     chunks in process memory where a SIGKILL loses them; this object is not a RawIOBase, so
-    the writer uses it as is. The writer only writes whole records, once per chunk.
+    the writer uses it as is. What the writer writes (whole records, once per chunk) is held
+    until :meth:`commit`, which hands it to the kernel in one ``pwrite`` together with a
+    provisional end (:func:`_provisional_tail`) over the previous one. A killed recording
+    therefore ends in a valid footer: third-party readers (``mcap``, ``mcap_ros2``,
+    ``rosbags``) read every chunk it wrote, by a linear scan since it has no summary yet.
     """
 
     def __init__(self, path: Path) -> None:
-        self._file = io.FileIO(path, "wb")
+        self._fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+        self._end = 0          # bytes of real records on disk (the tail follows them)
+        self._pending: list[bytes] = []
+        self._pending_len = 0
+        self._tail = _provisional_tail()
 
     def write(self, data: bytes) -> int:
-        view = memoryview(data)
-        while view:
-            view = view[self._file.write(view):]
+        self._pending.append(bytes(data))
+        self._pending_len += len(data)
         return len(data)
 
     def tell(self) -> int:
-        return self._file.tell()
+        return self._end + self._pending_len
+
+    @property
+    def pending(self) -> bool:
+        """Whether written records wait for :meth:`commit`."""
+        return bool(self._pending)
+
+    def commit(self, final: bool = False) -> None:
+        """Put the pending records (and, unless ``final``, the provisional tail) on disk."""
+        if not self._pending and not final:
+            return
+        data = memoryview(b"".join(self._pending) + (b"" if final else self._tail))
+        offset = self._end
+        while data:
+            n = os.pwrite(self._fd, data, offset)
+            data, offset = data[n:], offset + n
+        self._end += self._pending_len
+        self._pending.clear()
+        self._pending_len = 0
+        if final:
+            os.ftruncate(self._fd, self._end)  # drop the last provisional tail
 
     def close(self) -> None:
-        self._file.close()
+        self.commit(final=True)
+        os.close(self._fd)
+
+
+class _ChunkWriter(Writer):
+    """``mcap.writer.Writer`` whose open chunk can be closed on demand.
+
+    The MCAP library closes a chunk only when it outgrows ``chunk_size``; bounding what a
+    SIGKILL loses in *time* (a slow topic fills 32 KiB in minutes) needs the chunk closed
+    after a log-time span or wall-clock age too. The library keeps the builder and the
+    finaliser private (name-mangled); ``requirements.txt`` pins the version and
+    ``test_bag.py`` checks the chunk bounds, so a change shows up as a test failure.
+    """
+
+    @property
+    def open_chunk_span(self) -> tuple[int, int, int]:
+        """(messages, first log time, last log time) of the chunk being built."""
+        builder = self._Writer__chunk_builder
+        return builder.num_messages, builder.message_start_time, builder.message_end_time
+
+    def close_chunk(self) -> None:
+        """Write the open chunk now (no-op when it holds no message)."""
+        self._Writer__finalize_chunk()
 
 
 def bag_metadata(relative_path: str, topics: list[TopicInfo], span_start_ns: int | None,
@@ -164,6 +225,10 @@ class BagWriter:
         Uncompressed chunk size [bytes]; bounds what a SIGKILL can lose (module docstring).
     compression : str
         ``"zstd"`` (default), ``"lz4"`` or ``"none"`` chunk compression.
+    chunk_duration_s : float
+        The open chunk is written once its messages span this much log time [s], whatever
+        its size; with :meth:`flush_stale` called periodically this bounds a SIGKILL's loss
+        in time (module docstring).
     overwrite : bool
         Replace an existing directory instead of refusing.
 
@@ -175,7 +240,8 @@ class BagWriter:
     """
 
     def __init__(self, bag_dir: str | Path, chunk_size: int = DEFAULT_CHUNK_SIZE,
-                 compression: str = "zstd", overwrite: bool = False) -> None:
+                 compression: str = "zstd", overwrite: bool = False,
+                 chunk_duration_s: float = DEFAULT_CHUNK_DURATION_S) -> None:
         compressions = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4,
                         "none": CompressionType.NONE}
         if compression not in compressions:
@@ -183,6 +249,10 @@ class BagWriter:
                                 f"got {compression!r}")
         if chunk_size < 1:
             raise BagWriteError(f"chunk_size must be >= 1 byte, got {chunk_size}")
+        if not 0 < chunk_duration_s <= 3600:
+            raise BagWriteError(f"chunk_duration_s must be in (0, 3600] s, got "
+                                f"{chunk_duration_s}")
+        self.chunk_duration_ns = int(chunk_duration_s * 1e9)
         self.path = Path(bag_dir)
         if self.path.exists():
             if not overwrite:
@@ -196,10 +266,16 @@ class BagWriter:
                 from None
         self.relative_path = f"{self.path.name}_0.mcap"
         self.compression = compression
-        self._sink = _KernelSink(self.path / self.relative_path)
-        self._mcap = Writer(self._sink, chunk_size=chunk_size,
-                            compression=compressions[compression])
+        try:
+            self._sink = _KernelSink(self.path / self.relative_path)
+        except OSError as exc:
+            raise BagWriteError(f"cannot create {self.path / self.relative_path}: "
+                                f"{exc.strerror}") from None
+        # Data CRCs on: `bag info` verifies the data section as well as each chunk.
+        self._mcap = _ChunkWriter(self._sink, chunk_size=chunk_size,
+                                  compression=compressions[compression], enable_data_crcs=True)
         self._mcap.start(profile="ros2", library="monopod_tools.bag")
+        self._sink.commit()
         self._state = _State()
         self._serialize = None
         self.closed = False
@@ -268,10 +344,37 @@ class BagWriter:
             raise BagWriteError(f"topic {topic} was not added to the bag") from None
         if self.closed:
             raise BagWriteError(f"bag {self.path} is closed")
-        self._mcap.add_message(channel, log_time_ns, data,
-                               log_time_ns if publish_time_ns is None else publish_time_ns)
+        mcap = self._mcap
+        mcap.add_message(channel, log_time_ns, data,
+                         log_time_ns if publish_time_ns is None else publish_time_ns)
         self._state.topics[topic].message_count += 1
         self._state.span.add(log_time_ns)
+        count, first, last = mcap.open_chunk_span
+        if count and last - first >= self.chunk_duration_ns:
+            mcap.close_chunk()
+        if self._sink.pending:  # a chunk was closed (by size or span): on disk now
+            self._sink.commit()
+
+    def flush_stale(self, now_ns: int) -> bool:
+        """Write the open chunk if its first message is ``chunk_duration_s`` older than now.
+
+        Call it periodically with the clock the log times come from (the recorder: every
+        20 ms with the system clock), so a message reaches the disk within about
+        ``chunk_duration_s`` even when no further message arrives. Returns whether a chunk
+        was written.
+        """
+        count, first, _ = self._mcap.open_chunk_span
+        if self.closed or not count or now_ns - first < self.chunk_duration_ns:
+            return False
+        self.flush()
+        return True
+
+    def flush(self) -> None:
+        """Write the open chunk now (a readable MCAP file on disk afterwards)."""
+        if self.closed:
+            return
+        self._mcap.close_chunk()
+        self._sink.commit()
 
     def write_message(self, topic: str, msg: Any, log_time_ns: int,
                       publish_time_ns: int | None = None) -> None:
