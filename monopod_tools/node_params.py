@@ -9,9 +9,13 @@ the accepted range, and integers are accepted where a float is expected.
 from __future__ import annotations
 
 import math
+from pathlib import Path
 from typing import Any, Callable
 
+import yaml
 from rcl_interfaces.msg import ParameterDescriptor
+
+from monopod_msgs_py import yaml12
 
 
 class ParamError(ValueError):
@@ -74,15 +78,19 @@ def declare(node: Any, name: str, default: Any, description: str, kind: type,
     return value
 
 
-def check_ros_argv(argv: list[str] | None, prog: str) -> None:
+def check_ros_argv(argv: list[str] | None, prog: str, doc: str = "") -> None:
     """Refuse arguments a console script of a node does not take (before ``--ros-args``).
 
     rcl silently reads a bare ``rate:=2`` as a (deprecated) remap rule, so the parameter the
-    user meant would be ignored.
+    user meant would be ignored. ``-h`` / ``--help`` prints ``doc`` and exits 0.
     """
     if not argv:
         return
     head = argv[1:argv.index("--ros-args")] if "--ros-args" in argv else argv[1:]
+    if head and head[0] in ("-h", "--help"):
+        print(f"usage: {prog} --ros-args [-p NAME:=VALUE ...] [--params-file FILE]\n\n"
+              f"{doc.strip()}")
+        raise SystemExit(0)
     if head:
         hint = f" (parameters: {prog} --ros-args -p {head[0]})" if ":=" in head[0] else ""
         raise ParamError(f"unexpected argument {head[0]!r}{hint}")
@@ -92,6 +100,17 @@ def init_ros(args: list[str] | None) -> None:
     """``rclpy.init`` with its failures (e.g. a missing ``--params-file``) as ParamError."""
     import rclpy
     from rclpy._rclpy_pybind11 import RCLError
+    # Checked here first: rcl would also log its own "[ERROR] ... Failed to parse" line.
+    ros = (args or [])[(args or []).index("--ros-args"):] if "--ros-args" in (args or []) else []
+    for flag, value in zip(ros, ros[1:] + [None]):
+        if flag == "--params-file":
+            if value is None or not Path(value).is_file():
+                raise ParamError(f"--params-file {value}: no such file")
+            try:
+                yaml12.load_file(value)
+            except (OSError, yaml.YAMLError) as exc:
+                detail = str(exc).strip().splitlines()[0] if str(exc).strip() else "invalid"
+                raise ParamError(f"--params-file {value}: not a YAML file ({detail})") from None
     try:
         rclpy.init(args=args)
     except RCLError as exc:

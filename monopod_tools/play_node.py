@@ -324,7 +324,7 @@ def main(args: list[str] | None = None) -> int:
     """Console script ``monopod_play``: ROS arguments only (``--ros-args -p bag:=...``)."""
     argv = sys.argv if args is None else args
     try:
-        check_ros_argv(argv, "monopod_play")
+        check_ros_argv(argv, "monopod_play", BagPlayer.__doc__ or "")
     except ParamError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

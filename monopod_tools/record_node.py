@@ -183,7 +183,7 @@ def main(args: list[str] | None = None) -> int:
     """Console script ``monopod_record``: ROS arguments only (``--ros-args -p output:=...``)."""
     argv = sys.argv if args is None else args
     try:
-        check_ros_argv(argv, "monopod_record")
+        check_ros_argv(argv, "monopod_record", BagRecorder.__doc__ or "")
     except ParamError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -333,10 +333,9 @@ def test_damaged_bag_cli_exits_2_with_one_line(tmp_path, capsys, how, action):
     code = cli.main(["bag", action, str(bag)] + (["--out", str(tmp_path / "p.png")]
                                                  if action == "plot" else []))
     err = capsys.readouterr().err.strip()
-    if action == "info" and how == "corrupted_chunk":
-        assert code == 0          # info reads only the intact summary
-        return
-    assert code == 2, err
+    assert code == 2, err  # info verifies every chunk CRC: a corrupted chunk is exit 2 too
+    if how == "corrupted_chunk" and action == "info":
+        assert "chunk " in err and "offset " in err and "log time" in err, err
     assert len(err.splitlines()) == 1 and "Traceback" not in err, err
 
 
