@@ -323,3 +323,27 @@ def test_killed_bag_info_and_play_say_recover(tmp_path, small_bag, capsys):
     assert "recover" in err and len(err.strip().splitlines()) == 1
     with pytest.raises(BagError, match="recover"):
         BagReader(dest)
+
+
+# -- chunk bounds ------------------------------------------------------------------------------
+
+def test_chunks_bounded_in_log_time_and_file_valid_after_each(tmp_path):
+    from monopod_tools.bag import BagWriter
+    from monopod_tools.bag.writer import DEFAULT_CHUNK_DURATION_S
+    bound_ns = int(DEFAULT_CHUNK_DURATION_S * 1e9)
+    with BagWriter(tmp_path / "slow") as bag:
+        bag.add_topic(topics.STRIDE_COMMAND.name, topics.STRIDE_COMMAND.ros_type,
+                      topics.STRIDE_COMMAND.qos)
+        for k in range(2000):  # 2 s at 1 kHz of a tiny message: 32 KiB would hold ~10 s
+            bag.write(topics.STRIDE_COMMAND.name, b"\x00\x01\x00\x00" + bytes(16), k * 10**6)
+            if k == 1000:
+                # mid-recording, the file on disk is already valid MCAP with every closed chunk
+                mid = scan(bag.path / "slow_0.mcap")
+                assert mid.footer is not None and not mid.closed and not mid.damaged
+                assert sum(c.message_count for c in mid.chunks) >= 1000 - 81
+        assert not bag.flush_stale(1999 * 10**6)          # open chunk still young
+        assert bag.flush_stale(1999 * 10**6 + bound_ns)   # ... and written once stale
+    report = scan(tmp_path / "slow" / "slow_0.mcap")
+    assert report.closed and not report.damaged and report.data_crc_ok and report.summary_crc_ok
+    spans = [c.end_ns - c.start_ns for c in report.chunks]
+    assert len(spans) >= 2000 * 10**6 // bound_ns - 1 and max(spans) <= bound_ns
