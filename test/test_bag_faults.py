@@ -80,6 +80,7 @@ def test_flipped_bytes_mid_file_info_names_chunk_and_recover_salvages(tmp_path, 
     assert result.message_count >= 0.99 * intact
     assert result.message_count == intact  # in fact every one
     assert [c.index for c in result.lost_chunks] == [hit]
+    assert result.lost_chunks[0].message_count == chunks[hit][2]  # from its message index
     assert result.lost_messages == chunks[hit][2]
     text = result.report()
     assert "complete" not in text and f"chunk {hit}" in text and "damaged" in text, text

@@ -326,8 +326,8 @@ def _looks_cut(buf: memoryview, pos: int) -> bool:
 
 
 def _with_count(chunk: ChunkReport, counted: int) -> ChunkReport:
-    if chunk.message_count is not None:
-        return chunk
+    if chunk.ok:
+        return chunk  # counted from its own records
     return ChunkReport(chunk.index, chunk.offset, chunk.length, chunk.start_ns, chunk.end_ns,
                        counted, chunk.error)
 

@@ -10,12 +10,16 @@ A bag is a directory ``<bag>/`` holding ``<bag>_0.mcap`` and, once closed, ``met
 * Before the footer, a metadata record ``rosbag2`` whose ``serialized_metadata`` is the same
   BagMetadata YAML as ``metadata.yaml``; Statistics, chunk and message indexes in the summary.
 
-Crash safety: messages are grouped in zstd-compressed chunks of ``chunk_size`` bytes
-(uncompressed). Each completed chunk goes to the kernel in a single unbuffered write, so a
-SIGKILL loses at most the open chunk: with the default 32 KiB about 200 sensor messages, i.e.
-about 70 ms of a 1 kHz, three-topic recording. The killed bag has no summary and no
-``metadata.yaml``; :func:`monopod_tools.bag.reader.recover` rewrites its intact chunks into a
-new complete bag.
+Crash safety: messages are grouped in zstd-compressed chunks, closed when they outgrow
+``chunk_size`` bytes (uncompressed, default 32 KiB) or span ``chunk_duration_s`` of log time
+(default 80 ms); the recorder also writes a chunk whose first message is 80 ms old
+(:meth:`BagWriter.flush_stale`, every 20 ms). Each closed chunk goes to the kernel in one
+``pwrite`` followed by a provisional DataEnd + Footer (no summary), overwritten by the next
+chunk, so after a SIGKILL the file is a valid MCAP file holding every closed chunk: the
+``mcap`` and ``mcap_ros2`` readers and ``rosbags`` (given the ``.mcap`` file) read it as is.
+The open chunk is lost: at most 32 KiB and about 100 ms of receive time. The killed bag has
+no summary and no ``metadata.yaml``; :func:`monopod_tools.bag.reader.recover` rewrites its
+chunks into a new closed bag.
 """
 from __future__ import annotations
 
@@ -132,9 +136,9 @@ class _KernelSink:
         return self._end + self._pending_len
 
     @property
-    def pending(self) -> bool:
-        """Whether written records wait for :meth:`commit`."""
-        return bool(self._pending)
+    def pending(self) -> list[bytes]:
+        """Written records waiting for :meth:`commit` (truthy when there are any)."""
+        return self._pending
 
     def commit(self, final: bool = False) -> None:
         """Put the pending records (and, unless ``final``, the provisional tail) on disk."""
@@ -167,9 +171,15 @@ class _ChunkWriter(Writer):
     """
 
     @property
+    def chunk_builder(self) -> Any:
+        """The library's builder of the open chunk (``num_messages``, ``message_start_time``,
+        ``message_end_time``); one object for the writer's life (``reset`` between chunks)."""
+        return self._Writer__chunk_builder
+
+    @property
     def open_chunk_span(self) -> tuple[int, int, int]:
         """(messages, first log time, last log time) of the chunk being built."""
-        builder = self._Writer__chunk_builder
+        builder = self.chunk_builder
         return builder.num_messages, builder.message_start_time, builder.message_end_time
 
     def close_chunk(self) -> None:
@@ -276,6 +286,7 @@ class BagWriter:
                                   compression=compressions[compression], enable_data_crcs=True)
         self._mcap.start(profile="ros2", library="monopod_tools.bag")
         self._sink.commit()
+        self._builder = self._mcap.chunk_builder
         self._state = _State()
         self._serialize = None
         self.closed = False
@@ -349,8 +360,9 @@ class BagWriter:
                          log_time_ns if publish_time_ns is None else publish_time_ns)
         self._state.topics[topic].message_count += 1
         self._state.span.add(log_time_ns)
-        count, first, last = mcap.open_chunk_span
-        if count and last - first >= self.chunk_duration_ns:
+        builder = self._builder  # per-message path: attribute reads only
+        if builder.message_end_time - builder.message_start_time >= self.chunk_duration_ns \
+                and builder.num_messages:
             mcap.close_chunk()
         if self._sink.pending:  # a chunk was closed (by size or span): on disk now
             self._sink.commit()
