@@ -163,9 +163,10 @@ _COUNTER = textwrap.dedent("""
     rclpy.init()
     node = rclpy.create_node("interop_counter")
     got = []
-    # best effort subscription: matches a reliable or a best-effort player
+    # reliable, keep 1000: matches only a reliable player (what these bags' QoS say), and no
+    # message is dropped on a loaded machine
     node.create_subscription(String, topic, lambda m: got.append(m.data),
-                             QoSProfile(depth=1000, reliability=ReliabilityPolicy.BEST_EFFORT))
+                             QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
     print("ready", flush=True)
     end = time.monotonic() + timeout
     while len(got) < n and time.monotonic() < end:
@@ -202,7 +203,7 @@ def test_play_rosbag2_bag(name, topic, rate):
     finally:
         counter.kill()
     got = [line for line in out.splitlines() if line]
-    assert got == expected, f"{len(got)} of {len(expected)} received"
+    assert got == expected, f"{len(got)} of {len(expected)} received; player: {player.stderr}"
 
 
 def test_play_uninstalled_type_is_one_line(capsys):
