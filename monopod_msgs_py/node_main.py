@@ -5,7 +5,8 @@ rclpy's lifecycle has pitfalls that each node would otherwise handle again
 (docs/architecture.md): ``EventsExecutor.spin()`` hangs on SIGINT, so nodes loop on
 ``spin_once``; the executor must be shut down explicitly before the node is destroyed (else
 EventsExecutor with shared-memory transport segfaults at exit); and ``rclpy.shutdown()`` must
-not run twice. Bad parameters end the node with one line on stderr and exit code 2.
+not run twice. Bad parameters and bad ROS arguments (a missing ``--params-file``) end the node
+with one line on stderr and exit code 2 (:mod:`monopod_msgs_py.node_params`).
 
 This module imports rclpy: only node modules use it, never the pure cores.
 """
@@ -19,6 +20,8 @@ from rclpy.exceptions import ParameterException
 from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
+
+from monopod_msgs_py.node_params import ParamError, init_ros
 
 EXECUTORS: dict[str, type[Executor]] = {"events": EventsExecutor,
                                         "single_threaded": SingleThreadedExecutor}
@@ -62,7 +65,11 @@ def run_node(make_node: Callable[[], N], *, label: str, args: list[str] | None,
     close : callable, optional
         ``node -> None``, run before the node is destroyed (close a bag, log totals).
     """
-    rclpy.init(args=args)
+    try:
+        init_ros(args)
+    except ParamError as exc:
+        print(f"{label}: {exc}", file=sys.stderr)
+        return EXIT_BAD_PARAMETERS
     node: N | None = None
     spinner: Executor | None = None
     try:
@@ -79,7 +86,7 @@ def run_node(make_node: Callable[[], N], *, label: str, args: list[str] | None,
         return body(node, spinner)
     except (KeyboardInterrupt, ExternalShutdownException):
         return EXIT_OK
-    except (*bad_input, ParameterException) as exc:
+    except (*bad_input, ParamError, ParameterException) as exc:
         print(f"{label}: {exc}", file=sys.stderr)
         return EXIT_BAD_PARAMETERS
     finally:
