@@ -155,9 +155,11 @@ class XmpConfig:
         1 / (1 + this)); b' is limited likewise, with the leg's b as the absolute floor of
         its step. None disables the limit.
     max_apex_drop_m : float
-        Largest drop of the body apex asked of one stride beyond what the estimated downhill
-        slope explains over the stride: the apex target is held at or above (apex of the
-        flight under way) - (the predicted downhill drop) - this. Losing height and keeping the speed in a
+        Largest drop of the body apex asked of one stride: the apex target is held at or
+        above (apex of the flight under way) - this. On long low-g strides down a 5 deg
+        slope this lets the clearance grow (by up to 6 cm on the Moon); following the
+        estimated downhill instead (tried) lowered the apex ahead of uphill turns and cost
+        1.5 % of the soft and moderate Moon runs of the robustness campaign. Losing height and keeping the speed in a
         single stance takes a vaulting command (gamma_td < 0 with a forward-pushing tau_s)
         far from the gait the equivalent model was identified around; on a downhill with a
         lagging slope estimate that command lost ~0.1 m/s per stride and the robot fell. A
@@ -473,10 +475,7 @@ class XmpPolicy:
         self._update_bias(ctx, com, model, apex_h, apex_v)
         h_aim = h_des
         if cfg.max_apex_drop_m is not None:
-            # the drop the estimated downhill explains over this stride is followed; only
-            # what goes beyond it is limited
-            downhill = max(0.0, -math.tan(slope)) * abs(td.x - last.x)
-            h_aim = max(h_des, apex_h - cfg.max_apex_drop_m - downhill)
+            h_aim = max(h_des, apex_h - cfg.max_apex_drop_m)
         h_target = h_aim + self._bias_h
         v_target = ctx.targets.speed_mps + self._bias_v
         # 2-D shooting (spec 4.3 A), warm-started from the previous stride
