@@ -11,7 +11,7 @@ import dataclasses
 import typing
 
 from monopod_control.controller import ALGORITHMS, ControllerConfig
-from monopod_control.feasibility import gait_limits
+from monopod_control.feasibility import infeasible_targets
 from monopod_control.params import ControllerSetup
 from monopod_msgs_py.samples import StateEstimate
 from monopod_sim.plant import Plant
@@ -94,10 +94,8 @@ def check_feasible(scenario: Scenario, config: ControllerConfig) -> None:
     """Refuse a scenario whose initial targets lie beyond the robot's gait limits on this
     body (:mod:`monopod_control.feasibility`). Later changes beyond them (``commands``) are
     clamped during the run, logged and reported (``infeasible`` in the summary)."""
-    speed, clearance = config.xmp.speed_target_mps, config.xmp.clearance_target_m
-    limits = gait_limits(scenario.robot, scenario.gravity_mps2, clearance, config.xmp,
-                         config.min_foot_clearance_m)
-    problem = limits.check(speed, clearance)
+    problem = infeasible_targets(scenario.robot, scenario.gravity_mps2, config.xmp,
+                                 config.min_foot_clearance_m)
     if problem is not None:
         raise ScenarioError(f"controller: {problem}")
 

@@ -124,3 +124,16 @@ def gait_limits(robot: RobotParams, gravity_mps2: float, clearance_m: float,
     else:
         lo = hi
     return GaitLimits(lowest, lo, height, gravity_mps2)
+
+
+def infeasible_targets(robot: RobotParams, gravity_mps2: float, config: XmpConfig,
+                       min_foot_clearance_m: float) -> str | None:
+    """None if x-MP's initial targets (``config.speed_target_mps``, ``clearance_target_m``)
+    are reachable by ``robot`` at ``gravity_mps2``, else a sentence naming the bound broken.
+
+    The one check of a run's targets at load: scenarios (``monopod_bringup.setups``) and the
+    controller node's parameters both call it.
+    """
+    speed, clearance = config.speed_target_mps, config.clearance_target_m
+    limits = gait_limits(robot, gravity_mps2, clearance, config, min_foot_clearance_m)
+    return limits.check(speed, clearance)

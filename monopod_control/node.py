@@ -26,6 +26,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import Imu, JointState
 
+from monopod_control.feasibility import infeasible_targets
 from monopod_control.params import TargetSchedule, default_parameters, from_parameters
 from monopod_msgs_py import convert, topics
 from monopod_msgs_py.node_main import run_node
@@ -88,6 +89,12 @@ class ControllerNode(Node):
                 _descriptor("target changes, parallel arrays (NaN = unchanged)",
                             read_only=True)).value
         self.setup = from_parameters(values)
+        # The same refusal of unreachable targets as a scenario's at load (not a clamp).
+        problem = infeasible_targets(self.setup.robot, self.setup.gravity_mps2,
+                                     self.setup.controller.xmp,
+                                     self.setup.controller.min_foot_clearance_m)
+        if problem is not None:
+            raise ValueError(f"controller.xmp: {problem}")
         estimate_rate = self.declare_parameter(
             "estimate_rate_hz", topics.ESTIMATE_RATE_HZ,
             _descriptor("state estimate publishing rate in tick time [Hz]")).value

@@ -20,8 +20,10 @@ from typing import Any, Mapping
 from monopod_control.controller import Controller, ControllerConfig, make_controller
 from monopod_control.estimator import EstimatorConfig
 from monopod_msgs_py.contact_rule import ContactThresholds
+from monopod_msgs_py.ranges import GRAVITY_MPS2, RangeError, bounded_by, check, range_of
 from monopod_msgs_py.robot import RobotParams
 from monopod_msgs_py.samples import StateEstimate, TargetChange
+from monopod_msgs_py.sensors import SensorNoise
 from monopod_msgs_py.topics import SENSOR_RATE_HZ
 
 Scalar = bool | int | float | str
@@ -36,12 +38,15 @@ class ControllerSetup:
     controller: ControllerConfig = field(
         default_factory=lambda: ControllerConfig(estimator=EstimatorConfig()))
     robot: RobotParams = field(default_factory=RobotParams)
-    gravity_mps2: float = 9.81
+    gravity_mps2: float = bounded_by(9.81, GRAVITY_MPS2)
     thresholds: ContactThresholds = field(default_factory=ContactThresholds)
     initial: StateEstimate = field(
         default_factory=lambda: StateEstimate(0.0, 0.0, 0.32, 0.6, 0.0, False))
-    sensor_rate_hz: float = SENSOR_RATE_HZ
+    sensor_rate_hz: float = bounded_by(SENSOR_RATE_HZ, range_of(SensorNoise, "rate_hz"))
     target_changes: tuple[TargetChange, ...] = ()
+
+    def __post_init__(self) -> None:
+        check(self)
 
     def build(self) -> Controller:
         """A fresh controller of this setup."""
@@ -112,6 +117,8 @@ def _build(cls: type, prefix: str, values: Mapping[str, Any]) -> Any:
                 else base(value)
     try:
         return cls(**kwargs)
+    except RangeError as exc:
+        raise exc.within(prefix.rstrip(".")) from None
     except (TypeError, ValueError) as exc:
         raise ValueError(f"{prefix.rstrip('.')}: {exc}") from None
 
@@ -137,8 +144,11 @@ def from_parameters(values: Mapping[str, Any]) -> ControllerSetup:
     arrays = [list(values.get(f"target_changes.{k}") or []) for k in CHANGE_KEYS]
     if len({len(a) for a in arrays}) != 1:
         raise ValueError("target_changes: t_s, speed_mps and clearance_m need equal lengths")
-    changes = tuple(TargetChange(float(t), *(None if math.isnan(v) else float(v) for v in sc))
-                    for t, *sc in zip(*arrays))
+    try:
+        changes = tuple(TargetChange(float(t), *(None if math.isnan(v) else float(v)
+                                                 for v in sc)) for t, *sc in zip(*arrays))
+    except RangeError as exc:
+        raise exc.within("target_changes") from None
     return dataclasses.replace(setup, target_changes=changes)
 
 

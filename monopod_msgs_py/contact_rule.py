@@ -11,6 +11,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from monopod_msgs_py.ranges import bounded, check
+
 # The paper's impact-end force (section 5: 5 N) for its 4.5 kg robot on Earth, as a fraction
 # of the robot's weight: the touchdown threshold is this share of the weight, so the rule
 # means the same on every body (5 N is 4x the whole weight on Ceres).
@@ -35,8 +37,8 @@ class ContactThresholds:
         ``touchdown_N`` so that sensor noise cannot chatter the phase.
     """
 
-    touchdown_N: float = 5.0
-    liftoff_N: float = 2.5
+    touchdown_N: float = bounded(5.0, 0.0, 1e5, lo_open=True, unit="N")
+    liftoff_N: float = bounded(2.5, 0.0, 1e5, lo_open=True, unit="N")
 
     @classmethod
     def for_robot(cls, total_mass_kg: float, gravity_mps2: float,
@@ -62,6 +64,7 @@ class ContactThresholds:
         return cls(touchdown, LIFTOFF_FRACTION * touchdown)
 
     def __post_init__(self) -> None:
+        check(self)
         if not 0.0 < self.liftoff_N <= self.touchdown_N:
             raise ValueError(
                 "contact thresholds need 0 < liftoff_N <= touchdown_N, got "

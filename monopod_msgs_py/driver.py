@@ -22,6 +22,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from monopod_msgs_py.contact_rule import ContactThresholds, next_in_contact
+from monopod_msgs_py.ranges import bounded, check
 
 __all__ = ["SAFE_COMMAND", "ContactThresholds", "DriverParams", "hip_torque", "next_in_contact"]
 
@@ -44,12 +45,11 @@ class DriverParams:
         Derivative gain on the measured leg angle rate [N*m*s/rad].
     """
 
-    kp_Nm_per_rad: float = 144.0
-    kd_Nms_per_rad: float = 4.8
+    kp_Nm_per_rad: float = bounded(144.0, 0.0, 1e5, unit="N m/rad")
+    kd_Nms_per_rad: float = bounded(4.8, 0.0, 1e4, unit="N m s/rad")
 
     def __post_init__(self) -> None:
-        if self.kp_Nm_per_rad < 0 or self.kd_Nms_per_rad < 0:
-            raise ValueError("driver gains must be >= 0")
+        check(self)
 
 
 def hip_torque(in_contact: bool, touchdown_angle: float, stance_torque: float,

@@ -7,6 +7,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from monopod_msgs_py.ranges import bounded, check
+
 
 @dataclass(frozen=True)
 class RobotParams:
@@ -29,21 +31,15 @@ class RobotParams:
         paper, chosen so that the flight servo and stance torques of section 4 fit).
     """
 
-    body_mass_kg: float = 4.0
-    foot_mass_kg: float = 0.5
-    leg_rest_length_m: float = 0.3
-    leg_stiffness_N_per_m: float = 12000.0
-    leg_damping_Ns_per_m: float = 3.0
-    torque_limit_Nm: float = 10.0
+    body_mass_kg: float = bounded(4.0, 0.0, 1000.0, lo_open=True, unit="kg")
+    foot_mass_kg: float = bounded(0.5, 0.0, 1000.0, lo_open=True, unit="kg")
+    leg_rest_length_m: float = bounded(0.3, 0.0, 10.0, lo_open=True, unit="m")
+    leg_stiffness_N_per_m: float = bounded(12000.0, 0.0, 1e8, lo_open=True, unit="N/m")
+    leg_damping_Ns_per_m: float = bounded(3.0, 0.0, 1e6, unit="N s/m")
+    torque_limit_Nm: float = bounded(10.0, 0.0, 1e5, lo_open=True, unit="N m")
 
     def __post_init__(self) -> None:
-        for name in ("body_mass_kg", "foot_mass_kg", "leg_rest_length_m",
-                     "leg_stiffness_N_per_m", "torque_limit_Nm"):
-            if not getattr(self, name) > 0.0:
-                raise ValueError(f"robot.{name} must be > 0, got {getattr(self, name)!r}")
-        if self.leg_damping_Ns_per_m < 0.0:
-            raise ValueError(
-                f"robot.leg_damping_Ns_per_m must be >= 0, got {self.leg_damping_Ns_per_m!r}")
+        check(self)
 
     @property
     def total_mass_kg(self) -> float:

@@ -21,6 +21,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from monopod_msgs_py.ranges import bounded, check
+
 SENSOR_FIELDS: tuple[str, ...] = (
     "t",                # s, sample time
     "force_axial",      # N, foot force along the leg (sensor +z), compressive > 0
@@ -102,6 +104,9 @@ class TargetChange:
         New apex-clearance target [m].
     """
 
-    t_s: float
-    speed_mps: float | None = None
-    clearance_m: float | None = None
+    t_s: float = bounded(0.0, 0.0, unit="s")
+    speed_mps: float | None = bounded(None, -10.0, 10.0, unit="m/s")
+    clearance_m: float | None = bounded(None, 0.0, 100.0, lo_open=True, unit="m")
+
+    def __post_init__(self) -> None:
+        check(self)

@@ -9,6 +9,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from monopod_msgs_py.ranges import bounded, check
+
 
 @dataclass(frozen=True)
 class SensorNoise:
@@ -32,23 +34,20 @@ class SensorNoise:
         Gyro noise and bias bound [rad/s].
     """
 
-    rate_hz: float = 1000.0
-    force_std_N: float = 0.2
-    leg_angle_resolution_rad: float = 2.0 * math.pi / 2**14
-    leg_length_resolution_m: float = 1e-5
-    leg_angle_rate_std: float = 0.01
-    leg_length_rate_std: float = 0.001
-    accel_std_mps2: float = 0.05
-    accel_bias_max_mps2: float = 0.02
-    gyro_std_radps: float = 0.005
-    gyro_bias_max_radps: float = 0.001
+    # Rates from 10 Hz (the controller needs several samples per stance) to 100 kHz.
+    rate_hz: float = bounded(1000.0, 10.0, 1e5, unit="Hz")
+    force_std_N: float = bounded(0.2, 0.0, 100.0, unit="N")
+    leg_angle_resolution_rad: float = bounded(2.0 * math.pi / 2**14, 0.0, 0.1, unit="rad")
+    leg_length_resolution_m: float = bounded(1e-5, 0.0, 0.01, unit="m")
+    leg_angle_rate_std: float = bounded(0.01, 0.0, 100.0, unit="rad/s")
+    leg_length_rate_std: float = bounded(0.001, 0.0, 10.0, unit="m/s")
+    accel_std_mps2: float = bounded(0.05, 0.0, 100.0, unit="m/s^2")
+    accel_bias_max_mps2: float = bounded(0.02, 0.0, 100.0, unit="m/s^2")
+    gyro_std_radps: float = bounded(0.005, 0.0, 100.0, unit="rad/s")
+    gyro_bias_max_radps: float = bounded(0.001, 0.0, 100.0, unit="rad/s")
 
     def __post_init__(self) -> None:
-        if not self.rate_hz > 0:
-            raise ValueError(f"sensors.rate_hz must be > 0, got {self.rate_hz!r}")
-        for name, value in self.__dict__.items():
-            if value < 0:
-                raise ValueError(f"sensors.{name} must be >= 0, got {value!r}")
+        check(self)
 
     @classmethod
     def noiseless(cls, rate_hz: float = 1000.0) -> "SensorNoise":

@@ -7,11 +7,12 @@ float64 vector; the ``P_*`` indices name its slots.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import MISSING, dataclass, field
 
 import numpy as np
 
 from monopod_msgs_py.contact_rule import TOUCHDOWN_WEIGHT_FRACTION, ContactThresholds
+from monopod_msgs_py.ranges import GRAVITY_MPS2, bounded, check, check_value
 from monopod_msgs_py.driver import DriverParams
 from monopod_msgs_py.robot import RobotParams
 from monopod_msgs_py.sensors import SensorNoise
@@ -43,9 +44,10 @@ def resolve_gravity(value: float | str) -> float:
             raise ValueError(f"gravity: unknown body {value!r}; known: "
                              + ", ".join(sorted(GRAVITY_PRESETS_MPS2)))
         return GRAVITY_PRESETS_MPS2[key]
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ValueError(f"gravity: expected a body name or a number [m/s^2], got {value!r}")
     g = float(value)
-    if not g > 0.0:
-        raise ValueError(f"gravity must be > 0 m/s^2, got {value!r}")
+    check_value("gravity", g, GRAVITY_MPS2)
     return g
 
 
@@ -65,21 +67,17 @@ class Soil:
         Rate at which repeated impacts reach that stiffening (eq 4).
     """
 
-    k_g: float
-    mu_s: float
-    mu_c: float
-    a: float = 0.0
-    beta: float = 1.0
+    k_g: float = bounded(MISSING, 0.0, 1e10, lo_open=True, unit="N/m^n")
+    mu_s: float = bounded(MISSING, 0.0, 10.0)
+    mu_c: float = bounded(MISSING, 0.0, 10.0)
+    a: float = bounded(0.0, 0.0, 100.0)
+    beta: float = bounded(1.0, 0.0, 100.0)
 
     def __post_init__(self) -> None:
-        if not self.k_g > 0:
-            raise ValueError(f"soil k_g must be > 0, got {self.k_g!r}")
+        check(self)
         if not 0 <= self.mu_c <= self.mu_s:
             raise ValueError(f"soil needs 0 <= mu_c <= mu_s, got mu_s={self.mu_s!r}, "
                              f"mu_c={self.mu_c!r}")
-        if self.a < 0 or self.beta < 0:
-            raise ValueError(f"soil a and beta must be >= 0, got a={self.a!r}, "
-                             f"beta={self.beta!r}")
 
 
 SOIL_PRESETS: dict[str, Soil] = {
@@ -112,36 +110,28 @@ class ContactModel:
         Size of a terrain-memory cell (about the foot's size).
     """
 
-    n: float = 1.5
-    c_a: float = 0.2
-    impact_end_force_N: float | None = None
-    stick_speed_mps: float = 1e-4
-    cell_size_m: float = 0.01
+    n: float = bounded(1.5, 1.0, 3.0)
+    c_a: float = bounded(0.2, 0.0, 10.0)
+    impact_end_force_N: float | None = bounded(None, 0.0, 1e5, unit="N")
+    stick_speed_mps: float = bounded(1e-4, 0.0, 1.0, unit="m/s")
+    # Down to 1 mm (a terrain of 10 km is then 1e7 cells of memory), up to 1 m.
+    cell_size_m: float = bounded(0.01, 1e-3, 1.0, unit="m")
 
     def __post_init__(self) -> None:
-        if not self.n >= 1.0:
-            raise ValueError(f"contact.n must be >= 1, got {self.n!r}")
-        if self.c_a < 0:
-            raise ValueError(f"contact.c_a must be >= 0, got {self.c_a!r}")
-        if (self.impact_end_force_N is not None and not self.impact_end_force_N >= 0) \
-                or not self.stick_speed_mps >= 0:
-            raise ValueError("contact.impact_end_force_N and stick_speed_mps must be >= 0")
-        if not self.cell_size_m > 0:
-            raise ValueError(f"contact.cell_size_m must be > 0, got {self.cell_size_m!r}")
+        check(self)
 
 
 @dataclass(frozen=True)
 class IntegratorParams:
     """Adaptive Dormand-Prince 5(4) settings and the failure criteria of a run."""
 
-    rtol: float = 1e-7
-    atol: float = 1e-9
-    fall_height_m: float = 0.12
-    max_stance_s: float = 1.0
+    rtol: float = bounded(1e-7, 0.0, 0.1, lo_open=True)
+    atol: float = bounded(1e-9, 0.0, 0.1, lo_open=True)
+    fall_height_m: float = bounded(0.12, 0.0, 100.0, unit="m")
+    max_stance_s: float = bounded(1.0, 0.0, 100.0, lo_open=True, unit="s")
 
     def __post_init__(self) -> None:
-        if not (self.rtol > 0 and self.atol > 0):
-            raise ValueError("integrator rtol and atol must be > 0")
+        check(self)
 
 
 # Slots of the flat parameter vector passed to the numba kernels.

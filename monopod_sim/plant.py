@@ -22,6 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from monopod_msgs_py.ranges import bounded, check
 from monopod_msgs_py.samples import N_SENSOR_FIELDS
 from monopod_sim import engine
 from monopod_sim.dynamics import (H_CPHI, H_LAMR, H_SLIPDIR, N_H, N_S, S_VX, S_VXF, S_VY,
@@ -45,11 +46,14 @@ class InitialState:
     The leg is at rest length and ``leg_angle_rad``, moving rigidly with the body.
     """
 
-    height_m: float = 0.32
-    speed_mps: float = 0.6
-    x_m: float = 0.0
-    vertical_speed_mps: float = 0.0
-    leg_angle_rad: float = 0.0
+    height_m: float = bounded(0.32, 0.0, 100.0, lo_open=True, unit="m")
+    speed_mps: float = bounded(0.6, -10.0, 10.0, unit="m/s")
+    x_m: float = bounded(0.0, -1e4, 1e4, unit="m")
+    vertical_speed_mps: float = bounded(0.0, -10.0, 10.0, unit="m/s")
+    leg_angle_rad: float = bounded(0.0, -1.5, 1.5, unit="rad")
+
+    def __post_init__(self) -> None:
+        check(self)
 
 
 @dataclass(frozen=True)

@@ -24,16 +24,21 @@ import yaml
 from monopod_msgs_py import yaml12
 from monopod_msgs_py.contact_rule import ContactThresholds
 from monopod_msgs_py.driver import DriverParams
+from monopod_msgs_py.ranges import INT64_MAX, RangeError, bounded, check
 from monopod_msgs_py.robot import RobotParams
 from monopod_msgs_py.samples import TargetChange
 from monopod_msgs_py.sensors import SensorNoise
 from monopod_sim import terrain as terrain_mod
 from monopod_sim.params import (SOIL_PRESETS, ContactModel, IntegratorParams, PlantParams, Soil,
                                 resolve_gravity)
-from monopod_sim.plant import InitialState
+from monopod_sim.plant import InitialState, Plant
 from monopod_sim.terrain import TerrainSpec
 
 PRESET_PACKAGE = "monopod_sim.scenarios"
+MAX_DURATION_S = 3600.0
+"""Longest run a scenario may ask for [s]. The headless runner keeps every tick's ground truth
+and sensor row in memory (~0.3 MB per simulated second at 1 kHz), so an hour is ~1 GB; a
+longer run needs a streaming runner (issue 14)."""
 
 
 class ScenarioError(ValueError):
@@ -57,8 +62,16 @@ class Scenario:
     integrator: IntegratorParams = field(default_factory=IntegratorParams)
     controller: dict = field(default_factory=lambda: {"kind": "xmp"})
     commands: tuple[TargetChange, ...] = ()
-    duration_s: float = 30.0
-    seed: int = 0
+    duration_s: float = bounded(30.0, 0.0, MAX_DURATION_S, lo_open=True, unit="s")
+    seed: int = bounded(0, 0, INT64_MAX)
+
+    def __post_init__(self) -> None:
+        # Also on replace(): `--duration` and sweep overrides are checked like the file.
+        try:
+            check(self)
+            resolve_gravity(self.gravity)
+        except ValueError as exc:          # RangeError, or an unknown body
+            raise ScenarioError(str(exc)) from None
 
     @property
     def gravity_mps2(self) -> float:
@@ -149,6 +162,8 @@ def build_dataclass(cls: type, data: Any, where: str) -> Any:
     kwargs = {k: _coerce(v, str(fields[k].type), f"{where}.{k}") for k, v in data.items()}
     try:
         return cls(**kwargs)
+    except RangeError as exc:
+        raise ScenarioError(str(exc.within(where))) from None
     except (ValueError, TypeError) as exc:
         raise ScenarioError(f"{where}: {exc}") from None
 
@@ -181,11 +196,7 @@ def from_dict(data: Any) -> Scenario:
                 raise ScenarioError(f"controller: expected a mapping, got {value!r}")
             kwargs[key] = dict(value)
         elif key == "gravity":
-            try:
-                resolve_gravity(value)
-            except (TypeError, ValueError) as exc:
-                raise ScenarioError(f"gravity: {exc}") from None
-            kwargs[key] = value
+            kwargs[key] = value           # checked by Scenario.__post_init__
         else:
             kwargs[key] = _coerce(value, str(next(f.type for f in dataclasses.fields(Scenario)
                                                   if f.name == key)), key)
@@ -202,12 +213,16 @@ def _check(sc: Scenario) -> None:
     for key in terrain_mod.KINDS[spec.kind].required:
         if not getattr(spec, key):
             raise ScenarioError(f"terrain.{key}: a {spec.kind} terrain needs a {key}")
-    if not sc.duration_s > 0:
-        raise ScenarioError(f"duration_s: must be > 0, got {sc.duration_s!r}")
     for i, c in enumerate(sc.commands):
         if not 0 <= c.t_s <= sc.duration_s:
             raise ScenarioError(f"commands[{i}].t_s: must lie within the run, got {c.t_s!r}")
-    sc.build_terrain()
+    terrain = sc.build_terrain()
+    # The plant checks the release state against the ground (foot above it): build one here
+    # so that a bad one is refused at load, not when a run (or a node) starts.
+    try:
+        Plant(sc.plant_params(), terrain, sc.initial, seed=sc.seed)
+    except ValueError as exc:
+        raise ScenarioError(f"initial.height_m: {exc}") from None
 
 
 def preset_names() -> list[str]:

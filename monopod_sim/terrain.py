@@ -19,6 +19,7 @@ from typing import Any, Callable
 import numpy as np
 from scipy.ndimage import gaussian_filter1d
 
+from monopod_msgs_py.ranges import INT64_MAX, bounded, check
 from monopod_sim.params import Soil
 
 # Columns of the terrain array handed to the kernels.
@@ -186,19 +187,23 @@ class TerrainSpec:
 
     kind: str = "flat"
     soil: Any = "stiff"
-    length_m: float = 40.0
-    x_start_m: float = -2.0
-    slope_deg: float = 0.0
-    max_inclination_deg: float = 2.0
-    seed: int = 0
-    correlation_m: float = 0.25
+    # Terrain memory is one row per cell: 10 km is 1e6 cells of 1 cm.
+    length_m: float = bounded(40.0, 0.0, 1e4, lo_open=True, unit="m")
+    x_start_m: float = bounded(-2.0, -1e4, 1e4, unit="m")
+    slope_deg: float = bounded(0.0, -45.0, 45.0, unit="deg")
+    max_inclination_deg: float = bounded(2.0, 0.0, 45.0, unit="deg")
+    seed: int = bounded(0, 0, INT64_MAX)
+    correlation_m: float = bounded(0.25, 0.0, 100.0, lo_open=True, unit="m")
     rim_soil: Any = "stiff"
     centre_soil: Any = field(default_factory=lambda: {"k_g": 8e4, "mu_s": 0.5, "mu_c": 0.4,
                                                       "a": 2.0, "beta": 1.0})
-    width_m: float = 4.0
-    depth_m: float = 0.08
-    centre_x_m: float = 4.0
+    width_m: float = bounded(4.0, 0.0, 1e3, lo_open=True, unit="m")
+    depth_m: float = bounded(0.08, 0.0, 100.0, unit="m")
+    centre_x_m: float = bounded(4.0, -1e4, 1e4, unit="m")
     path: str = ""
+
+    def __post_init__(self) -> None:
+        check(self)
 
 
 SoilResolver = Callable[[Any, str], Soil]
