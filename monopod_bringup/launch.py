@@ -58,12 +58,13 @@ def write_params(sc: scenario_mod.Scenario, out: str | Path, mode: str = "lockst
     if open_loop_command(sc) is not None:
         raise scenario_mod.ScenarioError(
             "open-loop scenarios have no controller node; use monopod simulate")
+    # Built (and checked: gait feasibility) before anything is written.
+    control = to_parameters(controller_setup(sc))
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     files = GraphFiles(out, out / "scenario.yaml", out / f"{SIM_NODE}.params.yaml",
                        out / f"{CONTROL_NODE}.params.yaml", out / "bag", out / "log")
     files.scenario.write_text(sc.to_yaml())
-    control = to_parameters(controller_setup(sc))
     sim = {"scenario": str(files.scenario.resolve()), "mode": mode,
            "wait_for_subscribers": 2 if record else 1, **sim_parameters}
     for path, node, values in ((files.sim_params, SIM_NODE, sim),

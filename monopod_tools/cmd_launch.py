@@ -10,6 +10,7 @@ from monopod_bringup.launch import DOMAIN_RANGE, Graph, launch
 from monopod_msgs_py import topics as contract
 from monopod_sim import scenario as scenario_mod
 from monopod_tools.errors import UsageError
+from monopod_tools.outdir import check_writable
 
 
 def _report(graph: Graph, codes: dict[str, int], record: bool) -> None:
@@ -24,9 +25,8 @@ def _report(graph: Graph, codes: dict[str, int], record: bool) -> None:
 def _run(args: argparse.Namespace) -> int:
     sc = scenario_mod.load(args.scenario)
     if args.duration is not None:
-        if not args.duration > 0:
-            raise UsageError(f"--duration must be > 0, got {args.duration}")
-        sc = sc.replace(duration_s=args.duration)
+        sc = sc.replace(duration_s=args.duration)     # range-checked as in a file
+    check_writable(args.out)
     if args.domain_id is not None and not 0 <= args.domain_id <= 232:
         raise UsageError(f"--domain-id must be in 0..232, got {args.domain_id}")
     record = not args.no_record

@@ -7,6 +7,7 @@ from pathlib import Path
 
 from monopod_sim import scenario
 from monopod_tools.errors import UsageError
+from monopod_tools.outdir import check_writable
 
 
 def _open_loop(text: str) -> tuple[float, float]:
@@ -18,11 +19,11 @@ def _open_loop(text: str) -> tuple[float, float]:
 
 
 def _load(args: argparse.Namespace) -> scenario.Scenario:
+    """The scenario with its overrides, and the output directory, all checked up front."""
     sc = scenario.load(args.scenario)
     if args.duration is not None:
-        if not args.duration > 0:
-            raise UsageError(f"--duration must be > 0, got {args.duration}")
-        sc = sc.replace(duration_s=args.duration)
+        sc = sc.replace(duration_s=args.duration)     # range-checked as in a file
+    check_writable(args.out)
     return sc
 
 
@@ -38,8 +39,9 @@ def _report(result, out: Path, fmt: str) -> int:
 
 def _simulate(args: argparse.Namespace) -> int:
     from monopod_bringup.runner import run
+    command = _open_loop(args.open_loop)
     sc = _load(args)
-    result = run(sc, open_loop=_open_loop(args.open_loop))
+    result = run(sc, open_loop=command)
     return _report(result, Path(args.out), args.format)
 
 

@@ -1,0 +1,37 @@
+"""Output directories checked before a run starts, not when its results are written."""
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+
+from monopod_tools.errors import UsageError
+
+
+def check_writable(path: str | Path, option: str = "--out") -> Path:
+    """Refuse an output directory that cannot be created or written; writes nothing.
+
+    The nearest existing ancestor must be a directory in which a file can be created: the
+    probe creates and removes a temporary file there, since permission bits alone lie for
+    root and for read-only mounts.
+
+    Raises
+    ------
+    UsageError
+        ``--out out/x: is a file``, ``--out /proc/x: not writable (Permission denied)``.
+    """
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise UsageError(f"{option} {path}: is a file, not a directory")
+    existing = path
+    while not existing.exists():
+        existing = existing.parent
+    if not existing.is_dir():
+        raise UsageError(f"{option} {path}: {existing} is a file, not a directory")
+    try:
+        fd, probe = tempfile.mkstemp(prefix=".monopod-probe-", dir=existing)
+    except OSError as exc:
+        raise UsageError(f"{option} {path}: not writable ({exc.strerror or exc})") from None
+    os.close(fd)
+    os.unlink(probe)
+    return path
