@@ -14,13 +14,17 @@ commands can be compared with the recorded ones (``test/test_replay.py``).
 """
 from __future__ import annotations
 
+if __name__ == "__main__":
+    # Run as a process: note SIGINT / SIGTERM before the heavy imports (start-up stops cleanly).
+    from monopod_msgs_py import stop_signals
+    stop_signals.install()
+
 import argparse
 import dataclasses
 import math
 import sys
 import time
 
-import rclpy
 from rclpy.duration import Duration
 from rclpy.executors import Executor, SingleThreadedExecutor
 from rclpy.node import Node
@@ -33,7 +37,7 @@ from monopod_bag import BagError, BagReader
 from monopod_bag.cdr import stamp_ns
 from monopod_bag.reader import message_class
 from monopod_bag.rosbag2_meta import playback_qos
-from monopod_msgs_py.node_main import run_node
+from monopod_msgs_py.node_main import run_node, running
 from monopod_msgs_py.node_params import ParamError, check_ros_argv, declare
 
 _ACK_TIMEOUT_S = 5.0
@@ -166,7 +170,7 @@ class BagPlayer(Node):
             return True
         self.get_logger().info(f"waiting for {self.min_subscribers} subscriber(s) on "
                                f"{', '.join(self.wait_topics)}")
-        while rclpy.ok():
+        while running():
             if all(self.pubs[t].get_subscription_count() >= self.min_subscribers
                    for t in self.wait_topics):
                 return True
@@ -176,7 +180,7 @@ class BagPlayer(Node):
     def play(self) -> int:
         """Publish the bag (repeatedly with ``loop``); returns the number of messages sent."""
         sent = 0
-        while rclpy.ok():
+        while running():
             sent += self._play_lockstep() if self.lockstep else self._play_once()
             if not self.loop:
                 break
@@ -194,7 +198,7 @@ class BagPlayer(Node):
             delay = (due - time.monotonic_ns()) / 1e9
             if delay > 0:
                 time.sleep(delay)
-            if not rclpy.ok():
+            if not running():
                 break
             if self.clock and m.log_time_ns >= next_clock:
                 self.clock_pub.publish(contract.CLOCK.msg_class()(clock=ns_to_time(m.log_time_ns)))
@@ -206,7 +210,7 @@ class BagPlayer(Node):
 
     def _await_command(self, executor: Executor, ns: int) -> None:
         deadline = time.monotonic() + self.lockstep_timeout_s
-        while ns not in self.commands_received and rclpy.ok():
+        while ns not in self.commands_received and running():
             if time.monotonic() > deadline:
                 self.missed_commands += 1
                 self.get_logger().error(f"no stride command for the decision tick "
@@ -233,13 +237,13 @@ class BagPlayer(Node):
                 while next_decision is not None and ns > next_decision:
                     self._await_command(executor, next_decision)
                     next_decision = next(pending, None)
-                if not rclpy.ok():
+                if not running():
                     break
                 self.pubs[m.topic].publish(m.data)
                 sent += 1
             # The last tick played may itself be a decision tick.
             last = stamp_ns(messages[-1].data) if messages else -1
-            while next_decision is not None and next_decision <= last and rclpy.ok():
+            while next_decision is not None and next_decision <= last and running():
                 self._await_command(executor, next_decision)
                 next_decision = next(pending, None)
         finally:

@@ -13,6 +13,11 @@ without summary holding every completed chunk; the chunk open at the kill is los
 """
 from __future__ import annotations
 
+if __name__ == "__main__":
+    # Run as a process: note SIGINT / SIGTERM before the heavy imports (start-up stops cleanly).
+    from monopod_msgs_py import stop_signals
+    stop_signals.install()
+
 import argparse
 import dataclasses
 import sys

@@ -12,6 +12,11 @@ Run: ``python -m monopod_control.node --ros-args --params-file control.yaml``
 """
 from __future__ import annotations
 
+if __name__ == "__main__":
+    # Run as a process: note SIGINT / SIGTERM before the heavy imports (start-up stops cleanly).
+    from monopod_msgs_py import stop_signals
+    stop_signals.install()
+
 import dataclasses
 import sys
 import time

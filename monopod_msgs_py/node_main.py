@@ -12,15 +12,21 @@ This module imports rclpy: only node modules use it, never the pure cores.
 """
 from __future__ import annotations
 
+import os
 import sys
+from pathlib import Path
 from typing import Callable, TypeVar
 
+import signal
+
 import rclpy
+from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterException
 from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 
+from monopod_msgs_py import stop_signals
 from monopod_msgs_py.node_params import ParamError, init_ros
 
 EXECUTORS: dict[str, type[Executor]] = {"events": EventsExecutor,
@@ -30,12 +36,42 @@ EXIT_OK, EXIT_BAD_PARAMETERS = 0, 2
 EXECUTOR_FROM_PARAMETER = "parameter"
 """``executor=`` value of :func:`run_node`: the node's own ``executor`` parameter decides."""
 
+HEARTBEAT_ENV = "MONOPOD_HEARTBEAT_DIR"
+"""Environment variable naming a directory: each node touches ``<dir>/<node name>`` every
+:data:`HEARTBEAT_PERIOD_S` of wall time from its executor, so a supervisor (``monopod
+launch``) sees a node that is alive but no longer spinning (hung, stopped)."""
+HEARTBEAT_PERIOD_S = 0.5
+
 N = TypeVar("N", bound=Node)
+
+
+def running() -> bool:
+    """False once a stop signal arrived (or the context was shut down): what every node's
+    loop tests instead of ``rclpy.ok()``, which stays True under our signal handling."""
+    return rclpy.ok() and not stop_signals.requested()
+
+
+def _stopping() -> bool:
+    return not running()
+
+
+def attach_heartbeat(node: Node) -> None:
+    """Touch ``$MONOPOD_HEARTBEAT_DIR/<node name>`` periodically (nothing if unset).
+
+    A steady-clock timer: it fires only while the node's executor spins, which is the point.
+    """
+    directory = os.environ.get(HEARTBEAT_ENV)
+    if not directory:
+        return
+    path = Path(directory) / node.get_name()
+    path.touch()
+    node.create_timer(HEARTBEAT_PERIOD_S, lambda: os.utime(path),
+                      clock=Clock(clock_type=ClockType.STEADY_TIME))
 
 
 def spin(node: Node, executor: Executor) -> int:
     """Spin until shutdown (Ctrl-C, SIGTERM); exit code 0."""
-    while rclpy.ok():
+    while running():
         executor.spin_once(timeout_sec=0.1)
     return EXIT_OK
 
@@ -65,15 +101,37 @@ def run_node(make_node: Callable[[], N], *, label: str, args: list[str] | None,
     close : callable, optional
         ``node -> None``, run before the node is destroyed (close a bag, log totals).
     """
+    previous = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
+    stop_signals.install()     # console scripts: from here on (``python -m``: from line one)
     try:
-        init_ros(args)
+        return _run_node(make_node, label, args, body, executor, bad_input, close)
+    finally:
+        stop_signals.reset()
+        for sig, handler in previous.items():
+            if handler is not None:
+                signal.signal(sig, handler)
+
+
+def _run_node(make_node, label, args, body, executor, bad_input, close) -> int:
+    if stop_signals.requested():
+        return EXIT_OK                     # stopped while importing: nothing to clean up
+    try:
+        # rclpy's handlers would shut the context down under the node's constructor (a
+        # traceback) and end logging: ours only note the signal, loops test running().
+        init_ros(args, signal_handlers=False)
     except ParamError as exc:
         print(f"{label}: {exc}", file=sys.stderr)
         return EXIT_BAD_PARAMETERS
+    if stop_signals.requested():           # during rclpy.init itself
+        rclpy.try_shutdown()
+        return EXIT_OK
     node: N | None = None
     spinner: Executor | None = None
     try:
         node = make_node()
+        if _stopping():
+            return EXIT_OK
+        attach_heartbeat(node)
         kind = executor
         if kind == EXECUTOR_FROM_PARAMETER:
             kind = node.get_parameter("executor").value
@@ -87,8 +145,16 @@ def run_node(make_node: Callable[[], N], *, label: str, args: list[str] | None,
     except (KeyboardInterrupt, ExternalShutdownException):
         return EXIT_OK
     except (*bad_input, ParamError, ParameterException) as exc:
+        if _stopping():
+            return EXIT_OK
         print(f"{label}: {exc}", file=sys.stderr)
         return EXIT_BAD_PARAMETERS
+    except Exception:
+        # A signal shut the context down under whatever ran (RCLError "context is invalid"
+        # from a constructor, a publish after shutdown): a clean stop, not a crash.
+        if _stopping():
+            return EXIT_OK
+        raise
     finally:
         if spinner is not None:
             spinner.shutdown()

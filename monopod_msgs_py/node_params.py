@@ -96,9 +96,13 @@ def check_ros_argv(argv: list[str] | None, prog: str, doc: str = "") -> None:
         raise ParamError(f"unexpected argument {head[0]!r}{hint}")
 
 
-def init_ros(args: list[str] | None) -> None:
-    """``rclpy.init`` with its failures (e.g. a missing ``--params-file``) as ParamError."""
+def init_ros(args: list[str] | None, signal_handlers: bool = True) -> None:
+    """``rclpy.init`` with its failures (e.g. a missing ``--params-file``) as ParamError.
+
+    ``signal_handlers=False``: rclpy installs none (the caller handles SIGINT / SIGTERM).
+    """
     import rclpy
+    from rclpy.signals import SignalHandlerOptions
     from rclpy._rclpy_pybind11 import RCLError
     # Checked here first: rcl would also log its own "[ERROR] ... Failed to parse" line.
     ros = (args or [])[(args or []).index("--ros-args"):] if "--ros-args" in (args or []) else []
@@ -112,7 +116,8 @@ def init_ros(args: list[str] | None) -> None:
                 detail = str(exc).strip().splitlines()[0] if str(exc).strip() else "invalid"
                 raise ParamError(f"--params-file {value}: not a YAML file ({detail})") from None
     try:
-        rclpy.init(args=args)
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.ALL
+                   if signal_handlers else SignalHandlerOptions.NO)
     except RCLError as exc:
         text = str(exc).split(", at ")[0].replace("failed to initialize rcl: ", "")
         raise ParamError(f"bad ROS arguments: {text}") from None

@@ -24,13 +24,17 @@ e.g. ``-p robot.body_mass_kg:=4.2``; bad values end the node at start with exit 
 """
 from __future__ import annotations
 
+if __name__ == "__main__":
+    # Run as a process: note SIGINT / SIGTERM before the heavy imports (start-up stops cleanly).
+    from monopod_msgs_py import stop_signals
+    stop_signals.install()
+
 import dataclasses
 import sys
 import time
 from typing import Any
 
 import numpy as np
-import rclpy
 from geometry_msgs.msg import Point, Vector3Stamped, WrenchStamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor
@@ -44,7 +48,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from monopod_msgs_py import convert, topics
 from monopod_msgs_py.driver import SAFE_COMMAND
-from monopod_msgs_py.node_main import EXIT_OK, run_node
+from monopod_msgs_py.node_main import EXIT_OK, run_node, running
 from monopod_sim import engine, scenario as scenario_mod
 from monopod_sim.plant import Plant, Segment
 from monopod_sim.scenario import Scenario, ScenarioError
@@ -247,7 +251,7 @@ class SimulatorNode(Node):
     def _wait_until(self, executor: Executor, ready, timeout_s: float) -> bool:
         deadline = time.monotonic() + timeout_s
         while not ready():
-            if time.monotonic() > deadline or not rclpy.ok():
+            if time.monotonic() > deadline or not running():
                 return False
             executor.spin_once(timeout_sec=0.01)
         return True
@@ -360,7 +364,7 @@ class SimulatorNode(Node):
     def _run_lockstep(self, executor: Executor) -> str:
         done, status = 0, "done"
         while done < self.n_ticks:
-            if not rclpy.ok():
+            if not running():
                 return "interrupted"
             # Flow control: the sensor writers keep only the contract's 100 ticks, and a
             # receiver starved of CPU loses what falls out of them, so the lead over the
@@ -396,7 +400,7 @@ class SimulatorNode(Node):
             # Sleep in the executor until the tick is due, so commands apply as they arrive.
             while (wait := due - time.monotonic_ns()) > 0:
                 executor.spin_once(timeout_sec=wait / 1e9)
-            if not rclpy.ok():
+            if not running():
                 return "interrupted"
             if time.monotonic_ns() - due > period_ns:
                 self.late_ticks += 1
