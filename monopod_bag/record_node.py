@@ -23,12 +23,14 @@ import dataclasses
 import sys
 import time
 
+from builtin_interfaces.msg import Time
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from monopod_msgs_py import topics as contract
 from monopod_bag import BagError, BagWriter
 from monopod_bag.cdr import stamp_ns
+from monopod_bag.completeness import StampSequence
 from monopod_bag.writer import DEFAULT_CHUNK_DURATION_S, DEFAULT_CHUNK_SIZE
 from monopod_msgs_py.node_main import run_node
 from monopod_msgs_py.node_params import ParamError, check_ros_argv, declare
@@ -41,6 +43,9 @@ _STAMP_TYPES = ("std_msgs/Header", "builtin_interfaces/Time")
 # Wall-clock period of the stale-chunk check; the timer runs on the system clock, as the
 # log times (receive times) do, also when the graph uses sim time.
 _FLUSH_PERIOD_S = 0.02
+PROGRESS_EVERY_TICKS = 50
+"""Recorder progress is published every this many ticks (well inside the simulator's
+allowed lead over the recorder, ``max_recorder_lead_ticks``)."""
 
 
 def _starts_with_stamp(msg_class: type) -> bool:
@@ -63,6 +68,14 @@ class BagRecorder(Node):
     chunk_duration_s : float
         A chunk is written once its messages span this long or its first one is this old
         (checked every 20 ms) [s]; bounds what a SIGKILL can lose in time.
+    sensor_rate_hz : float
+        Tick rate of the sensor topics: a stamp step beyond one period is a gap, reported
+        as it happens (error log) and counted (``missing_ticks``).
+
+    Every :data:`PROGRESS_EVERY_TICKS` ticks it publishes on ``/monopod/recorder/progress``
+    the stamp up to which every recorded sensor topic is written: a lockstep simulator keeps
+    its lead over that stamp below its writers' history, so nothing can be overwritten
+    before the recorder has it.
     """
 
     def __init__(self, **kwargs) -> None:
@@ -76,12 +89,21 @@ class BagRecorder(Node):
         chunk_duration = declare(self, "chunk_duration_s", DEFAULT_CHUNK_DURATION_S,
                                  "log-time span after which a chunk is written [s]", float,
                                  lambda v: 0 < v <= 3600, "in (0, 3600] s")
+        rate = declare(self, "sensor_rate_hz", contract.SENSOR_RATE_HZ,
+                       "sensor tick rate, to detect gaps in the stamps [Hz]", float,
+                       lambda v: 0 < v <= 1e5, "in (0, 100000] Hz")
+        self._period_ns = round(1e9 / rate)
         unknown = [n for n in names if n not in contract.BY_NAME]
         if unknown:
             raise BagError(f"cannot record {', '.join(unknown)}: not a contract topic "
                            f"(known: {', '.join(contract.BY_NAME)})")
         output = output or time.strftime("monopod_%Y%m%d-%H%M%S", time.gmtime())
         self.bag = BagWriter(output, chunk_size=chunk_size, chunk_duration_s=chunk_duration)
+        self.sequences = {t.name: StampSequence(self._period_ns) for t in contract.SENSOR_TOPICS
+                          if t.name in names}
+        self._progress_pub = self.create_publisher(
+            Time, contract.RECORDER_PROGRESS.name, contract.RECORDER_PROGRESS.qos.profile())
+        self._progress_ns = -1
         # Sensor topics last: the simulator starts once the recorder is on them, and the
         # earlier subscriptions (stride commands above all) have then had time to match.
         for name in sorted(names, key=lambda n: contract.BY_NAME[n].direction
@@ -106,15 +128,44 @@ class BagRecorder(Node):
         clock = time.time_ns
         if not _starts_with_stamp(contract.BY_NAME[name].msg_class()):
             return lambda data: write(name, data, clock())
+        sequence = self.sequences.get(name)
+        if sequence is None:
+            def on_message(data: bytes) -> None:
+                write(name, data, clock(), stamp_ns(data))
+            return on_message
 
-        def on_message(data: bytes) -> None:
-            write(name, data, clock(), stamp_ns(data))
-        return on_message
+        def on_sensor(data: bytes) -> None:
+            ns = stamp_ns(data)
+            write(name, data, clock(), ns)
+            gap = sequence.add(ns)
+            if gap:
+                self.get_logger().error(f"{name}: {gap} ticks lost before t={ns / 1e9:.3f} s "
+                                        f"(the bag is incomplete)")
+            self._report_progress()
+        return on_sensor
+
+    def _report_progress(self) -> None:
+        """Publish the stamp every sensor topic has reached, every PROGRESS_EVERY_TICKS."""
+        if any(s.last_ns is None for s in self.sequences.values()):
+            return
+        reached = min(s.last_ns for s in self.sequences.values())
+        if reached - self._progress_ns >= PROGRESS_EVERY_TICKS * self._period_ns:
+            self._progress_ns = reached
+            self._progress_pub.publish(Time(sec=reached // 1_000_000_000,
+                                            nanosec=reached % 1_000_000_000))
+
+    @property
+    def missing_ticks(self) -> int:
+        """Sensor ticks lost so far, summed over the sensor topics."""
+        return sum(s.missing for s in self.sequences.values())
 
     def close(self) -> None:
         """Finish the bag (summary, metadata record, metadata.yaml)."""
         self.bag.close()
-        self.get_logger().info(f"wrote {self.bag.message_count} messages to {self.bag.path}")
+        lost = ", ".join(f"{n} {s.missing}" for n, s in self.sequences.items() if s.missing)
+        self.get_logger().info(f"wrote {self.bag.message_count} messages to {self.bag.path}"
+                               + (f"; sensor ticks lost: {lost}" if lost else
+                                  "; no sensor tick lost"))
 
 
 def _run(args: list[str] | None, overrides: list[Parameter]) -> int:

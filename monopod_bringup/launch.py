@@ -5,8 +5,10 @@ Writes into the output directory: ``scenario.yaml`` (the run), ``monopod_sim.par
 exactly as the headless runner builds it, :func:`monopod_bringup.setups.controller_setup`), the
 bag (``bag/``) and the ROS logs (``log/``). Every process gets the parent's environment (the
 venv's library path) plus loopback-only DDS and a fresh ``ROS_DOMAIN_ID``, so concurrent graphs
-never see each other. The graph ends when the simulator exits, or on Ctrl-C: simulator first,
-then controller, recorder last with SIGINT so that the bag is closed properly.
+never see each other. The graph ends when the simulator exits, when any node fails (:mod:`monopod_bringup.supervisor`
+watches them all: death, stop, hang), or on Ctrl-C / SIGTERM: simulator first, then
+controller, recorder last with SIGINT so that the bag is closed properly. The outcome (exit
+code and one line) is ``graph.outcome``.
 
 On a real ROS 2 install ``launch/monopod.launch.py`` (installed as
 ``share/monopod/launch/monopod.launch.py``) starts the same nodes.
@@ -25,6 +27,7 @@ from typing import Sequence
 
 import yaml
 
+from monopod_bringup import supervisor
 from monopod_bringup.setups import controller_setup, open_loop_command
 from monopod_control.params import to_parameters
 from monopod_sim import scenario as scenario_mod
@@ -47,6 +50,8 @@ class GraphFiles:
     control_params: Path
     bag: Path
     log_dir: Path
+    heartbeat_dir: Path
+    sim_status: Path
 
 
 def write_params(sc: scenario_mod.Scenario, out: str | Path, mode: str = "lockstep",
@@ -63,21 +68,28 @@ def write_params(sc: scenario_mod.Scenario, out: str | Path, mode: str = "lockst
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     files = GraphFiles(out, out / "scenario.yaml", out / f"{SIM_NODE}.params.yaml",
-                       out / f"{CONTROL_NODE}.params.yaml", out / "bag", out / "log")
+                       out / f"{CONTROL_NODE}.params.yaml", out / "bag", out / "log",
+                       out / "log" / "heartbeat", out / "log" / f"{SIM_NODE}.status.json")
     files.scenario.write_text(sc.to_yaml())
     sim = {"scenario": str(files.scenario.resolve()), "mode": mode,
-           "wait_for_subscribers": 2 if record else 1, **sim_parameters}
+           "wait_for_subscribers": 2 if record else 1,
+           "status_file": str(files.sim_status.resolve()), **sim_parameters}
     for path, node, values in ((files.sim_params, SIM_NODE, sim),
                                (files.control_params, CONTROL_NODE, control)):
         path.write_text(yaml.safe_dump({node: {"ros__parameters": values}}, sort_keys=False))
     return files
 
 
-def graph_env(domain_id: int, log_dir: str | Path) -> dict[str, str]:
-    """The parent's environment with loopback-only DDS in domain ``domain_id``."""
+def graph_env(domain_id: int, log_dir: str | Path,
+              heartbeat_dir: str | Path | None = None) -> dict[str, str]:
+    """The parent's environment with loopback-only DDS in domain ``domain_id`` (and the
+    nodes' heartbeat directory, :data:`monopod_msgs_py.node_main.HEARTBEAT_ENV`)."""
     env = dict(os.environ)
     env.update(ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_DOMAIN_ID=str(domain_id),
                ROS_LOG_DIR=str(log_dir))
+    env.pop("MONOPOD_HEARTBEAT_DIR", None)
+    if heartbeat_dir is not None:
+        env["MONOPOD_HEARTBEAT_DIR"] = str(heartbeat_dir)
     return env
 
 
@@ -93,6 +105,8 @@ class Graph:
     files: GraphFiles
     env: dict[str, str]
     processes: dict[str, subprocess.Popen] = field(default_factory=dict)
+    outcome: supervisor.Outcome | None = None
+    sensor_rate_hz: float = 1000.0
 
     def start(self, record: bool, record_topics: Sequence[str] = (), **popen: object) -> None:
         """Start recorder and controller, then the simulator (it waits for subscribers).
@@ -105,7 +119,10 @@ class Graph:
             topic_args = ("-p", "topics:=" + json.dumps(list(record_topics))) \
                 if record_topics else ()
             commands["recorder"] = node_command(RECORD_MODULE, "-p", f"output:={f.bag}",
+                                                "-p", f"sensor_rate_hz:={self.sensor_rate_hz!r}",
                                                 *topic_args)
+        f.heartbeat_dir.mkdir(parents=True, exist_ok=True)
+        f.sim_status.unlink(missing_ok=True)
         commands["controller"] = node_command(CONTROL_MODULE, "--params-file",
                                               str(f.control_params))
         commands["simulator"] = node_command(SIM_MODULE, "--params-file", str(f.sim_params))
@@ -136,24 +153,59 @@ class Graph:
         return codes
 
 
+def _terminate(signum: int, frame: object) -> None:
+    # SIGTERM to launch (systemd, ros2 launch, a CI timeout) stops the graph as Ctrl-C does;
+    # the default action would orphan the nodes, which run in their own sessions.
+    raise KeyboardInterrupt
+
+
+def conclude(graph: Graph, problem: str | None, codes: dict[str, int],
+             record: bool) -> supervisor.Outcome:
+    """The run's outcome; a recorded bag is checked for every tick the simulator published."""
+    status = supervisor.sim_status(graph.files.sim_status)
+    gaps = None
+    if record and problem is None and codes.get("recorder") == 0 and status:
+        from monopod_bag.completeness import sensor_gaps
+        period = round(1e9 / graph.sensor_rate_hz)
+        last = status.get("last_stamp_ns", -1)
+        gaps = sensor_gaps(graph.files.bag, period, 0, last if last >= 0 else None)
+    return supervisor.conclude(problem, codes, status, gaps)
+
+
 def launch(sc: scenario_mod.Scenario, out: str | Path, mode: str = "lockstep",
            record: bool = True, domain_id: int | None = None,
            record_topics: Sequence[str] = ()) -> tuple[Graph, dict[str, int]]:
-    """Run a whole graph until the simulator exits (or Ctrl-C); the graph and exit codes.
+    """Run a whole graph until the simulator exits, a node fails, or Ctrl-C / SIGTERM; the
+    graph (its ``outcome``: exit code and one line, :mod:`monopod_bringup.supervisor`) and
+    each node's exit code.
 
     ``record_topics`` limits the recording (default: every contract topic).
     """
     files = write_params(sc, out, mode, record)
     domain = domain_id if domain_id is not None else random.randint(*DOMAIN_RANGE)
-    graph = Graph(files, graph_env(domain, files.log_dir))
+    graph = Graph(files, graph_env(domain, files.log_dir, files.heartbeat_dir),
+                  sensor_rate_hz=sc.sensors.rate_hz)
     files.log_dir.mkdir(exist_ok=True)
     print(f"monopod launch: {sc.name} ({mode}, {sc.duration_s:g} s) in ROS_DOMAIN_ID={domain}, "
           f"files in {files.out}", flush=True)
+    problem, interrupted = None, False
+    previous = signal.signal(signal.SIGTERM, _terminate)
     try:
-        graph.start(record, record_topics)
-        graph.wait()
-    except KeyboardInterrupt:
-        print("monopod launch: interrupted, stopping the graph", file=sys.stderr)
+        try:
+            graph.start(record, record_topics)
+            problem = supervisor.Supervisor(graph, files.heartbeat_dir).watch()
+            if problem is not None:
+                print(f"monopod launch: {problem}; stopping the graph", file=sys.stderr,
+                      flush=True)
+        except KeyboardInterrupt:
+            interrupted = True
+            print("monopod launch: interrupted, stopping the graph", file=sys.stderr,
+                  flush=True)
+        finally:
+            codes = graph.stop()
     finally:
-        codes = graph.stop()
+        signal.signal(signal.SIGTERM, previous)
+    graph.outcome = (supervisor.Outcome(supervisor.EXIT_INTERRUPTED,
+                                        "interrupted: the graph was stopped cleanly")
+                     if interrupted else conclude(graph, problem, codes, record))
     return graph, codes

@@ -172,6 +172,13 @@ MARKERS = Topic("/monopod/markers", "visualization_msgs/msg/MarkerArray", VIZ_QO
 CLOCK = Topic("/clock", "rosgraph_msgs/msg/Clock", CLOCK_QOS, SENSOR_RATE_HZ, "",
               Direction.CLOCK)
 
+# Not a robot topic (absent from ALL_TOPICS, never recorded): the recorder's progress, the
+# stamp up to which it has written every sensor topic, so that a lockstep simulator also
+# waits for the recorder (docs/bags.md, "Nothing lost").
+RECORDER_PROGRESS = Topic("/monopod/recorder/progress", "builtin_interfaces/msg/Time",
+                          QosSpec(reliability="reliable", durability="volatile", depth=10),
+                          None, "", Direction.ESTIMATE)
+
 SENSOR_TOPICS: tuple[Topic, ...] = (FOOT_FORCE, JOINT_STATES, IMU)
 """What a hardware driver must publish, once each per tick, with identical stamps."""
 COMMAND_TOPICS: tuple[Topic, ...] = (STRIDE_COMMAND,)

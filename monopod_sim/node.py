@@ -41,6 +41,7 @@ from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.duration import Duration
 from rclpy.executors import Executor
 from rclpy.node import Node
+from builtin_interfaces.msg import Time
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import ColorRGBA
@@ -63,6 +64,10 @@ MARKER_HALF_WINDOW_M = 1.5   # terrain and footprints drawn this far around the 
 ACK_TIMEOUT_S = 2.0
 TR = engine.TRUTH_COL
 EXIT_RUN_FAILED = 1
+EXIT_PEER_LOST = 3
+"""Exit code: a peer stopped answering (lockstep: no command, or a recorder that does not
+keep up within ``lockstep_timeout_s``); the run was ended holding the safe command."""
+PEER_LOST = ("controller_lost", "recorder_lost")
 
 
 def _leaves(data: dict, prefix: str = "") -> dict[str, Any]:
@@ -114,6 +119,13 @@ class SimulatorNode(Node):
     max_lead_ticks : int
         Lockstep flow control: how far the simulator may run ahead of the controller's
         latest ``/monopod/state_estimate`` stamp (must exceed the estimate's tick spacing).
+    max_recorder_lead_ticks : int
+        Lockstep flow control: how far it may run ahead of the recorder's progress
+        (``/monopod/recorder/progress``); below the sensor writers' history, so no tick is
+        overwritten before the recorder has it.
+    status_file : str
+        If set, a JSON file written at the end: status, ticks published, last stamp (what
+        ``monopod launch`` checks the bag against).
     truth_rate_hz, marker_rate_hz : float
         Publishing rates of ground truth and markers in sim time (decimated ticks).
     executor : str
@@ -137,6 +149,10 @@ class SimulatorNode(Node):
         self.max_lead_ticks = p("max_lead_ticks", 60,
                                 "lockstep: ticks the simulator may run ahead of the "
                                 "controller's latest state estimate")
+        self.max_recorder_lead_ticks = p(
+            "max_recorder_lead_ticks", topics.SENSOR_WRITER_DEPTH // 2,
+            "lockstep: ticks the simulator may run ahead of the recorder's progress")
+        self.status_file = p("status_file", "", "JSON status written at the end ('' = none)")
         truth_rate = p("truth_rate_hz", topics.TRUTH_RATE_HZ, "ground truth rate [Hz, sim]")
         marker_rate = p("marker_rate_hz", topics.MARKER_RATE_HZ, "marker rate [Hz, sim]")
         p("executor", "events", "executor: events or single_threaded")
@@ -148,6 +164,8 @@ class SimulatorNode(Node):
                 ("wait_for_subscribers", self.wait_for_subscribers,
                  self.wait_for_subscribers >= 0),
                 ("max_lead_ticks", self.max_lead_ticks, self.max_lead_ticks > 0),
+                ("max_recorder_lead_ticks", self.max_recorder_lead_ticks,
+                 0 < self.max_recorder_lead_ticks < topics.SENSOR_WRITER_DEPTH),
                 ("truth_rate_hz", truth_rate, truth_rate > 0),
                 ("marker_rate_hz", marker_rate, marker_rate > 0)):
             if not rule:
@@ -185,13 +203,18 @@ class SimulatorNode(Node):
                                  topics.STRIDE_COMMAND.qos.profile())
         self.create_subscription(Odometry, topics.STATE_ESTIMATE.name, self._on_estimate,
                                  topics.STATE_ESTIMATE.qos.profile())
+        self.create_subscription(Time, topics.RECORDER_PROGRESS.name, self._on_recorder,
+                                 topics.RECORDER_PROGRESS.qos.profile())
         self._controller_ns = -1       # stamp of the controller's latest state estimate
+        self._recorder_ns = -1         # stamp every sensor topic is recorded up to
         # Commands received, by decision stamp [ns] (lockstep looks its decision tick up).
         self._commands: dict[int, tuple[float, float]] = {}
         self._applied_ns = -1          # stamp of the command in force (realtime)
         self._awaiting_ns: int | None = None   # realtime: decision tick still without command
         self._holding_safe = False
         self.late_ticks = 0            # realtime: ticks published more than a period late
+        self._ticks_published = 0
+        self._last_published_ns = -1
         self.safe_holds = 0
 
     # --- set-up ------------------------------------------------------------------------
@@ -241,6 +264,9 @@ class SimulatorNode(Node):
     def _on_estimate(self, msg: Odometry) -> None:
         self._controller_ns = max(self._controller_ns, convert.time_to_ns(msg.header.stamp))
 
+    def _on_recorder(self, msg: Time) -> None:
+        self._recorder_ns = max(self._recorder_ns, convert.time_to_ns(msg))
+
     def _hold_safe(self, why: str) -> None:
         self.plant.set_command(*SAFE_COMMAND)
         self._holding_safe = True
@@ -248,10 +274,12 @@ class SimulatorNode(Node):
         self.get_logger().warning(f"{why}; holding the safe command (gamma_td=0, tau_s=0) "
                                   f"from t={self.plant.t:.3f} s")
 
-    def _wait_until(self, executor: Executor, ready, timeout_s: float) -> bool:
+    def _wait_until(self, executor: Executor, ready, timeout_s: float,
+                    when_stopping: bool = False) -> bool:
+        """Spin until ``ready()``; False on timeout or (unless ``when_stopping``) a stop."""
         deadline = time.monotonic() + timeout_s
         while not ready():
-            if time.monotonic() > deadline or not running():
+            if time.monotonic() > deadline or not (running() or when_stopping):
                 return False
             executor.spin_once(timeout_sec=0.01)
         return True
@@ -279,6 +307,9 @@ class SimulatorNode(Node):
         length = np.hypot(tr[:, TR["x_ft"]] - tr[:, TR["x"]], tr[:, TR["y_ft"]] - tr[:, TR["y"]])
         spring = robot.leg_stiffness_N_per_m * (robot.leg_rest_length_m - length)
         tau = tr[:, TR["tau"]]
+        if len(seg.sensors):
+            self._ticks_published += len(seg.sensors)
+            self._last_published_ns = convert.seconds_to_ns(float(seg.sensors[-1, 0]))
         for i, row in enumerate(seg.sensors):
             for pub, msg in zip(self._pubs, convert.tick_to_msgs(
                     row, (tau[i], spring[i]), self._imu_cov)):
@@ -338,8 +369,17 @@ class SimulatorNode(Node):
                                f"{self.scenario.duration_s:g} s")
         status = (self._run_lockstep if self.mode == "lockstep" else self._run_realtime)(executor)
         wall = time.monotonic() - wall0
+        ack_deadline = time.monotonic() + ACK_TIMEOUT_S    # one bound for all three topics
         for pub in self._pubs:
-            pub.wait_for_all_acked(Duration(seconds=ACK_TIMEOUT_S))
+            pub.wait_for_all_acked(Duration(seconds=max(0.0, ack_deadline - time.monotonic())))
+        # Also on a stop: the recorder gets every tick published (a bag of whole ticks).
+        if status != "recorder_lost" and self._recording():
+            last_ns = self._last_published_ns
+            if not self._wait_until(executor, lambda: self._recorder_ns >= last_ns,
+                                    ACK_TIMEOUT_S, when_stopping=True):
+                self.get_logger().error(f"the recorder has not recorded up to the last tick "
+                                        f"t={last_ns / 1e9:.3f} s: the bag may be incomplete")
+        self._write_status(status)
         t_end = self.plant.t
         summary = (f"t={t_end:.3f} s after {wall:.2f} s wall ({t_end / max(wall, 1e-9):.2f}x "
                    f"real time), {self.plant.stride} liftoffs, {self.safe_holds} safe holds")
@@ -351,29 +391,56 @@ class SimulatorNode(Node):
         if status == "interrupted":
             self.get_logger().info(f"interrupted: {summary}")
             return EXIT_OK
+        if status in PEER_LOST:
+            self.get_logger().error(f"run ended by {status} at t={t_end:.3f} s: {summary}")
+            return EXIT_PEER_LOST
         self.get_logger().error(f"run ended by {status} at t={t_end:.3f} s "
                                 f"(x={self.plant.body.x:.3f} m): {summary}")
         return EXIT_RUN_FAILED
 
-    def _lead_ok(self, tick: int) -> bool:
-        """Whether tick ``tick`` may be published without outrunning the controller."""
+    def _recording(self) -> bool:
+        return self.count_publishers(topics.RECORDER_PROGRESS.name) > 0
+
+    def _lagging(self, tick: int) -> str | None:
+        """Which peer tick ``tick`` would outrun ("controller", "recorder"), else None."""
         period_ns = 1e9 / self.rate_hz
-        return (tick * period_ns - self._controller_ns <= self.max_lead_ticks * period_ns
-                or not self.count_publishers(topics.STATE_ESTIMATE.name))
+        if (tick * period_ns - self._controller_ns > self.max_lead_ticks * period_ns
+                and self.count_publishers(topics.STATE_ESTIMATE.name)):
+            return "controller"
+        # The recorder's first progress comes after its first PROGRESS_EVERY_TICKS ticks.
+        if (tick * period_ns - max(self._recorder_ns, 0)
+                > self.max_recorder_lead_ticks * period_ns and self._recording()):
+            return "recorder"
+        return None
+
+    def _write_status(self, status: str) -> None:
+        if not self.status_file:
+            return
+        import json
+        with open(self.status_file, "w") as f:
+            json.dump({"status": status, "ticks": self._ticks_published,
+                       "last_stamp_ns": self._last_published_ns, "t_s": self.plant.t,
+                       "safe_holds": self.safe_holds, "late_ticks": self.late_ticks}, f)
 
     def _run_lockstep(self, executor: Executor) -> str:
         done, status = 0, "done"
         while done < self.n_ticks:
             if not running():
                 return "interrupted"
-            # Flow control: the sensor writers keep only the contract's 100 ticks, and a
-            # receiver starved of CPU loses what falls out of them, so the lead over the
-            # controller (its state estimate stamps show its progress) stays below that.
-            if not self._wait_until(executor, lambda: self._lead_ok(done),
+            # Flow control: a receiver starved of CPU loses what falls out of the writers'
+            # history, so the lead over the controller (its state estimate stamps show its
+            # progress) and over the recorder (its progress topic) stays below it.
+            if not self._wait_until(executor, lambda: self._lagging(done) is None,
                                     self.lockstep_timeout_s):
-                self.get_logger().warning(
-                    f"controller more than {self.max_lead_ticks} ticks behind for "
-                    f"{self.lockstep_timeout_s:g} s at t={self.plant.t:.3f} s; going on")
+                if not running():
+                    return "interrupted"
+                peer = self._lagging(done)
+                limit = self.max_lead_ticks if peer == "controller" \
+                    else self.max_recorder_lead_ticks
+                self._hold_safe(f"{peer} more than {limit} ticks behind for "
+                                f"{self.lockstep_timeout_s:g} s at t={self.plant.t:.3f} s; "
+                                f"ending the run")
+                return f"{peer}_lost"
             seg = self.plant.advance(min(self.n_ticks - done, LOCKSTEP_CHUNK_TICKS))
             self._publish(seg, done)
             done += seg.sensors.shape[0]
@@ -384,9 +451,15 @@ class SimulatorNode(Node):
                 if self._wait_until(executor, lambda: ns in self._commands,
                                     self.lockstep_timeout_s):
                     self.plant.set_command(*self._commands.pop(ns))
+                elif not running():
+                    return "interrupted"
                 else:
+                    # One timeout, not one per stride: a controller that misses a decision
+                    # in lockstep is gone (or hung), and the run's results would be void.
                     self._hold_safe(f"no stride command for the decision tick "
-                                    f"t={ns / 1e9:.3f} s within {self.lockstep_timeout_s:g} s")
+                                    f"t={ns / 1e9:.3f} s within {self.lockstep_timeout_s:g} s; "
+                                    f"ending the run")
+                    return "controller_lost"
             elif status != "done":
                 return status
         return status

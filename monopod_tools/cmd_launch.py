@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 import time
 
 from monopod_bag import BagReader
@@ -16,7 +17,7 @@ from monopod_tools.outdir import check_writable
 def _report(graph: Graph, codes: dict[str, int], record: bool) -> None:
     print("exit codes: " + ", ".join(f"{k} {v}" for k, v in codes.items()))
     if record and (graph.files.bag / "metadata.yaml").is_file():
-        with BagReader(graph.files.bag) as bag:
+        with BagReader(graph.files.bag) as bag:  # a killed recorder leaves no metadata.yaml
             counts = ", ".join(f"{name} {info.message_count}"
                                for name, info in sorted(bag.topics.items()))
             print(f"bag {graph.files.bag}: {bag.message_count} messages ({counts})")
@@ -40,7 +41,10 @@ def _run(args: argparse.Namespace) -> int:
     graph, codes = launch(sc, args.out, args.mode, record, args.domain_id, args.record_topics)
     print(f"graph ran {time.monotonic() - start:.1f} s wall")
     _report(graph, codes, record)
-    return codes.get("simulator", 1)
+    # The one line that says how the run ended; its exit code (README, "Exit codes").
+    print(f"monopod launch: {graph.outcome.message}",
+          file=sys.stdout if graph.outcome.code == 0 else sys.stderr)
+    return graph.outcome.code
 
 
 def register(sub: argparse._SubParsersAction) -> None:

@@ -1,0 +1,80 @@
+"""Is every sensor tick in the bag? Gaps in the 1 kHz stamp sequence, at record time and after.
+
+Sensor ticks are stamped on a fixed grid (``t_k = k / rate``), so a lost message shows as a
+stamp step larger than one period on its topic: the recorder counts and reports gaps as they
+happen (:class:`StampSequence`), and ``monopod launch`` checks the closed bag against the
+simulator's last tick (:func:`sensor_gaps`), which also catches a loss at the end.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+from monopod_bag.cdr import stamp_ns
+from monopod_bag.reader import BagReader
+from monopod_msgs_py import topics
+
+
+@dataclass
+class StampSequence:
+    """The stamps of one sensor topic as they arrive, with the ticks missing between them.
+
+    Attributes
+    ----------
+    period_ns : int
+        Tick period [ns].
+    last_ns : int or None
+        Latest stamp seen.
+    missing : int
+        Ticks missing so far (stamp steps beyond one period).
+    count : int
+        Stamps seen.
+    """
+
+    period_ns: int
+    last_ns: int | None = None
+    missing: int = 0
+    count: int = 0
+
+    def add(self, ns: int) -> int:
+        """Record stamp ``ns``; the number of ticks missing just before it (0 if none)."""
+        gap = 0
+        if self.last_ns is not None:
+            # Half a period of slack: stamps are rounded to the nanosecond.
+            gap = max(0, int(round((ns - self.last_ns) / self.period_ns)) - 1)
+            self.missing += gap
+        self.last_ns = ns if self.last_ns is None else max(self.last_ns, ns)
+        self.count += 1
+        return gap
+
+
+def sensor_gaps(bag: str | Path, period_ns: int, first_ns: int = 0,
+                last_ns: int | None = None) -> dict[str, int]:
+    """Ticks missing per sensor topic of a closed bag (topics with none are left out).
+
+    Parameters
+    ----------
+    bag : path
+        Bag directory or ``.mcap`` file.
+    period_ns : int
+        Tick period [ns].
+    first_ns, last_ns : int
+        The ticks that were published, first and last stamps [ns] (``last_ns`` None: up to
+        the last one recorded on any sensor topic).
+    """
+    with BagReader(bag) as reader:
+        names = [t.name for t in topics.SENSOR_TOPICS]
+        stamps: dict[str, set[int]] = {n: set() for n in names if n in reader.topics}
+        for msg in reader.raw_messages(list(stamps)):
+            stamps[msg.topic].add(stamp_ns(msg.data))
+    missing_topics = [n for n in names if n not in stamps]
+    end = last_ns if last_ns is not None else max((max(s) for s in stamps.values() if s),
+                                                  default=first_ns)
+    expected = int(round((end - first_ns) / period_ns)) + 1
+    out = {n: expected for n in missing_topics}
+    for name, seen in stamps.items():
+        ticks = {int(round((ns - first_ns) / period_ns)) for ns in seen}
+        lost = sum(1 for k in range(expected) if k not in ticks)
+        if lost:
+            out[name] = lost
+    return out
