@@ -122,6 +122,7 @@ class BagRecorder(Node):
 
     def _flush_stale(self) -> None:
         self.bag.flush_stale(time.time_ns())
+        self._report_progress(every_ticks=1)    # the last ticks of a run, too
 
     def _writer_for(self, name: str):
         write = self.bag.write
@@ -144,12 +145,12 @@ class BagRecorder(Node):
             self._report_progress()
         return on_sensor
 
-    def _report_progress(self) -> None:
-        """Publish the stamp every sensor topic has reached, every PROGRESS_EVERY_TICKS."""
-        if any(s.last_ns is None for s in self.sequences.values()):
+    def _report_progress(self, every_ticks: int = PROGRESS_EVERY_TICKS) -> None:
+        """Publish the stamp every sensor topic has reached, if ``every_ticks`` newer."""
+        if not self.sequences or any(s.last_ns is None for s in self.sequences.values()):
             return
         reached = min(s.last_ns for s in self.sequences.values())
-        if reached - self._progress_ns >= PROGRESS_EVERY_TICKS * self._period_ns:
+        if reached - self._progress_ns >= every_ticks * self._period_ns:
             self._progress_ns = reached
             self._progress_pub.publish(Time(sec=reached // 1_000_000_000,
                                             nanosec=reached % 1_000_000_000))

@@ -27,7 +27,7 @@ from typing import Sequence
 
 import yaml
 
-from monopod_bringup import supervisor
+from monopod_bringup import fastdds, supervisor
 from monopod_bringup.setups import controller_setup, open_loop_command
 from monopod_control.params import to_parameters
 from monopod_sim import scenario as scenario_mod
@@ -82,11 +82,15 @@ def write_params(sc: scenario_mod.Scenario, out: str | Path, mode: str = "lockst
 
 def graph_env(domain_id: int, log_dir: str | Path,
               heartbeat_dir: str | Path | None = None) -> dict[str, str]:
-    """The parent's environment with loopback-only DDS in domain ``domain_id`` (and the
-    nodes' heartbeat directory, :data:`monopod_msgs_py.node_main.HEARTBEAT_ENV`)."""
+    """The parent's environment with loopback-only DDS in domain ``domain_id``, FastDDS's
+    fast-repair profile (:mod:`monopod_bringup.fastdds`, unless the user set one) and the
+    nodes' heartbeat directory (:data:`monopod_msgs_py.node_main.HEARTBEAT_ENV`)."""
     env = dict(os.environ)
     env.update(ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_DOMAIN_ID=str(domain_id),
                ROS_LOG_DIR=str(log_dir))
+    if fastdds.PROFILES_ENV not in env:
+        Path(log_dir).mkdir(parents=True, exist_ok=True)
+        env[fastdds.PROFILES_ENV] = str(fastdds.write_profile(Path(log_dir) / "fastdds.xml"))
     env.pop("MONOPOD_HEARTBEAT_DIR", None)
     if heartbeat_dir is not None:
         env["MONOPOD_HEARTBEAT_DIR"] = str(heartbeat_dir)
@@ -144,6 +148,7 @@ class Graph:
                 continue
             if proc.poll() is None:
                 proc.send_signal(signal.SIGINT)
+                proc.send_signal(signal.SIGCONT)     # a stopped node must run to stop
                 try:
                     proc.wait(STOP_TIMEOUT_S)
                 except subprocess.TimeoutExpired:

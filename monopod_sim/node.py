@@ -437,7 +437,7 @@ class SimulatorNode(Node):
                 peer = self._lagging(done)
                 limit = self.max_lead_ticks if peer == "controller" \
                     else self.max_recorder_lead_ticks
-                self._hold_safe(f"{peer} more than {limit} ticks behind for "
+                self._hold_safe(f"{peer} more than {limit} ticks behind (at t={max(self._controller_ns if peer == 'controller' else self._recorder_ns, 0) / 1e9:.3f} s) for "
                                 f"{self.lockstep_timeout_s:g} s at t={self.plant.t:.3f} s; "
                                 f"ending the run")
                 return f"{peer}_lost"
