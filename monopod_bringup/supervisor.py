@@ -170,9 +170,12 @@ def conclude(problem: str | None, codes: dict[str, int], status: dict,
         return Outcome(EXIT_NODE_FAILED, f"node failure: {peer} stopped answering; the "
                                          f"simulator held the safe command and ended the run "
                                          f"at t={status.get('t_s', float('nan')):.3f} s")
-    if sim not in (0, SIM_EXIT_RUN_FAILED):
-        return Outcome(EXIT_NODE_FAILED, f"node failure: monopod_sim (simulator) "
-                                         f"{describe_exit(sim)}")
+    # Without its status file the simulator did not end the run itself: it crashed (an
+    # uncaught exception is exit code 1 too) or was killed.
+    if sim not in (0, SIM_EXIT_RUN_FAILED) or not status:
+        verb = "died" if sim is None or sim < 0 or not status else "failed"
+        return Outcome(EXIT_NODE_FAILED, f"node failure: monopod_sim (simulator) {verb}: "
+                                         f"{describe_exit(sim)}; stopped the others")
     for role, code in codes.items():
         if role != "simulator" and code != 0:
             return Outcome(EXIT_NODE_FAILED, f"node failure: {NODE_NAMES[role]} ({role}) "
