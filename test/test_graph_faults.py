@@ -194,9 +194,9 @@ def _node_commands(tmp_path: Path) -> dict[str, list[str]]:
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT], ids=["TERM", "INT"])
 @pytest.mark.parametrize("node", ["sim", "control", "record"])
 def test_node_stops_cleanly_on_a_signal_during_start_up(tmp_path, node, sig):
-    command = _node_commands(tmp_path)[node]
     env = launch.graph_env(next(_DOMAINS), tmp_path)
     for delay in (0.3, 1.0, 2.5):
+        command = [a.replace("/bag", f"/bag{delay}") for a in _node_commands(tmp_path)[node]]
         proc = subprocess.Popen(command, env=env, stdout=subprocess.PIPE,
                                 stderr=subprocess.PIPE, text=True)
         time.sleep(delay)
