@@ -160,7 +160,7 @@ def _start_sim(tmp_path: Path, *ros_args: str) -> subprocess.CompletedProcess:
 
 
 @pytest.mark.parametrize("args, message", [
-    (["-p", "robot.body_mass_kg:=-4.0"], "robot.body_mass_kg must be > 0"),
+    (["-p", "robot.body_mass_kg:=-4.0"], "robot.body_mass_kg: must be in (0, 1000] kg"),
     (["-p", "terrain.soil:=quicksand"], "terrain.soil: unknown soil 'quicksand'"),
     (["-p", "scenario:=no-such-scenario"], "no such file or preset"),
     (["-p", "mode:=fast"], "parameter mode"),
