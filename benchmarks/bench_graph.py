@@ -33,6 +33,9 @@ from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from sensor_msgs.msg import Imu
 from monopod_msgs_py import convert, topics
+if sys.argv[3] == "rt":   # the consumer's seat taken as a realtime controller would take it
+    from monopod_sim.realtime import set_realtime_priority
+    print("probe:", set_realtime_priority(40), file=sys.stderr)
 rclpy.init(args=[]); node = Node("bench_probe"); got = []
 qos = dataclasses.replace(topics.SENSOR_QOS, depth=1000).profile()
 node.create_subscription(Imu, topics.IMU.name,
@@ -50,7 +53,7 @@ ex.shutdown(); node.destroy_node(); rclpy.try_shutdown()
 
 
 def _graph(tmp: Path, mode: str, duration: float, executor: str, domain: int,
-           probe_s: float = 0.0) -> tuple[str, Path | None]:
+           probe_s: float = 0.0, probe_rt: bool = False) -> tuple[str, Path | None]:
     sc = scenario.load("fig4-mars-rough").replace(duration_s=duration)
     files = launch.write_params(sc, tmp, mode, record=False, executor=executor,
                                 wait_for_subscribers=2 if probe_s else 1)
@@ -60,7 +63,8 @@ def _graph(tmp: Path, mode: str, duration: float, executor: str, domain: int,
     env = launch.graph_env(domain, tmp)
     probe, out = None, tmp / "probe.npy"
     if probe_s:
-        probe = subprocess.Popen([sys.executable, "-c", PROBE, str(probe_s), str(out)], env=env)
+        probe = subprocess.Popen([sys.executable, "-c", PROBE, str(probe_s), str(out),
+                                  "rt" if probe_rt else "normal"], env=env)
     graph = launch.Graph(files, env)
     log = tmp / "graph.log"
     with log.open("w") as f:
@@ -81,10 +85,10 @@ def lockstep(executor: str, domain: int) -> float:
     return float(m.group(1)) if m else float("nan")
 
 
-def realtime(executor: str, domain: int) -> dict:
+def realtime(executor: str, domain: int, probe_rt: bool = False) -> dict:
     with tempfile.TemporaryDirectory() as tmp:
         text, out = _graph(Path(tmp), "realtime", REALTIME_S, executor, domain,
-                           probe_s=REALTIME_S + 15.0)
+                           probe_s=REALTIME_S + 15.0, probe_rt=probe_rt)
         got = np.load(out).reshape(-1, 2)
     if len(got) < 2:
         return {"kept_pct": float("nan"), "dropped": -1, "received": len(got),

@@ -38,6 +38,7 @@ SIM_NODE, CONTROL_NODE = "monopod_sim", "monopod_control"
 # Domains launch picks from; 0 (the default everyone shares) is avoided on purpose.
 DOMAIN_RANGE = (100, 199)
 STOP_TIMEOUT_S = 15.0
+CONTROL_RT_PRIORITY = 45   # below the simulator's (monopod_sim.realtime.DEFAULT_PRIORITY)
 
 
 @dataclass
@@ -74,6 +75,10 @@ def write_params(sc: scenario_mod.Scenario, out: str | Path, mode: str = "lockst
     sim = {"scenario": str(files.scenario.resolve()), "mode": mode,
            "wait_for_subscribers": 2 if record else 1,
            "status_file": str(files.sim_status.resolve()), **sim_parameters}
+    if mode == "realtime":
+        # The consumer of the 1 kHz ticks is as time-critical as their producer (measured:
+        # a normal-priority controller on a loaded machine misses decisions, the robot falls).
+        control["realtime_priority"] = CONTROL_RT_PRIORITY
     for path, node, values in ((files.sim_params, SIM_NODE, sim),
                                (files.control_params, CONTROL_NODE, control)):
         path.write_text(yaml.safe_dump({node: {"ros__parameters": values}}, sort_keys=False))

@@ -35,6 +35,7 @@ from monopod_control.feasibility import infeasible_targets
 from monopod_control.params import TargetSchedule, default_parameters, from_parameters
 from monopod_msgs_py import convert, topics
 from monopod_msgs_py.node_main import run_node
+from monopod_msgs_py.rt_sched import set_realtime_priority
 from monopod_msgs_py.samples import COL, N_SENSOR_FIELDS, StrideCommand
 
 # The controller must not lose a tick (docs/contract.md): a lockstep simulator may publish a
@@ -110,6 +111,14 @@ class ControllerNode(Node):
                                _descriptor("executor: events or single_threaded"))
         if not estimate_rate > 0 or not self.sensor_timeout_s > 0:
             raise ValueError("estimate_rate_hz and sensor_timeout_s must be > 0")
+        priority = self.declare_parameter(
+            "realtime_priority", 0,
+            _descriptor("SCHED_FIFO priority where permitted (0 = normal scheduling; "
+                        "monopod launch sets it in realtime mode)")).value
+        if not 0 <= priority <= 99:
+            raise ValueError(f"parameter realtime_priority: must be in [0, 99], got {priority}")
+        if priority:
+            self.get_logger().info(f"scheduling: {set_realtime_priority(priority)}")
 
         _warm_up(self.setup)
         self.controller = self.setup.build()

@@ -50,7 +50,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 from monopod_msgs_py import convert, topics
 from monopod_msgs_py.driver import SAFE_COMMAND
 from monopod_msgs_py.node_main import EXIT_OK, run_node, running
-from monopod_sim import engine, scenario as scenario_mod
+from monopod_sim import engine, realtime, scenario as scenario_mod
 from monopod_sim.plant import Plant, Segment
 from monopod_sim.scenario import Scenario, ScenarioError
 from monopod_sim.terrain import MEM_I, MEM_YE, T_Y
@@ -123,6 +123,9 @@ class SimulatorNode(Node):
         Lockstep flow control: how far it may run ahead of the recorder's progress
         (``/monopod/recorder/progress``); below the sensor writers' history, so no tick is
         overwritten before the recorder has it.
+    realtime_priority : int
+        Realtime mode: SCHED_FIFO priority of the process where permitted, logged at start
+        (0: normal scheduling); see :mod:`monopod_sim.realtime`.
     status_file : str
         If set, a JSON file written at the end: status, ticks published, last stamp (what
         ``monopod launch`` checks the bag against).
@@ -153,6 +156,9 @@ class SimulatorNode(Node):
             "max_recorder_lead_ticks", topics.SENSOR_WRITER_DEPTH // 2,
             "lockstep: ticks the simulator may run ahead of the recorder's progress")
         self.status_file = p("status_file", "", "JSON status written at the end ('' = none)")
+        self.realtime_priority = p("realtime_priority", realtime.DEFAULT_PRIORITY,
+                                   "realtime mode: SCHED_FIFO priority where permitted "
+                                   "(0 = normal scheduling)")
         truth_rate = p("truth_rate_hz", topics.TRUTH_RATE_HZ, "ground truth rate [Hz, sim]")
         marker_rate = p("marker_rate_hz", topics.MARKER_RATE_HZ, "marker rate [Hz, sim]")
         p("executor", "events", "executor: events or single_threaded")
@@ -164,6 +170,7 @@ class SimulatorNode(Node):
                 ("wait_for_subscribers", self.wait_for_subscribers,
                  self.wait_for_subscribers >= 0),
                 ("max_lead_ticks", self.max_lead_ticks, self.max_lead_ticks > 0),
+                ("realtime_priority", self.realtime_priority, 0 <= self.realtime_priority <= 99),
                 ("max_recorder_lead_ticks", self.max_recorder_lead_ticks,
                  0 < self.max_recorder_lead_ticks < topics.SENSOR_WRITER_DEPTH),
                 ("truth_rate_hz", truth_rate, truth_rate > 0),
@@ -467,12 +474,12 @@ class SimulatorNode(Node):
     def _run_realtime(self, executor: Executor) -> str:
         period_ns = round(1e9 / self.rate_hz)
         timeout_ns = convert.seconds_to_ns(self.command_timeout_s)
+        self.get_logger().info(f"realtime pacing: {realtime.set_realtime_priority(self.realtime_priority)}")
         start = time.monotonic_ns()
         for tick in range(self.n_ticks):
             due = start + tick * period_ns
             # Sleep in the executor until the tick is due, so commands apply as they arrive.
-            while (wait := due - time.monotonic_ns()) > 0:
-                executor.spin_once(timeout_sec=wait / 1e9)
+            realtime.wait_until(due, lambda timeout: executor.spin_once(timeout_sec=timeout))
             if not running():
                 return "interrupted"
             if time.monotonic_ns() - due > period_ns:
