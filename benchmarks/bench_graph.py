@@ -104,17 +104,33 @@ def realtime(executor: str, domain: int, probe_rt: bool = False) -> dict:
             "max_jitter_ms": float(jitter.max())}
 
 
+REALTIME_REPEATS = 3
+
+
 def main() -> int:
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     print(f"load average before: {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
     for i, executor in enumerate(("events", "single_threaded")):
         speed = lockstep(executor, DOMAIN_BASE + 2 * i)
         print(f"lockstep  {executor:16s} {speed:.2f}x real time (target >= 1.5)", flush=True)
-        rt = realtime(executor, DOMAIN_BASE + 2 * i + 1)
-        print(f"realtime  {executor:16s} periods kept {rt['kept_pct']:.2f}% (target >= 99.9), "
-              f"dropped {rt['dropped']} of {rt['received']}, period jitter p99 "
-              f"{rt['p99_jitter_ms']:.3f} ms (target < 1), max {rt['max_jitter_ms']:.2f} ms",
-              flush=True)
+    # Realtime, several runs: the probe takes the consumer's seat as a realtime controller
+    # would (SCHED_FIFO); the figures are min / median / max over the runs.
+    runs = []
+    for r in range(REALTIME_REPEATS):
+        load = os.getloadavg()[0]
+        rt = realtime("events", DOMAIN_BASE + 4 + r, probe_rt=True)
+        runs.append(rt)
+        print(f"realtime  events run {r + 1}: periods kept {rt['kept_pct']:.2f}%, dropped "
+              f"{rt['dropped']} of {rt['received']}, jitter p99 {rt['p99_jitter_ms']:.3f} ms, "
+              f"max {rt['max_jitter_ms']:.2f} ms (load {load:.1f})", flush=True)
+    for key, label, target in (("kept_pct", "periods kept [%]", ">= 99.9"),
+                               ("p99_jitter_ms", "p99 jitter [ms]", "< 1")):
+        values = sorted(r[key] for r in runs)
+        print(f"realtime  events {label}: min {values[0]:.3f} / median "
+              f"{float(np.median(values)):.3f} / max {values[-1]:.3f} (target {target})")
+    rt = realtime("single_threaded", DOMAIN_BASE + 9, probe_rt=True)
+    print(f"realtime  single_threaded  periods kept {rt['kept_pct']:.2f}%, jitter p99 "
+          f"{rt['p99_jitter_ms']:.3f} ms", flush=True)
     return 0
 
 
