@@ -34,7 +34,7 @@ from monopod_bag.cdr import stamp_ns
 from monopod_bag.reader import message_class
 from monopod_bag.rosbag2_meta import playback_qos
 from monopod_msgs_py.node_main import run_node
-from monopod_msgs_py.node_params import ParamError, check_ros_argv, declare
+from monopod_msgs_py.node_params import ParamError, console_main, declare
 
 _ACK_TIMEOUT_S = 5.0
 _SENSOR_NAMES = [t.name for t in contract.SENSOR_TOPICS]
@@ -316,13 +316,7 @@ def play_main(argv: list[str] | None = None) -> int:
 
 def main(args: list[str] | None = None) -> int:
     """Console script ``monopod_play``: ROS arguments only (``--ros-args -p bag:=...``)."""
-    argv = sys.argv if args is None else args
-    try:
-        check_ros_argv(argv, "monopod_play", BagPlayer.__doc__ or "")
-    except ParamError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    return _run(argv, [])
+    return console_main(args, "monopod_play", BagPlayer.__doc__ or "", lambda argv: _run(argv, []))
 
 
 if __name__ == "__main__":

@@ -26,7 +26,7 @@ from monopod_bag import BagError, BagWriter
 from monopod_bag.cdr import stamp_ns
 from monopod_bag.writer import DEFAULT_CHUNK_DURATION_S, DEFAULT_CHUNK_SIZE
 from monopod_msgs_py.node_main import run_node
-from monopod_msgs_py.node_params import ParamError, check_ros_argv, declare
+from monopod_msgs_py.node_params import ParamError, console_main, declare
 
 
 # Ten seconds of ticks: a recorder starved of CPU on a loaded machine fell more than a second
@@ -158,13 +158,7 @@ def record_main(argv: list[str] | None = None) -> int:
 
 def main(args: list[str] | None = None) -> int:
     """Console script ``monopod_record``: ROS arguments only (``--ros-args -p output:=...``)."""
-    argv = sys.argv if args is None else args
-    try:
-        check_ros_argv(argv, "monopod_record", BagRecorder.__doc__ or "")
-    except ParamError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    return _run(argv, [])
+    return console_main(args, "monopod_record", BagRecorder.__doc__ or "", lambda argv: _run(argv, []))
 
 
 if __name__ == "__main__":

@@ -9,6 +9,7 @@ the accepted range, and integers are accepted where a float is expected.
 from __future__ import annotations
 
 import math
+import sys
 from pathlib import Path
 from typing import Any, Callable
 
@@ -94,6 +95,19 @@ def check_ros_argv(argv: list[str] | None, prog: str, doc: str = "") -> None:
     if head:
         hint = f" (parameters: {prog} --ros-args -p {head[0]})" if ":=" in head[0] else ""
         raise ParamError(f"unexpected argument {head[0]!r}{hint}")
+
+
+def console_main(args: list[str] | None, prog: str, doc: str,
+                 run: Callable[[list[str]], int]) -> int:
+    """A node's console script: refuse stray arguments (:func:`check_ros_argv`) on one line,
+    exit 2, else ``run(argv)``."""
+    argv = sys.argv if args is None else args
+    try:
+        check_ros_argv(argv, prog, doc)
+    except ParamError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    return run(argv)
 
 
 def init_ros(args: list[str] | None) -> None:
