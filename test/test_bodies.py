@@ -3,7 +3,7 @@
 Every run goes through the headless runner with the default sensor noise, from the release
 state at the command. Tracking is judged after stride 10 against the *commanded* target, with
 the paper's bands (Fig 4): forward speed within 0.05 m/s, apex clearance within 0.02 m.
-Measured maxima on this machine (the margins): flat ground, every g and soil: speed 0.028 m/s,
+Measured maxima on this machine (the margins): flat ground, every g and soil: speed 0.016 m/s,
 clearance 0.009 m; +-2 deg rough ground, g >= 1.2 m/s^2, every soil: 0.028 m/s, 0.013 m.
 """
 from __future__ import annotations
