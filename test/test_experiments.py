@@ -109,8 +109,8 @@ def test_fig7_larger_g_needs_larger_stance_torque():
 
 
 @pytest.mark.xfail(strict=True, reason=(
-    "measured mean gamma_td on flat stiff ground: Earth 5.46, Mars 4.43, Moon 4.11 deg (spread"
-    " 29 % of the mean), about as large as the torque's (|tau_s| 1.82, 1.45, 1.36 N m: 30 %)"))
+    "measured mean gamma_td on flat stiff ground: Earth 5.48, Mars 4.40, Moon 4.01 deg (spread"
+    " 32 % of the mean), about as large as the torque's (|tau_s| 1.82, 1.43, 1.31 N m: 34 %)"))
 def test_fig7_gravity_barely_changes_touchdown_angle():
     # "Barely": across a 6x range of g the mean touchdown angles spread by < 20 % of their mean.
     gamma = np.array([ex.command_means(ex.gravity_runs()[b])["flat"]["gamma_td_deg"]
