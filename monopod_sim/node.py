@@ -30,6 +30,7 @@ if __name__ == "__main__":
     stop_signals.install()
 
 import dataclasses
+import gc
 import sys
 import time
 from typing import Any
@@ -60,6 +61,7 @@ MODES = ("lockstep", "realtime")
 NOT_OVERRIDABLE = ("name", "description", "controller", "commands")
 # Lockstep publishes at most this many ticks between two looks at incoming messages.
 LOCKSTEP_CHUNK_TICKS = 20
+GC_EVERY_TICKS = 100           # realtime: young-generation collection, see realtime.py
 MARKER_HALF_WINDOW_M = 1.5   # terrain and footprints drawn this far around the body
 ACK_TIMEOUT_S = 2.0
 TR = engine.TRUTH_COL
@@ -475,8 +477,14 @@ class SimulatorNode(Node):
         period_ns = round(1e9 / self.rate_hz)
         timeout_ns = convert.seconds_to_ns(self.command_timeout_s)
         self.get_logger().info(f"realtime pacing: {realtime.set_realtime_priority(self.realtime_priority)}")
+        with realtime.no_full_collections():
+            return self._realtime_ticks(executor, period_ns, timeout_ns)
+
+    def _realtime_ticks(self, executor: Executor, period_ns: int, timeout_ns: int) -> str:
         start = time.monotonic_ns()
         for tick in range(self.n_ticks):
+            if tick % GC_EVERY_TICKS == 0:
+                gc.collect(0)
             due = start + tick * period_ns
             # Sleep in the executor until the tick is due, so commands apply as they arrive.
             realtime.wait_until(due, lambda timeout: executor.spin_once(timeout_sec=timeout))
