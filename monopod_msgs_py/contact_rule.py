@@ -37,8 +37,9 @@ class ContactThresholds:
         ``touchdown_N`` so that sensor noise cannot chatter the phase.
     """
 
-    touchdown_N: float = bounded(5.0, 0.0, 1e5, lo_open=True, unit="N")
-    liftoff_N: float = bounded(2.5, 0.0, 1e5, lo_open=True, unit="N")
+    # No upper bound: an unreachable threshold (servo in flight throughout) is a valid test.
+    touchdown_N: float = bounded(5.0, 0.0, lo_open=True, unit="N")
+    liftoff_N: float = bounded(2.5, 0.0, lo_open=True, unit="N")
 
     @classmethod
     def for_robot(cls, total_mass_kg: float, gravity_mps2: float,
