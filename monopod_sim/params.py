@@ -128,7 +128,7 @@ class IntegratorParams:
     rtol: float = bounded(1e-7, 0.0, 0.1, lo_open=True)
     atol: float = bounded(1e-9, 0.0, 0.1, lo_open=True)
     fall_height_m: float = bounded(0.12, 0.0, 100.0, unit="m")
-    max_stance_s: float = bounded(1.0, 0.0, 100.0, lo_open=True, unit="s")
+    max_stance_s: float = bounded(1.0, 0.0, lo_open=True, unit="s")
 
     def __post_init__(self) -> None:
         check(self)

@@ -39,7 +39,7 @@ BAD_SCENARIOS = [
     ("noise-nan", "sensors: {force_std_N: .nan}\n", "sensors.force_std_N: must be in [0, 100] N"),
     ("rate", "sensors: {rate_hz: 0.0}\n", "sensors.rate_hz: must be in [10, 100000] Hz"),
     ("max-stance", "integrator: {max_stance_s: -1.0}\n",
-     "integrator.max_stance_s: must be in (0, 100] s, got -1.0"),
+     "integrator.max_stance_s: must be > 0 s, got -1.0"),
     ("release-speed", "initial: {speed_mps: 50.0}\n", "initial.speed_mps: must be in [-10, 10]"),
     ("mass", "robot: {body_mass_kg: -4.0}\n", "robot.body_mass_kg: must be in (0, 1000] kg"),
     ("soil", "terrain: {soil: {k_g: .nan, mu_s: 0.5, mu_c: 0.4}}\n", "terrain.soil.k_g: must be"),
@@ -128,7 +128,7 @@ SIM_PARAMS = [
     ("duration_s:=.inf", "duration_s: must be in (0, 3600] s, got inf"),
     ("initial.height_m:=0.1", "initial.height_m:"),
     ("sensors.force_std_N:=.nan", "sensors.force_std_N: must be in [0, 100] N, got nan"),
-    ("integrator.max_stance_s:=-1.0", "integrator.max_stance_s: must be in (0, 100] s"),
+    ("integrator.max_stance_s:=-1.0", "integrator.max_stance_s: must be > 0 s"),
     ("lockstep_timeout_s:=-1.0", "parameter lockstep_timeout_s"),
 ]
 CONTROL_PARAMS = [
