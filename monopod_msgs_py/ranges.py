@@ -74,6 +74,8 @@ class Range:
 
 def _number(value: float | None) -> str:
     # Integers in full (a seed's bound), floats short.
+    if value is None:
+        return ""
     return str(value) if isinstance(value, int) else f"{value:g}"
 
 
