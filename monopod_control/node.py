@@ -1,23 +1,34 @@
-"""Controller node: sensor ticks in, one stride command per liftoff out.
+"""Controller node: sensor ticks in, one stride command per liftoff out (contract v2).
 
 Subscribes only to the three sensor topics of the contract (never to ground truth or
-``/clock``), assembles the three messages of each stamp into one tick row, feeds the controller
-facade one tick at a time (bit-identical to the headless runner's batches) and publishes the
-command of each liftoff tick on ``/monopod/stride_command``, stride 1's at start-up (transient
-local: a simulator or driver that starts later still gets it). Its whole configuration is ROS
-parameters (:mod:`monopod_control.params`); ``monopod launch`` writes them from a scenario.
+``/clock``), assembles the three messages of each stamp into one tick row and hands it to a
+:class:`~monopod_control.tick_stream.TickStream`, which reads the stamps by the contract's time
+base (any origin, jitter, missing and late ticks; a broken time base ends the run with the
+safe command) and feeds the controller facade one tick at a time (bit-identical to the
+headless runner's batches on the simulator's grid). It publishes the command of each liftoff
+tick on ``/monopod/stride_command`` stamped with that tick's stamp, and stride 1's once every
+sensor topic has a publisher (the start-up handshake: the driver starts the run when it has
+stride 1). ``/diagnostics`` at 1 Hz: sensor rate, late and missing ticks, time base, estimate.
 
-Run: ``python -m monopod_control.node --ros-args --params-file control.yaml``
+Its whole configuration is ROS parameters (:mod:`monopod_control.params`): ``robot.*`` and
+``gravity_mps2`` are required (the checked-in ``share/monopod/config/<body>.yaml`` files hold
+complete sets), an unknown parameter is refused, and the configuration is logged at start.
+
+Run: ``python -m monopod_control.node --ros-args --params-file mars.yaml``
 (console script ``monopod_control``).
 """
 from __future__ import annotations
 
 import dataclasses
+import hashlib
+import json
+import math
 import sys
 import time
 from typing import Any
 
 import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor
@@ -26,16 +37,30 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import Imu, JointState
 
-from monopod_control.params import TargetSchedule, default_parameters, from_parameters
+from monopod_control.params import default_parameters, from_parameters
+from monopod_control.tick_stream import Stamped, TickStream
 from monopod_msgs_py import convert, topics
+from monopod_msgs_py.contact_rule import ContactThresholds
+from monopod_msgs_py.diagnostics import DIAGNOSTICS_PERIOD_S, Level, RateMeter, Status
 from monopod_msgs_py.node_main import run_node
-from monopod_msgs_py.samples import COL, N_SENSOR_FIELDS, StrideCommand
+from monopod_msgs_py.node_params import ParamError
+from monopod_msgs_py.samples import COL, N_SENSOR_FIELDS
+from monopod_msgs_py.timebase import TimeBaseLimits
 
 # The controller must not lose a tick (docs/contract.md): a lockstep simulator may publish a
 # whole stride (~300 ticks) before it waits for the next command, so the queue holds about a
 # second of ticks instead of the contract's 100. Depth is not part of QoS matching.
 SENSOR_QUEUE_DEPTH = 1000
 STREAM_CHECK_PERIOD_S = 1.0
+HANDSHAKE_POLL_S = 0.02
+# What the controller cannot guess: the robot it controls and the gravity it runs in.
+REQUIRED = ("gravity_mps2", "robot.body_mass_kg", "robot.foot_mass_kg",
+            "robot.leg_rest_length_m", "robot.leg_stiffness_N_per_m",
+            "robot.leg_damping_Ns_per_m", "robot.torque_limit_Nm")
+# Derived from the robot, gravity and force noise unless given (as the simulator derives them).
+DERIVED_THRESHOLDS = ("thresholds.touchdown_N", "thresholds.liftoff_N")
+# Pending ticks older than the newest accepted one by this many periods can never be used.
+PENDING_KEEP_PERIODS = 50
 
 
 def _warm_up(setup) -> None:
@@ -58,14 +83,40 @@ def _descriptor(description: str, **kwargs: Any) -> ParameterDescriptor:
     return ParameterDescriptor(description=description, **kwargs)
 
 
+def configuration_summary(values: dict[str, Any]) -> str:
+    """One line naming what the controller runs with, and a hash of every parameter."""
+    digest = hashlib.sha256(json.dumps(values, sort_keys=True, default=str).encode()
+                            ).hexdigest()[:12]
+    return (f"configuration {digest}: g={values['gravity_mps2']:g} m/s^2, robot M="
+            f"{values['robot.body_mass_kg']:g} kg m={values['robot.foot_mass_kg']:g} kg L="
+            f"{values['robot.leg_rest_length_m']:g} m k={values['robot.leg_stiffness_N_per_m']:g}"
+            f" N/m b={values['robot.leg_damping_Ns_per_m']:g} N s/m tau_max="
+            f"{values['robot.torque_limit_Nm']:g} N m, contact {values['thresholds.touchdown_N']:.4g}"
+            f"/{values['thresholds.liftoff_N']:.4g} N, {values['controller.algorithm']} speed "
+            f"{values['controller.xmp.speed_target_mps']:g} m/s clearance "
+            f"{values['controller.xmp.clearance_target_m']:g} m, release at ("
+            f"{values['initial.x']:g}, {values['initial.y']:g}) m, "
+            f"({values['initial.vx']:g}, {values['initial.vy']:g}) m/s over ground "
+            f"{values['controller.initial_ground_height_m']:g} m, ticks at "
+            f"{values['sensor_rate_hz']:g} Hz, {len(values.get('target_changes.t_s') or [])} "
+            f"target changes")
+
+
 class ControllerNode(Node):
     """The controller facade on the ROS graph.
 
     Parameters (ROS)
     ----------------
-    robot.*, gravity_mps2, thresholds.*, initial.*, controller.*, sensor_rate_hz,
-    target_changes.{t_s,speed_mps,clearance_m}
-        The controller setup (:class:`monopod_control.params.ControllerSetup`), read-only.
+    robot.*, gravity_mps2
+        Required: the robot and the gravity (no defaults; see ``share/monopod/config``).
+    thresholds.*
+        Contact rule; default ``ContactThresholds.for_robot`` of the robot, g and
+        ``controller.estimator.force_std_N`` (the simulator's rule).
+    initial.*, controller.*, sensor_rate_hz, target_changes.{t_s,speed_mps,clearance_m}
+        The rest of the controller setup (:class:`monopod_control.params.ControllerSetup`),
+        read-only; target-change times are run times (from the first tick).
+    time_base.max_gap_s, time_base.max_backstep_s : float
+        When the time base counts as broken (:class:`~monopod_msgs_py.timebase.TimeBaseLimits`).
     estimate_rate_hz : float
         Publishing rate of ``/monopod/state_estimate`` in tick time (decimated).
     sensor_timeout_s : float
@@ -76,65 +127,133 @@ class ControllerNode(Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__("monopod_control", **kwargs)
-        values = {}
-        for name, default in default_parameters().items():
-            values[name] = self.declare_parameter(
-                name, default, _descriptor("controller setup (monopod_control.params)",
-                                           read_only=True)).value
-        for key in ("t_s", "speed_mps", "clearance_m"):
-            name = f"target_changes.{key}"
-            values[name] = self.declare_parameter(
-                name, Parameter.Type.DOUBLE_ARRAY,
-                _descriptor("target changes, parallel arrays (NaN = unchanged)",
-                            read_only=True)).value
-        self.setup = from_parameters(values)
-        estimate_rate = self.declare_parameter(
-            "estimate_rate_hz", topics.ESTIMATE_RATE_HZ,
-            _descriptor("state estimate publishing rate in tick time [Hz]")).value
-        self.sensor_timeout_s = self.declare_parameter(
-            "sensor_timeout_s", 2.0,
-            _descriptor("warn when a sensor topic is silent this long [s, wall]")).value
+        values = self._declare_setup()
+        limits_default = TimeBaseLimits()
+        try:
+            limits = TimeBaseLimits(
+                self._declare("time_base.max_gap_s", limits_default.max_gap_s,
+                              "largest step between ticks before the time base is broken [s]"),
+                self._declare("time_base.max_backstep_s", limits_default.max_backstep_s,
+                              "a tick older than the newest by more: clock went back [s]"))
+        except ValueError as exc:
+            raise ParamError(str(exc)) from None
+        estimate_rate = self._declare("estimate_rate_hz", topics.ESTIMATE_RATE_HZ,
+                                      "state estimate publishing rate in tick time [Hz]")
+        self.sensor_timeout_s = self._declare(
+            "sensor_timeout_s", 2.0, "warn when a sensor topic is silent this long [s, wall]")
         self.declare_parameter("executor", "events",
                                _descriptor("executor: events or single_threaded"))
         if not estimate_rate > 0 or not self.sensor_timeout_s > 0:
-            raise ValueError("estimate_rate_hz and sensor_timeout_s must be > 0")
+            raise ParamError("estimate_rate_hz and sensor_timeout_s must be > 0")
+        # rclpy keeps undeclared overrides without a word: a misspelt key would be ignored.
+        unknown = sorted(set(self._parameter_overrides) - set(self._parameters))
+        if unknown:
+            raise ParamError(f"parameter {unknown[0]}: unknown for monopod_control (see "
+                             f"share/monopod/config/mars.yaml for every parameter)")
+        self.setup = from_parameters(values)
+        self.get_logger().info(configuration_summary(values))
+        self.get_logger().debug("parameters: " + json.dumps(values, default=str))
 
         _warm_up(self.setup)
-        self.controller = self.setup.build()
+        self.stream = TickStream(self.setup, limits)
+        self.controller = self.stream.controller
         rate = self.setup.sensor_rate_hz
         self._period_ns = round(1e9 / rate)
-        self._rate_hz = rate
         self._estimate_every = max(1, round(rate / estimate_rate))
-        self._schedule = TargetSchedule(self.setup)
         self._row = np.empty(N_SENSOR_FIELDS)
         # Messages of ticks not yet complete, by stamp [ns]: [foot_force, joint_states, imu].
         self._pending: dict[int, list] = {}
-        self._last_ns: int | None = None
         self.ticks = 0
-        self.missed_ticks = 0
-        self.commands: list[StrideCommand] = []
+        self.incomplete_ticks = 0
+        self.malformed_ticks = 0
+        self._estimates_sent = 0
+        self._started = False
 
         self._command_pub = self.create_publisher(
             JointState, topics.STRIDE_COMMAND.name, topics.STRIDE_COMMAND.qos.profile())
         self._estimate_pub = self.create_publisher(
             Odometry, topics.STATE_ESTIMATE.name, topics.STATE_ESTIMATE.qos.profile())
+        self._diag_pub = self.create_publisher(
+            DiagnosticArray, topics.DIAGNOSTICS.name, topics.DIAGNOSTICS.qos.profile())
         sensor_qos = dataclasses.replace(topics.SENSOR_QOS, depth=SENSOR_QUEUE_DEPTH).profile()
-        for slot, (topic, cls) in enumerate(zip(topics.SENSOR_TOPICS,
-                                                (WrenchStamped, JointState, Imu))):
-            self.create_subscription(cls, topic.name, self._sensor_callback(slot), sensor_qos)
+        self._subs = [self.create_subscription(cls, topic.name, self._sensor_callback(slot),
+                                               sensor_qos)
+                      for slot, (topic, cls) in enumerate(zip(topics.SENSOR_TOPICS,
+                                                              (WrenchStamped, JointState, Imu)))]
         self._seen = [0] * len(topics.SENSOR_TOPICS)
         self._last_seen = [time.monotonic()] * len(topics.SENSOR_TOPICS)
         self._silent: frozenset[str] = frozenset()
-        # Wall clock on purpose: a stream check must fire even when no sim time flows.
-        self.create_timer(STREAM_CHECK_PERIOD_S, self._check_streams,
-                          clock=Clock(clock_type=ClockType.STEADY_TIME))
-        self._publish_command(self.controller.initial_command())
+        self._rate = RateMeter(time.monotonic())
+        self._reported_fault = False
+        # Wall clock on purpose: these must fire even when no sim time flows.
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(STREAM_CHECK_PERIOD_S, self._check_streams, clock=steady)
+        self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics, clock=steady)
+        self._handshake = self.create_timer(HANDSHAKE_POLL_S, self._try_start, clock=steady)
         self.get_logger().info(
-            f"controller {self.setup.controller.algorithm} ready: speed target "
-            f"{self.controller.targets.speed_mps} m/s, clearance "
-            f"{self.controller.targets.clearance_m} m, ticks at {rate:g} Hz")
+            f"controller {self.setup.controller.algorithm} ready (contract "
+            f"{topics.CONTRACT_VERSION}): speed target {self.controller.targets.speed_mps} "
+            f"m/s, clearance {self.controller.targets.clearance_m} m, ticks at {rate:g} Hz; "
+            f"stride 1 goes out once every sensor topic has a publisher")
+        self._try_start()
 
-    # --- sensor ticks ------------------------------------------------------------------
+    # --- parameters --------------------------------------------------------------------
+    def _declare(self, name: str, default: Any, description: str) -> Any:
+        return self.declare_parameter(name, default, _descriptor(description)).value
+
+    def _declare_setup(self) -> dict[str, Any]:
+        """Declare the setup's parameters; their values with the derived ones filled in."""
+        values: dict[str, Any] = {}
+        for name, default in default_parameters().items():
+            described = _descriptor("controller setup (monopod_control.params)",
+                                    read_only=True)
+            if name in REQUIRED:
+                values[name] = self.declare_parameter(name, Parameter.Type.DOUBLE,
+                                                      described).value
+            elif name in DERIVED_THRESHOLDS:
+                values[name] = self.declare_parameter(name, math.nan, described).value
+            else:
+                values[name] = self.declare_parameter(name, default, described).value
+        missing = [n for n in REQUIRED if values[n] is None]
+        if missing:
+            raise ParamError(f"parameter {missing[0]}: required (the robot and the gravity it "
+                             f"runs in; e.g. --params-file share/monopod/config/mars.yaml), "
+                             f"missing: {', '.join(missing)}")
+        if values["initial.t"] != 0.0:
+            raise ParamError(f"parameter initial.t: must be 0, got {values['initial.t']!r} "
+                             f"(the release is at run time 0, the first tick's stamp)")
+        if any(math.isnan(values[n]) for n in DERIVED_THRESHOLDS):
+            derived = ContactThresholds.for_robot(
+                values["robot.body_mass_kg"] + values["robot.foot_mass_kg"],
+                values["gravity_mps2"], values["controller.estimator.force_std_N"])
+            for name, value in zip(DERIVED_THRESHOLDS, (derived.touchdown_N, derived.liftoff_N)):
+                if math.isnan(values[name]):
+                    values[name] = value
+        for key in ("t_s", "speed_mps", "clearance_m"):
+            name = f"target_changes.{key}"
+            values[name] = self.declare_parameter(
+                name, Parameter.Type.DOUBLE_ARRAY,
+                _descriptor("target changes at run times t_s, parallel arrays "
+                            "(NaN = unchanged)", read_only=True)).value
+        try:
+            from_parameters(values)
+        except ValueError as exc:
+            raise ParamError(str(exc)) from None
+        return values
+
+    # --- start-up handshake --------------------------------------------------------------
+    def _try_start(self) -> None:
+        """Send stride 1 once this node's sensor subscriptions have matched a publisher each:
+        the driver starts the run (tick 0) when it has stride 1, so tick 0 cannot be sent
+        before the controller listens."""
+        if self._started or min(s.get_publisher_count() for s in self._subs) == 0:
+            return
+        self._started = True
+        self._handshake.cancel()
+        self._publish_command(self.stream.initial_command())
+        self.get_logger().info("sensor publishers matched: stride 1 sent")
+
+# --- sensor ticks ------------------------------------------------------------------
     def _sensor_callback(self, slot: int):
         def callback(msg: Any) -> None:
             self._seen[slot] += 1
@@ -146,44 +265,59 @@ class ControllerNode(Node):
         return callback
 
     def _complete(self, ns: int) -> None:
-        # Each topic is delivered in order, so when a tick completes every older tick has
-        # completed too, unless one of its messages was lost: drop those ticks, loudly.
-        for old in [k for k in self._pending if k < ns]:
-            missing = [t.name for t, m in zip(topics.SENSOR_TOPICS, self._pending.pop(old))
-                       if m is None]
-            self.get_logger().error(f"tick t={old / 1e9:.3f} s dropped: no message on "
-                                    f"{', '.join(missing)}")
         wrench, joints, imu = self._pending.pop(ns)
-        if self._last_ns is not None and ns != self._last_ns + self._period_ns:
-            gap = round((ns - self._last_ns) / self._period_ns) - 1
-            self.missed_ticks += max(gap, 0)
-            self.get_logger().error(f"sensor ticks out of sequence: {gap} missing before "
-                                    f"t={ns / 1e9:.3f} s; lockstep results are now invalid")
-        self._last_ns = ns
+        self._rate.add()
         try:
             row = convert.msgs_to_tick(wrench, joints, imu, out=self._row)
         except ValueError as exc:
-            self.get_logger().error(f"malformed sensor tick at t={ns / 1e9:.3f} s: {exc}")
+            self.malformed_ticks += 1
+            self.get_logger().error(f"malformed sensor tick stamped {ns} ns: {exc}")
             return
-        self._process(row)
+        used_before = self.stream.clock.accepted
+        out = self.stream.push(ns, row)
+        used = self.stream.clock.accepted != used_before and self.stream.fault is None
+        if used:
+            self.ticks += 1
+        elif self.stream.fault is None:
+            self.get_logger().debug(f"late tick stamped {ns} ns dropped")
+        for stamped in out:
+            self._publish_command(stamped)
+        if self.stream.fault is not None and not self._reported_fault:
+            self._reported_fault = True
+            self.get_logger().error(f"{self.stream.fault}; safe command sent (gamma_td=0, "
+                                    f"tau_s=0), no more commands until the node restarts")
+        self._drop_stale(ns)
+        if used and self.ticks % self._estimate_every == 1 % self._estimate_every:
+            est = self.controller.estimate
+            odom = convert.estimate_to_odometry(est)
+            # Stamped like the tick it estimates, in the driver's clock (lockstep flow control
+            # of the simulator compares it with its own tick stamps).
+            odom.header.stamp = convert.ns_to_time(self.stream.clock.last_ns)
+            self._estimate_pub.publish(odom)
 
-    def _process(self, row: np.ndarray) -> None:
-        tick = round(row[0] * self._rate_hz)
-        # Same rule as the headless runner: a change dated tick k applies before tick k.
-        for change in self._schedule.due(tick):
-            self.controller.set_targets(speed_mps=change.speed_mps,
-                                        clearance_m=change.clearance_m)
-        for cmd in self.controller.process(row[np.newaxis, :]):
-            self._publish_command(cmd)
-        self.ticks += 1
-        if tick % self._estimate_every == 0:
-            self._estimate_pub.publish(convert.estimate_to_odometry(self.controller.estimate))
+    def _drop_stale(self, ns: int) -> None:
+        """Forget incomplete ticks that are too old to be used (a message was lost)."""
+        newest = self.stream.clock.last_ns if self.stream.clock.last_ns is not None else ns
+        horizon = newest - PENDING_KEEP_PERIODS * self._period_ns
+        for old in [k for k in self._pending if k < horizon]:
+            missing = [t.name for t, m in zip(topics.SENSOR_TOPICS, self._pending.pop(old))
+                       if m is None]
+            self.incomplete_ticks += 1
+            self.get_logger().warning(f"tick stamped {old} ns dropped: no message on "
+                                      f"{', '.join(missing)}")
 
-    def _publish_command(self, cmd: StrideCommand) -> None:
-        self.commands.append(cmd)
-        self._command_pub.publish(convert.command_to_msg(cmd))
-        self.get_logger().debug(f"stride {cmd.stride} at t={cmd.t:.3f} s: gamma_td="
+    def _publish_command(self, stamped: Stamped) -> None:
+        msg = convert.command_to_msg(stamped.command)
+        msg.header.stamp = convert.ns_to_time(stamped.stamp_ns)   # the tick's exact stamp
+        self._command_pub.publish(msg)
+        cmd = stamped.command
+        self.get_logger().debug(f"stride {cmd.stride} at run time {cmd.t:.3f} s: gamma_td="
                                 f"{cmd.touchdown_angle:.4f} rad, tau_s={cmd.stance_torque:.3f} N m")
+
+    @property
+    def commands(self):
+        """Every command sent, stride 1 first."""
+        return self.stream.commands
 
     # --- diagnostics ---------------------------------------------------------------------
     def _check_streams(self) -> None:
@@ -205,10 +339,56 @@ class ControllerNode(Node):
             self.get_logger().info("all sensor streams are live")
         self._silent = silent
 
+    def diagnostics(self) -> list[Status]:
+        """This node's health (published on ``/diagnostics`` at 1 Hz)."""
+        clock, stream = self.stream.clock, self.stream
+        rate = self._rate.read(time.monotonic())
+        name = self.get_name()
+        if not self._started:
+            sensors = Status(f"{name}: sensors", Level.STALE,
+                             "waiting for publishers on the sensor topics")
+        elif self._silent:
+            sensors = Status(f"{name}: sensors", Level.ERROR,
+                             f"silent: {', '.join(sorted(self._silent))}")
+        else:
+            sensors = Status(f"{name}: sensors", Level.OK, f"{rate:.0f} ticks/s")
+        sensors = dataclasses.replace(sensors, values={
+            "rate_hz": rate, "nominal_rate_hz": self.setup.sensor_rate_hz,
+            "ticks_used": self.ticks, "ticks_missing": clock.missing,
+            "ticks_late": clock.late, "ticks_incomplete": self.incomplete_ticks,
+            "ticks_malformed": self.malformed_ticks})
+        timebase_error = clock.error is not None
+        timebase = Status(
+            f"{name}: time base", Level.ERROR if timebase_error else Level.OK,
+            clock.error if timebase_error else "sound",
+            {"run_time_s": clock.span_s, "origin_ns": clock.origin_ns if clock.origin_ns
+             is not None else "none", "max_step_ms": clock.max_step_ns / 1e6,
+             "max_gap_ms": clock.limits.max_gap_s * 1e3,
+             "max_backstep_ms": clock.limits.max_backstep_s * 1e3})
+        estimate_fault = stream.fault is not None and not timebase_error
+        estimator = Status(f"{name}: estimator", Level.ERROR if estimate_fault else Level.OK,
+                           stream.fault if estimate_fault else "finite and plausible",
+                           stream.estimator_health)
+        last = stream.commands[-1] if stream.commands else None
+        commands = Status(
+            f"{name}: commands", Level.ERROR if stream.fault else Level.OK,
+            "safe command sent; restart the node" if stream.fault
+            else (f"stride {last.stride}" if last else "none yet"),
+            {"sent": len(stream.commands), "stride": last.stride if last else 0,
+             "speed_target_mps": self.controller.targets.speed_mps,
+             "clearance_target_m": self.controller.targets.clearance_m})
+        return [sensors, timebase, estimator, commands]
+
+    def _publish_diagnostics(self) -> None:
+        self._diag_pub.publish(convert.diagnostics_to_msg(time.time_ns(), self.diagnostics()))
+
 
 def _log_totals(node: ControllerNode) -> None:
-    node.get_logger().info(f"processed {node.ticks} ticks, sent "
-                           f"{len(node.commands)} commands, missed {node.missed_ticks}")
+    clock = node.stream.clock
+    node.get_logger().info(f"processed {node.ticks} ticks, sent {len(node.commands)} commands, "
+                           f"missing {clock.missing}, late {clock.late}, incomplete "
+                           f"{node.incomplete_ticks}"
+                           + (f"; stopped: {node.stream.fault}" if node.stream.fault else ""))
 
 
 def main(args: list[str] | None = None) -> int:

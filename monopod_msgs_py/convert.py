@@ -42,12 +42,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Vector3Stamped, WrenchStamped
 from nav_msgs.msg import Odometry
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState
 
 from monopod_msgs_py import topics
+from monopod_msgs_py.diagnostics import Status
 from monopod_msgs_py.samples import (COL, N_SENSOR_FIELDS, StateEstimate,
                                      StrideCommand)
 
@@ -301,3 +303,16 @@ def terrain_to_msg(t: float, slope_rad: float) -> Vector3Stamped:
 def msg_to_terrain(msg: Vector3Stamped) -> tuple[float, float]:
     """(time [s], slope [rad]) of a terrain message (slope to within a few ulp)."""
     return time_to_seconds(msg.header.stamp), math.atan2(-msg.vector.x, msg.vector.z)
+
+
+# --- diagnostics ------------------------------------------------------------------------------
+
+def diagnostics_to_msg(stamp_ns: int, statuses: list[Status]) -> DiagnosticArray:
+    """``/diagnostics`` message of a node's statuses (:mod:`monopod_msgs_py.diagnostics`)."""
+    msg = DiagnosticArray()
+    msg.header.stamp = ns_to_time(stamp_ns)
+    msg.status = [DiagnosticStatus(level=bytes([int(s.level)]), name=s.name, message=s.message,
+                                   hardware_id=s.hardware_id,
+                                   values=[KeyValue(key=k, value=v) for k, v in s.key_values()])
+                  for s in statuses]
+    return msg

@@ -16,6 +16,8 @@ import importlib
 from dataclasses import dataclass
 from typing import Any
 
+CONTRACT_VERSION = "2.0"
+"""Version of the contract (docs/contract.md, "Changelog"); a driver states the one it meets."""
 SENSOR_RATE_HZ = 1000.0
 """Default sensor tick rate [Hz]; one message per sensor topic per tick."""
 TRUTH_RATE_HZ = 100.0
@@ -44,6 +46,7 @@ class Direction(enum.Enum):
     TRUTH = "truth"        # simulator -> logging only; never read by the controller
     VIZ = "viz"            # simulator -> RViz / Foxglove
     CLOCK = "clock"        # simulator -> everyone running on sim time
+    DIAGNOSTICS = "diagnostics"  # every node -> operators (1 Hz health)
 
 
 @dataclass(frozen=True)
@@ -171,12 +174,14 @@ MARKERS = Topic("/monopod/markers", "visualization_msgs/msg/MarkerArray", VIZ_QO
                 MARKER_RATE_HZ, FRAME_ODOM, Direction.VIZ)
 CLOCK = Topic("/clock", "rosgraph_msgs/msg/Clock", CLOCK_QOS, SENSOR_RATE_HZ, "",
               Direction.CLOCK)
+DIAGNOSTICS = Topic("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray", DIAGNOSTIC_QOS, 1.0,
+                    "", Direction.DIAGNOSTICS)
 
 SENSOR_TOPICS: tuple[Topic, ...] = (FOOT_FORCE, JOINT_STATES, IMU)
 """What a hardware driver must publish, once each per tick, with identical stamps."""
 COMMAND_TOPICS: tuple[Topic, ...] = (STRIDE_COMMAND,)
 """What a hardware driver must subscribe to."""
 ALL_TOPICS: tuple[Topic, ...] = (FOOT_FORCE, JOINT_STATES, IMU, STRIDE_COMMAND, STATE_ESTIMATE,
-                                 GROUND_TRUTH, GROUND_TRUTH_TERRAIN, MARKERS, CLOCK)
+                                 GROUND_TRUTH, GROUND_TRUTH_TERRAIN, MARKERS, CLOCK, DIAGNOSTICS)
 BY_NAME: dict[str, Topic] = {t.name: t for t in ALL_TOPICS}
 """Topic lookup by name."""

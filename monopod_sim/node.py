@@ -31,9 +31,11 @@ from typing import Any
 
 import numpy as np
 import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Point, Vector3Stamped, WrenchStamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.clock import Clock as RosClock, ClockType
 from rclpy.duration import Duration
 from rclpy.executors import Executor
 from rclpy.node import Node
@@ -43,7 +45,8 @@ from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker, MarkerArray
 
 from monopod_msgs_py import convert, topics
-from monopod_msgs_py.driver import SAFE_COMMAND
+from monopod_msgs_py.diagnostics import DIAGNOSTICS_PERIOD_S, Level, RateMeter, Status
+from monopod_msgs_py.driver import SAFE_COMMAND, SAFE_STRIDE
 from monopod_msgs_py.node_main import EXIT_OK, run_node
 from monopod_sim import engine, scenario as scenario_mod
 from monopod_sim.plant import Plant, Segment
@@ -187,8 +190,16 @@ class SimulatorNode(Node):
         self._applied_ns = -1          # stamp of the command in force (realtime)
         self._awaiting_ns: int | None = None   # realtime: decision tick still without command
         self._holding_safe = False
+        self._stride1: tuple[float, float] | None = None   # matched by stride index
         self.late_ticks = 0            # realtime: ticks published more than a period late
         self.safe_holds = 0
+        self.commands_received = 0
+        self.late_commands = 0         # arrived after command_timeout_s (realtime)
+        self._rate = RateMeter(time.monotonic())
+        self._diag_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS.name,
+                                               topics.DIAGNOSTICS.qos.profile())
+        self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics,
+                          clock=RosClock(clock_type=ClockType.STEADY_TIME))
 
     # --- set-up ------------------------------------------------------------------------
     def _declare(self, name: str, default: Any, description: str) -> Any:
@@ -222,7 +233,17 @@ class SimulatorNode(Node):
             self.get_logger().error(f"ignoring malformed stride command: {exc}")
             return
         ns = convert.time_to_ns(msg.header.stamp)
+        self.commands_received += 1
+        if cmd.stride == SAFE_STRIDE:       # the controller gave up (contract v2)
+            self._hold_safe("safe command from the controller")
+            self._awaiting_ns = None
+            return
+        if cmd.stride == 1:
+            self._stride1 = (cmd.touchdown_angle, cmd.stance_torque)
         self._commands[ns] = (cmd.touchdown_angle, cmd.stance_torque)
+        if (self.mode == "realtime" and self._awaiting_ns is not None and ns >= self._awaiting_ns
+                and self.plant.t - self._awaiting_ns / 1e9 > self.command_timeout_s):
+            self.late_commands += 1
         # Realtime: the newest command applies as soon as it arrives (from the next tick),
         # but a late one for an older decision does not replace the wait for a newer one.
         if self.mode == "realtime" and ns >= max(self._applied_ns, self._awaiting_ns or 0):
@@ -259,11 +280,25 @@ class SimulatorNode(Node):
                 self.startup_timeout_s):
             self.get_logger().warning(f"starting with fewer than {self.wait_for_subscribers} "
                                       f"subscribers on the sensor topics")
-        if self._wait_until(executor, lambda: 0 in self._commands, self.startup_timeout_s):
-            self.plant.set_command(*self._commands[0])
+        if self._wait_until(executor, lambda: self._stride1 is not None, self.startup_timeout_s):
+            self.plant.set_command(*self._stride1)
             self._applied_ns = 0
         else:
             self._hold_safe(f"no stride-1 command within {self.startup_timeout_s:g} s of start")
+
+    def _publish_diagnostics(self) -> None:
+        rate = self._rate.read(time.monotonic())
+        name = self.get_name()
+        statuses = [
+            Status(f"{name}: sensors", Level.OK if rate > 0 else Level.STALE,
+                   f"{rate:.0f} ticks/s ({self.mode})",
+                   {"rate_hz": rate, "nominal_rate_hz": self.rate_hz, "sim_time_s": self.plant.t,
+                    "ticks": self.plant.tick + 1, "ticks_late": self.late_ticks}),
+            Status(f"{name}: commands", Level.WARN if self._holding_safe else Level.OK,
+                   "holding the safe command" if self._holding_safe else "in force",
+                   {"received": self.commands_received, "late": self.late_commands,
+                    "safe_holds": self.safe_holds, "liftoffs": self.plant.stride})]
+        self._diag_pub.publish(convert.diagnostics_to_msg(time.time_ns(), statuses))
 
     # --- publishing --------------------------------------------------------------------
     def _publish(self, seg: Segment, first_tick: int) -> None:
@@ -275,6 +310,7 @@ class SimulatorNode(Node):
         length = np.hypot(tr[:, TR["x_ft"]] - tr[:, TR["x"]], tr[:, TR["y_ft"]] - tr[:, TR["y"]])
         spring = robot.leg_stiffness_N_per_m * (robot.leg_rest_length_m - length)
         tau = tr[:, TR["tau"]]
+        self._rate.add(len(seg.sensors))
         for i, row in enumerate(seg.sensors):
             for pub, msg in zip(self._pubs, convert.tick_to_msgs(
                     row, (tau[i], spring[i]), self._imu_cov)):
