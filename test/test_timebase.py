@@ -124,7 +124,7 @@ def test_target_change_times_are_run_times():
 
 
 @pytest.mark.parametrize("when, step_ns, message", [
-    (1500, -20_000_000, "stamps went backwards by 21.000 ms"),
+    (1500, -20_000_000, "stamps went backwards by 19.000 ms"),
     (1500, 60_000_000, "gap of 61.000 ms between ticks"),
 ])
 def test_broken_time_base_sends_the_safe_command_once(when, step_ns, message):
