@@ -9,7 +9,8 @@ setup(
     name=PACKAGE,
     version="0.1.0",
     packages=find_packages(include=["monopod_msgs_py*", "monopod_sim*", "monopod_control*",
-                                    "monopod_bringup*", "monopod_bag*", "monopod_tools*"]),
+                                    "monopod_bringup*", "monopod_bag*", "monopod_tools*",
+                                    "monopod_hardware*"]),
     package_data={"monopod_sim": ["scenarios/*.yaml"]},
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
@@ -29,6 +30,7 @@ setup(
             "monopod_play = monopod_bag.play_node:main",
             "monopod_sim = monopod_sim.node:main",
             "monopod_control = monopod_control.node:main",
+            "monopod_driver = monopod_hardware.driver_node:main",
         ],
     },
 )

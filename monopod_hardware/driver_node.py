@@ -1,0 +1,365 @@
+"""Template hardware driver node (contract v2): what a robot's driver does on the ROS graph.
+
+Copy this node for a real robot and replace the hardware (``hardware`` parameter, an entry of
+:data:`HARDWARE` implementing :class:`~monopod_hardware.interface.HardwareInterface`); the rest
+is the contract and stays:
+
+1. **Handshake.** Wait until every sensor topic has ``wait_for_subscribers`` subscribers and
+   the stride-1 command has arrived (transient local: it may have been sent before we
+   started). Then release the robot: that tick is tick 0, the run's start.
+2. **Tick loop** on the wall clock at ``sensors.rate_hz``: ``read`` the hardware, stamp the
+   tick (the stamp is the sampling time on the driver's clock; here the epoch clock of the
+   release plus k periods, plus optional injected jitter), run the driver law
+   (:class:`monopod_msgs_py.driver.DriverLoop`: contact rule, decision ticks, command
+   matching, safe hold), ``write`` the torque, publish the three sensor messages with one stamp.
+3. **Commands** apply when they arrive (from the next tick), matched by stride index; the
+   safe command after ``command_timeout_s`` without one.
+4. ``/diagnostics`` at 1 Hz: tick rate, late ticks, dropped ticks (injected), commands
+   received, late and unanswered, safe holds, command latency.
+
+Test knobs of the mock (``stamps.*``) inject what real buses do: jitter, dropped ticks, a
+tick's message sent late. A ``report_file`` gets the run's figures as JSON at exit.
+
+Run: ``python -m monopod_hardware.driver_node --ros-args --params-file mars.yaml``
+(console script ``monopod_driver``).
+"""
+from __future__ import annotations
+
+import dataclasses
+import json
+import random
+import statistics
+import sys
+import time
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.clock import Clock, ClockType
+from rclpy.duration import Duration
+from rclpy.executors import Executor
+from rclpy.node import Node
+from geometry_msgs.msg import WrenchStamped
+from sensor_msgs.msg import Imu, JointState
+
+from monopod_hardware.interface import HardwareInterface, Reading
+from monopod_hardware.mock_hopper import MockHopper, MockHopperParams
+from monopod_msgs_py import convert, topics
+from monopod_msgs_py.contact_rule import ContactThresholds
+from monopod_msgs_py.diagnostics import DIAGNOSTICS_PERIOD_S, Level, RateMeter, Status
+from monopod_msgs_py.driver import COMMAND_TIMEOUT_S, DriverLoop, DriverParams
+from monopod_msgs_py.node_main import EXIT_OK, run_node
+from monopod_msgs_py.node_params import ParamError, declare
+from monopod_msgs_py.robot import RobotParams
+from monopod_msgs_py.samples import COL, N_SENSOR_FIELDS
+from monopod_msgs_py.sensors import SensorNoise
+
+NODE_NAME = "monopod_driver"
+EXIT_ROBOT_FAILED = 1
+ACK_TIMEOUT_S = 2.0
+
+
+@dataclasses.dataclass(frozen=True)
+class DriverConfig:
+    """Everything the driver node reads from its parameters."""
+
+    robot: RobotParams
+    gravity_mps2: float
+    driver: DriverParams
+    sensors: SensorNoise
+    thresholds: ContactThresholds
+    command_timeout_s: float
+    mock: MockHopperParams
+
+
+HARDWARE: dict[str, Callable[[DriverConfig], HardwareInterface]] = {
+    "mock": lambda config: MockHopper(config.mock),
+}
+"""Hardware by the ``hardware`` parameter: add your robot's class here."""
+
+
+class DriverNode(Node):
+    """The template driver (module docstring).
+
+    Parameters (ROS)
+    ----------------
+    hardware : str
+        Key of :data:`HARDWARE`.
+    robot.*, gravity_mps2 : float
+        Required: the robot (its weight scales the contact rule) and g.
+    driver.kp_Nm_per_rad, driver.kd_Nms_per_rad : float
+        Flight servo gains.
+    sensors.* : float
+        Tick rate and noise model (the mock's noise; the contact rule's noise floor).
+    command_timeout_s, startup_timeout_s, wait_for_subscribers, duration_s
+        Safe hold after a decision tick; handshake wait [s, wall]; sensor subscribers needed
+        before tick 0; run length (0: until Ctrl-C).
+    stamps.origin : str
+        ``epoch`` (wall clock at the release) or ``zero``.
+    stamps.jitter_s, stamps.drop_probability, stamps.late_probability : float
+        Injected: uniform stamp jitter (+-), ticks not published, ticks whose IMU message is
+        sent after the next tick's messages.
+    mock.* : float
+        The mock's ground and release state (:class:`MockHopperParams`).
+    seed : int
+        Noise and injection seed.
+    report_file : str
+        JSON figures of the run written at exit ("" = none).
+    """
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__(NODE_NAME, **kwargs)
+        p = self._param
+        self.hardware_name = p("hardware", "mock", "hardware: " + ", ".join(HARDWARE), str,
+                               lambda v: v in HARDWARE, f"(one of {', '.join(HARDWARE)})")
+        robot_fields = {f.name: p(f"robot.{f.name}", None, f"robot {f.name}", float)
+                        for f in dataclasses.fields(RobotParams)}
+        gravity = p("gravity_mps2", None, "gravity [m/s^2]", float, lambda v: v > 0, "> 0")
+        base = DriverParams()
+        gains = DriverParams(p("driver.kp_Nm_per_rad", base.kp_Nm_per_rad, "flight servo Kp",
+                               float), p("driver.kd_Nms_per_rad", base.kd_Nms_per_rad,
+                                         "flight servo Kd", float))
+        noise = SensorNoise(**{f.name: p(f"sensors.{f.name}", getattr(SensorNoise(), f.name),
+                                         f"sensor model {f.name}", float)
+                               for f in dataclasses.fields(SensorNoise)})
+        timeout = p("command_timeout_s", COMMAND_TIMEOUT_S,
+                    "safe hold after a decision tick without a command [s]", float,
+                    lambda v: v > 0, "> 0")
+        self.startup_timeout_s = p("startup_timeout_s", 60.0, "handshake wait [s, wall]",
+                                   float, lambda v: v > 0, "> 0")
+        self.wait_for_subscribers = p("wait_for_subscribers", 1,
+                                      "subscribers per sensor topic before tick 0", int,
+                                      lambda v: v >= 0, ">= 0")
+        self.duration_s = p("duration_s", 0.0, "run length [s] (0: until Ctrl-C)", float,
+                            lambda v: v >= 0, ">= 0")
+        self.origin = p("stamps.origin", "epoch", "stamp clock: epoch or zero", str,
+                        lambda v: v in ("epoch", "zero"), "(epoch or zero)")
+        probability = (lambda v: 0.0 <= v < 1.0, "in [0, 1)")
+        self.jitter_ns = round(1e9 * p("stamps.jitter_s", 0.0, "injected stamp jitter +- [s]",
+                                       float, lambda v: v >= 0, ">= 0"))
+        self.drop_probability = p("stamps.drop_probability", 0.0, "injected: ticks not sent",
+                                  float, *probability)
+        self.late_probability = p("stamps.late_probability", 0.0,
+                                  "injected: a tick's IMU message sent after the next tick",
+                                  float, *probability)
+        seed = p("seed", 0, "noise and injection seed", int)
+        self.report_file = p("report_file", "", "JSON report written at exit", str)
+        defaults = MockHopperParams()
+        mock = {name: p(f"mock.{name}", getattr(defaults, name), f"mock hardware {name}",
+                        int if name == "substeps" else float)
+                for name in ("ground_stiffness_N_per_m", "ground_damping_Ns_per_m", "friction",
+                             "friction_damping_Ns_per_m", "substeps", "height_m", "speed_mps")}
+        self.declare_parameter("executor", "events")
+        unknown = sorted(set(self._parameter_overrides) - set(self._parameters))
+        if unknown:
+            raise ParamError(f"parameter {unknown[0]}: unknown for {NODE_NAME}")
+        missing = [k for k, v in (*((f"robot.{k}", v) for k, v in robot_fields.items()),
+                                  ("gravity_mps2", gravity)) if v is None]
+        if missing:
+            raise ParamError(f"parameter {missing[0]}: required (the robot and the gravity; "
+                             f"e.g. --params-file share/monopod/config/mars.yaml)")
+        try:
+            robot = RobotParams(**robot_fields)
+            thresholds = ContactThresholds.for_robot(robot.total_mass_kg, gravity,
+                                                     noise.force_std_N)
+            self.config = DriverConfig(robot, gravity, gains, noise, thresholds, timeout,
+                                       MockHopperParams(robot, gravity, sensors=noise,
+                                                        seed=seed, **mock))
+        except ValueError as exc:
+            raise ParamError(str(exc)) from None
+        self.hardware = HARDWARE[self.hardware_name](self.config)
+        self.law = DriverLoop(gains, thresholds, robot.torque_limit_Nm, timeout)
+        self._rng = random.Random(seed + 1)
+        self.period_ns = round(1e9 / noise.rate_hz)
+        self._pubs = [self.create_publisher(
+            cls, t.name, dataclasses.replace(t.qos, depth=topics.SENSOR_WRITER_DEPTH).profile())
+            for cls, t in zip((WrenchStamped, JointState, Imu), topics.SENSOR_TOPICS)]
+        self.create_subscription(JointState, topics.STRIDE_COMMAND.name, self._on_command,
+                                 topics.STRIDE_COMMAND.qos.profile())
+        self._diag_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS.name,
+                                               topics.DIAGNOSTICS.qos.profile())
+        self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics,
+                          clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self._rate = RateMeter(time.monotonic())
+        self._origin_ns = 0
+        self._tick = -1
+        self._row = np.zeros(N_SENSOR_FIELDS)
+        self._torque = 0.0
+        self._held: Any = None
+        self.commands_received = 0
+        self.malformed_commands = 0
+        self.dropped = self.late_sent = self.late_wall_ticks = 0
+        self.status = "starting"
+        self.get_logger().info(
+            f"driver ({self.hardware_name} hardware, contract {topics.CONTRACT_VERSION}): "
+            f"g={gravity:g} m/s^2, M+m={robot.total_mass_kg:g} kg, contact "
+            f"{thresholds.touchdown_N:.3g}/{thresholds.liftoff_N:.3g} N, servo "
+            f"{gains.kp_Nm_per_rad:g}/{gains.kd_Nms_per_rad:g}, ticks at {noise.rate_hz:g} Hz, "
+            f"command timeout {timeout:g} s")
+
+    def _param(self, name: str, default: Any, description: str, kind: type,
+               check: Callable[[Any], bool] | None = None, accepted: str = "") -> Any:
+        if default is None:          # required: no default, so a missing value is None
+            value = self.declare_parameter(name, rclpy.Parameter.Type.DOUBLE).value
+            if value is not None and not (kind is float and isinstance(value, (int, float))):
+                raise ParamError(f"parameter {name}: expected a number, got {value!r}")
+            return None if value is None else float(value)
+        return declare(self, name, default, description, kind, check, accepted)
+
+    # --- commands ----------------------------------------------------------------------
+    def _on_command(self, msg: JointState) -> None:
+        try:
+            cmd = convert.msg_to_command(msg)
+        except ValueError as exc:
+            self.malformed_commands += 1
+            self.get_logger().error(f"ignoring malformed stride command: {exc}")
+            return
+        self.commands_received += 1
+        now = self._now_ns()
+        if self.law.on_command(cmd.stride, convert.time_to_ns(msg.header.stamp),
+                               cmd.touchdown_angle, cmd.stance_torque, now):
+            self.get_logger().debug(f"stride {cmd.stride} in force")
+
+    def _now_ns(self) -> int:
+        """The driver's clock: the stamp a tick sampled now would carry."""
+        if self._tick < 0:
+            return 0
+        return self._origin_ns + (time.monotonic_ns() - self._start_mono)
+
+    # --- the run -----------------------------------------------------------------------
+    def _wait_until(self, executor: Executor, ready: Callable[[], bool], timeout_s: float) -> bool:
+        deadline = time.monotonic() + timeout_s
+        while not ready():
+            if time.monotonic() > deadline or not rclpy.ok():
+                return False
+            executor.spin_once(timeout_sec=0.01)
+        return True
+
+    def run(self, executor: Executor) -> int:
+        """Handshake, then the tick loop until ``duration_s`` or Ctrl-C; exit code."""
+        if not self._wait_until(executor, lambda: min(
+                p.get_subscription_count() for p in self._pubs) >= self.wait_for_subscribers,
+                self.startup_timeout_s):
+            self.get_logger().warning("starting with too few sensor subscribers")
+        if not self._wait_until(executor, lambda: self.law.selector.stride is not None,
+                                self.startup_timeout_s):
+            self.get_logger().warning(f"no stride-1 command within {self.startup_timeout_s:g} "
+                                      f"s; starting on the safe command")
+        self._start_mono = time.monotonic_ns()
+        self._origin_ns = time.time_ns() if self.origin == "epoch" else 0
+        self.status = "running"
+        self.get_logger().info(f"released: tick 0 stamped {self._origin_ns} ns")
+        n_ticks = round(self.duration_s * 1e9 / self.period_ns) + 1 if self.duration_s else None
+        k = 0
+        failure = None
+        while rclpy.ok() and (n_ticks is None or k < n_ticks):
+            due = self._start_mono + k * self.period_ns
+            while (wait := due - time.monotonic_ns()) > 0:
+                executor.spin_once(timeout_sec=wait / 1e9)
+            if time.monotonic_ns() - due > self.period_ns:
+                self.late_wall_ticks += 1
+            self._tick = k
+            self._on_tick(k)
+            failure = self.hardware.failed()
+            if failure:
+                break
+            k += 1
+        for pub in self._pubs:
+            pub.wait_for_all_acked(Duration(seconds=ACK_TIMEOUT_S))
+        self.status = failure or "done"
+        law = self.law
+        summary = (f"{k} ticks, {self.dropped} dropped, {self.late_sent} sent late, "
+                   f"{law.decisions} decisions, {self.commands_received} commands, "
+                   f"{law.late_commands} late, {law.unanswered} unanswered, {law.timeouts} "
+                   f"safe holds")
+        if failure:
+            self.get_logger().error(f"robot failed ({failure}) after {summary}")
+            return EXIT_ROBOT_FAILED
+        self.get_logger().info(f"finished: {summary}")
+        return EXIT_OK
+
+    def _on_tick(self, k: int) -> None:
+        reading: Reading = self.hardware.read(k * self.period_ns / 1e9)
+        stamp = self._origin_ns + k * self.period_ns
+        if self.jitter_ns:
+            stamp += self._rng.randint(-self.jitter_ns, self.jitter_ns)
+        # The law runs on every sample, published or not (a lost message is the bus's fault).
+        torque_before = self._torque
+        self._torque = self.law.step(stamp, reading.force_axial, reading.leg_angle,
+                                     reading.leg_angle_rate)
+        self.hardware.write(self._torque)
+        if self._rng.random() < self.drop_probability:
+            self.dropped += 1
+            return
+        row = self._row
+        row[COL["t"]] = 0.0
+        for name in ("force_axial", "force_lateral", "leg_angle", "leg_length",
+                     "leg_angle_rate", "leg_length_rate", "accel_x", "accel_z", "gyro_y"):
+            row[COL[name]] = getattr(reading, name)
+        msgs = convert.tick_to_msgs(row, (torque_before, reading.spring_force))
+        for msg in msgs:
+            msg.header.stamp = convert.ns_to_time(stamp)
+        self._rate.add()
+        held, self._held = self._held, None
+        late = self._rng.random() < self.late_probability
+        for i, (pub, msg) in enumerate(zip(self._pubs, msgs)):
+            if late and i == 2:
+                self._held = msg        # this tick's IMU goes out after the next tick's
+                self.late_sent += 1
+            else:
+                pub.publish(msg)
+        if held is not None:
+            self._pubs[2].publish(held)
+
+    # --- diagnostics -------------------------------------------------------------------
+    def diagnostics(self) -> list[Status]:
+        """This node's health."""
+        law, rate = self.law, self._rate.read(time.monotonic())
+        latency = sorted(law.latency_ns)
+        level = Level.WARN if law.selector.safe and self.status == "running" else Level.OK
+        return [
+            Status(f"{NODE_NAME}: sensors", Level.OK if rate > 0 else Level.STALE,
+                   f"{rate:.0f} ticks/s ({self.status})",
+                   {"rate_hz": rate, "nominal_rate_hz": 1e9 / self.period_ns,
+                    "ticks": self._tick + 1, "ticks_late_wall": self.late_wall_ticks,
+                    "ticks_dropped_injected": self.dropped, "ticks_sent_late": self.late_sent}),
+            Status(f"{NODE_NAME}: commands", level,
+                   "holding the safe command" if law.selector.safe else
+                   f"stride {law.selector.stride} in force",
+                   {"received": self.commands_received, "late": law.late_commands,
+                    "unanswered": law.unanswered, "safe_holds": law.timeouts,
+                    "ignored_older": law.selector.ignored, "malformed": self.malformed_commands,
+                    "latency_median_ms": statistics.median(latency) / 1e6 if latency else
+                    float("nan"),
+                    "latency_max_ms": latency[-1] / 1e6 if latency else float("nan")})]
+
+    def _publish_diagnostics(self) -> None:
+        self._diag_pub.publish(convert.diagnostics_to_msg(time.time_ns(), self.diagnostics()))
+
+    def report(self) -> dict[str, Any]:
+        """The run's figures (``report_file``)."""
+        law = self.law
+        return {"status": self.status, "ticks": self._tick + 1, "dropped": self.dropped,
+                "sent_late": self.late_sent, "late_wall_ticks": self.late_wall_ticks,
+                "decisions": law.decisions, "commands_received": self.commands_received,
+                "late_commands": law.late_commands, "unanswered": law.unanswered,
+                "safe_holds": law.timeouts, "latency_ns": law.latency_ns,
+                "origin_ns": self._origin_ns,
+                "apexes": getattr(self.hardware, "apexes", [])}
+
+
+def _close(node: DriverNode) -> None:
+    if node.report_file:
+        Path(node.report_file).write_text(json.dumps(node.report(), indent=1) + "\n")
+
+
+def main(args: list[str] | None = None) -> int:
+    """Console script ``monopod_driver``: 0 done, 1 the robot failed, 2 bad parameters."""
+    return run_node(DriverNode, label=NODE_NAME, args=sys.argv if args is None else args,
+                    body=lambda node, executor: node.run(executor), close=_close)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
