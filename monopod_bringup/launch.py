@@ -25,13 +25,14 @@ from typing import Sequence
 
 import yaml
 
-from monopod_bringup.setups import controller_setup, open_loop_command
-from monopod_control.params import to_parameters
+from monopod_bringup.params_files import CONTROL_NODE, DRIVER_NODE, SIM_NODE, node_parameters
 from monopod_sim import scenario as scenario_mod
 
-SIM_MODULE, CONTROL_MODULE, RECORD_MODULE = (
-    "monopod_sim.node", "monopod_control.node", "monopod_bag.record_node")
-SIM_NODE, CONTROL_NODE = "monopod_sim", "monopod_control"
+SIM_MODULE, CONTROL_MODULE, RECORD_MODULE, DRIVER_MODULE = (
+    "monopod_sim.node", "monopod_control.node", "monopod_bag.record_node",
+    "monopod_hardware.driver_node")
+HARDWARE = ("sim", "mock")
+"""``--hardware``: the simulator plays the robot, or the template driver on mock hardware."""
 # Domains launch picks from; 0 (the default everyone shares) is avoided on purpose.
 DOMAIN_RANGE = (100, 199)
 STOP_TIMEOUT_S = 15.0
@@ -47,6 +48,7 @@ class GraphFiles:
     control_params: Path
     bag: Path
     log_dir: Path
+    driver_params: Path
 
 
 def write_params(sc: scenario_mod.Scenario, out: str | Path, mode: str = "lockstep",
@@ -54,21 +56,20 @@ def write_params(sc: scenario_mod.Scenario, out: str | Path, mode: str = "lockst
     """Write the scenario and both nodes' params files into ``out``.
 
     ``sim_parameters`` adds or overrides simulator parameters (``command_timeout_s``, ...).
+    The parameters are :func:`monopod_bringup.params_files.node_parameters` (the generator
+    of the checked-in ``config/<body>.yaml`` files), one file per node.
     """
-    if open_loop_command(sc) is not None:
-        raise scenario_mod.ScenarioError(
-            "open-loop scenarios have no controller node; use monopod simulate")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     files = GraphFiles(out, out / "scenario.yaml", out / f"{SIM_NODE}.params.yaml",
-                       out / f"{CONTROL_NODE}.params.yaml", out / "bag", out / "log")
+                       out / f"{CONTROL_NODE}.params.yaml", out / "bag", out / "log",
+                       out / f"{DRIVER_NODE}.params.yaml")
+    params = node_parameters(sc, str((out / "scenario.yaml").resolve()), mode, record,
+                             **sim_parameters)
     files.scenario.write_text(sc.to_yaml())
-    control = to_parameters(controller_setup(sc))
-    sim = {"scenario": str(files.scenario.resolve()), "mode": mode,
-           "wait_for_subscribers": 2 if record else 1, **sim_parameters}
-    for path, node, values in ((files.sim_params, SIM_NODE, sim),
-                               (files.control_params, CONTROL_NODE, control)):
-        path.write_text(yaml.safe_dump({node: {"ros__parameters": values}}, sort_keys=False))
+    for path, node in ((files.sim_params, SIM_NODE), (files.control_params, CONTROL_NODE),
+                       (files.driver_params, DRIVER_NODE)):
+        path.write_text(yaml.safe_dump({node: params[node]}, sort_keys=False))
     return files
 
 
@@ -92,6 +93,7 @@ class Graph:
     files: GraphFiles
     env: dict[str, str]
     processes: dict[str, subprocess.Popen] = field(default_factory=dict)
+    hardware: str = "sim"
 
     def start(self, record: bool, record_topics: Sequence[str] = (), **popen: object) -> None:
         """Start recorder and controller, then the simulator (it waits for subscribers).
@@ -107,7 +109,12 @@ class Graph:
                                                 *topic_args)
         commands["controller"] = node_command(CONTROL_MODULE, "--params-file",
                                               str(f.control_params))
-        commands["simulator"] = node_command(SIM_MODULE, "--params-file", str(f.sim_params))
+        # The robot's side: the simulator, or the template driver on mock hardware (it runs
+        # in real time; "simulator" names that process either way).
+        commands["simulator"] = (
+            node_command(SIM_MODULE, "--params-file", str(f.sim_params)) if self.hardware == "sim"
+            else node_command(DRIVER_MODULE, "--params-file", str(f.driver_params), "-p",
+                              f"wait_for_subscribers:={2 if record else 1}"))
         for name, cmd in commands.items():
             # Own session: a terminal's Ctrl-C reaches only us, and we stop the nodes in order.
             self.processes[name] = subprocess.Popen(cmd, env=self.env, start_new_session=True,
@@ -137,16 +144,22 @@ class Graph:
 
 def launch(sc: scenario_mod.Scenario, out: str | Path, mode: str = "lockstep",
            record: bool = True, domain_id: int | None = None,
-           record_topics: Sequence[str] = ()) -> tuple[Graph, dict[str, int]]:
-    """Run a whole graph until the simulator exits (or Ctrl-C); the graph and exit codes.
+           record_topics: Sequence[str] = (), hardware: str = "sim",
+           ) -> tuple[Graph, dict[str, int]]:
+    """Run a whole graph until the simulator (or the driver) exits (or Ctrl-C); the graph
+    and exit codes.
 
-    ``record_topics`` limits the recording (default: every contract topic).
+    ``record_topics`` limits the recording (default: every contract topic); ``hardware``
+    is one of :data:`HARDWARE` (``mock`` always runs in real time).
     """
+    if hardware not in HARDWARE:
+        raise ValueError(f"hardware must be one of {HARDWARE}, got {hardware!r}")
     files = write_params(sc, out, mode, record)
     domain = domain_id if domain_id is not None else random.randint(*DOMAIN_RANGE)
-    graph = Graph(files, graph_env(domain, files.log_dir))
+    graph = Graph(files, graph_env(domain, files.log_dir), hardware=hardware)
     files.log_dir.mkdir(exist_ok=True)
-    print(f"monopod launch: {sc.name} ({mode}, {sc.duration_s:g} s) in ROS_DOMAIN_ID={domain}, "
+    print(f"monopod launch: {sc.name} ({mode if hardware == 'sim' else 'mock hardware'}, "
+          f"{sc.duration_s:g} s) in ROS_DOMAIN_ID={domain}, "
           f"files in {files.out}", flush=True)
     try:
         graph.start(record, record_topics)

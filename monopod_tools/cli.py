@@ -11,13 +11,13 @@ import argparse
 import sys
 
 from monopod_sim.scenario import ScenarioError
-from monopod_tools import (animate, cmd_bag, cmd_launch, cmd_scenarios, cmd_simulate,
-                           contract_check, experiments, sweep)
+from monopod_tools import (animate, cmd_bag, cmd_config, cmd_launch, cmd_scenarios,
+                           cmd_simulate, contract_check, experiments, sweep)
 from monopod_tools.errors import UsageError
 
 # Modules providing subcommands, in the order `monopod --help` lists them.
 COMMAND_MODULES = (cmd_scenarios, cmd_simulate, cmd_bag, sweep, experiments, animate, cmd_launch,
-                   contract_check)
+                   cmd_config, contract_check)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -6,7 +6,7 @@ import argparse
 import time
 
 from monopod_bag import BagReader
-from monopod_bringup.launch import DOMAIN_RANGE, Graph, launch
+from monopod_bringup.launch import DOMAIN_RANGE, HARDWARE, Graph, launch
 from monopod_msgs_py import topics as contract
 from monopod_sim import scenario as scenario_mod
 from monopod_tools.errors import UsageError
@@ -37,7 +37,8 @@ def _run(args: argparse.Namespace) -> int:
         raise UsageError(f"--record-topics must include the sensor topics; missing "
                          f"{', '.join(missing)}")
     start = time.monotonic()
-    graph, codes = launch(sc, args.out, args.mode, record, args.domain_id, args.record_topics)
+    graph, codes = launch(sc, args.out, args.mode, record, args.domain_id, args.record_topics,
+                          hardware=args.hardware)
     print(f"graph ran {time.monotonic() - start:.1f} s wall")
     _report(graph, codes, record)
     return codes.get("simulator", 1)
@@ -49,6 +50,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("scenario", help="scenario YAML file or preset name")
     p.add_argument("--mode", choices=["lockstep", "realtime"], default="lockstep",
                    help="lockstep: wait for each command (deterministic); realtime: wall clock")
+    p.add_argument("--hardware", choices=HARDWARE, default="sim",
+                   help="the robot: sim (the simulator node) or mock (the template hardware "
+                        "driver on its mock two-mass hopper, real time, epoch stamps)")
     p.add_argument("--duration", type=float, help="override duration_s [s]")
     p.add_argument("--out", default="out/launch", help="params files, bag and logs go here")
     p.add_argument("--no-record", action="store_true", help="do not start the recorder")
