@@ -1,0 +1,121 @@
+"""The controller node drives the template hardware driver's mock robot in real time.
+
+Epoch stamps, +-0.5 ms of stamp jitter, 1 % of ticks dropped and a few IMU messages sent after
+the next tick's: the robot must hop within +-0.1 m/s of the commanded 0.6 m/s for 10 s, with
+the checked-in params file (config/mars.yaml) as the only configuration.
+"""
+from __future__ import annotations
+
+import itertools
+import json
+import os
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from monopod_bag import BagReader
+from monopod_bringup import launch
+from monopod_bringup.params_files import CONFIG_DIR
+from monopod_msgs_py import topics
+
+_BASE = int(os.environ.get("MONOPOD_GRAPH_DOMAIN_BASE", "40"))
+_DOMAINS = itertools.cycle(range(_BASE + 10, _BASE + 20))
+DURATION_S = 10.0
+SPEED_MPS = 0.6
+
+
+def _stop(proc: subprocess.Popen) -> int:
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGINT)
+        try:
+            proc.wait(20)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+    return proc.returncode
+
+
+@pytest.fixture(scope="module")
+def mock_run(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("mock")
+    params = str(CONFIG_DIR / "mars.yaml")
+    env = launch.graph_env(next(_DOMAINS), tmp)
+    report = tmp / "report.json"
+    driver_args = [f"monopod_driver:{k}:={v}" for k, v in (
+        ("duration_s", DURATION_S), ("stamps.origin", "epoch"), ("stamps.jitter_s", 0.0005),
+        ("stamps.drop_probability", 0.01), ("stamps.late_probability", 0.002),
+        ("seed", 5), ("report_file", report))]
+    logs = {name: (tmp / f"{name}.log").open("w") for name in ("recorder", "controller",
+                                                              "driver")}
+    procs = {
+        "recorder": subprocess.Popen(launch.node_command(
+            launch.RECORD_MODULE, "-p", f"output:={tmp / 'bag'}", "-p",
+            f'topics:=["{topics.DIAGNOSTICS.name}", "{topics.STRIDE_COMMAND.name}"]'),
+            env=env, stdout=logs["recorder"], stderr=subprocess.STDOUT),
+        "controller": subprocess.Popen(launch.node_command(
+            launch.CONTROL_MODULE, "--params-file", params), env=env,
+            stdout=logs["controller"], stderr=subprocess.STDOUT),
+    }
+    time.sleep(2.0)      # the recorder's subscriptions are up before the run starts
+    procs["driver"] = subprocess.Popen(
+        launch.node_command(launch.DRIVER_MODULE, "--params-file", params,
+                            *itertools.chain.from_iterable(("-p", a) for a in driver_args)),
+        env=env, stdout=logs["driver"], stderr=subprocess.STDOUT)
+    try:
+        driver_code = procs["driver"].wait(180)
+    finally:
+        codes = {name: _stop(p) for name, p in procs.items()}
+        for f in logs.values():
+            f.close()
+    text = {name: (tmp / f"{name}.log").read_text() for name in logs}
+    assert driver_code == 0 and codes["controller"] == 0, text
+    return json.loads(report.read_text()), text, tmp / "bag"
+
+
+def test_mock_robot_hops_on_command_with_real_stamps(mock_run):
+    report, text, _ = mock_run
+    apexes = np.array(report["apexes"])           # t, x, CoM forward speed, body height
+    speeds = apexes[1:, 2]                        # after the release apex
+    assert report["status"] == "done" and apexes[-1, 0] >= DURATION_S - 0.5
+    assert len(speeds) >= 25
+    error = np.abs(speeds - SPEED_MPS).max()
+    ticks = report["ticks"]
+    print(f"\nmock robot, 10 s real time: {len(speeds)} apexes, speed error max "
+          f"{error:.3f} m/s (mean {np.mean(speeds):.3f}), ticks {ticks}, dropped "
+          f"{report['dropped']}, sent late {report['sent_late']}, commands "
+          f"{report['commands_received']} for {report['decisions']} decisions, late "
+          f"{report['late_commands']}, unanswered {report['unanswered']}, safe holds "
+          f"{report['safe_holds']}, latency median "
+          f"{np.median(report['latency_ns']) / 1e6:.2f} ms max "
+          f"{max(report['latency_ns']) / 1e6:.2f} ms")
+    assert error <= 0.1, speeds
+    assert 0.004 * ticks <= report["dropped"] <= 0.02 * ticks
+    assert report["origin_ns"] > 1_600_000_000 * 10**9          # epoch stamps
+    assert report["late_commands"] == 0 and report["safe_holds"] == 0
+    assert "time base broken" not in text["controller"]
+    assert "released: tick 0" in text["driver"]
+
+
+def test_both_nodes_publish_diagnostics(mock_run):
+    _, _, bag = mock_run
+    with BagReader(bag) as reader:
+        arrays = [reader.decode(m) for m in reader.raw_messages([topics.DIAGNOSTICS.name])]
+    statuses = {}
+    for array in arrays:
+        for status in array.status:
+            statuses.setdefault(status.name, []).append(
+                {kv.key: kv.value for kv in status.values})
+    for name in ("monopod_control: sensors", "monopod_control: time base",
+                 "monopod_control: estimator", "monopod_driver: sensors",
+                 "monopod_driver: commands"):
+        assert name in statuses, sorted(statuses)
+    # About one per second over the run, with the figures the contract names.
+    assert len(statuses["monopod_control: sensors"]) >= 0.7 * DURATION_S
+    sensors = statuses["monopod_control: sensors"]
+    assert int(sensors[-1]["ticks_missing"]) > 0                   # the dropped ticks
+    assert 900 <= max(float(s["rate_hz"]) for s in sensors) <= 1100
+    assert "late" in statuses["monopod_driver: commands"][-1]
