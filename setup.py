@@ -17,6 +17,8 @@ setup(
         (f"share/{PACKAGE}", ["package.xml"]),
         (f"share/{PACKAGE}/launch", glob("launch/*.py")),
         (f"share/{PACKAGE}/config", glob("monopod_bringup/config/*")),
+        # Robot description files (URDF and meshes), when the repository has them.
+        (f"share/{PACKAGE}/description", glob("description/*")),
     ],
     install_requires=["numpy", "scipy", "numba", "pyyaml"],
     zip_safe=False,
