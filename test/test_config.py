@@ -1,0 +1,94 @@
+"""Self-contained configuration: the checked-in params files per body, and a controller node
+that refuses to run without its robot, refuses unknown parameters and logs what it runs."""
+from __future__ import annotations
+
+import itertools
+import os
+import signal
+import subprocess
+import time
+
+import pytest
+import yaml
+
+from monopod_bringup import launch, params_files
+from monopod_control.params import from_parameters
+from monopod_sim import scenario as scenario_mod
+from monopod_tools import cli
+
+_BASE = int(os.environ.get("MONOPOD_GRAPH_DOMAIN_BASE", "40"))
+_DOMAINS = itertools.cycle(range(_BASE + 15, _BASE + 20))
+
+
+def test_checked_in_files_are_the_generators(tmp_path):
+    assert params_files.stale_body_files() == []
+    assert cli.main(["config", "write", "--out", str(tmp_path)]) == 0
+    for body in params_files.BODIES:
+        assert (tmp_path / f"{body}.yaml").read_text() == \
+            (params_files.CONFIG_DIR / f"{body}.yaml").read_text()
+    (tmp_path / "moon.yaml").write_text("monopod_sim: {}\n")
+    assert params_files.stale_body_files(tmp_path) == ["moon"]
+    assert cli.main(["config", "check", str(tmp_path)]) == 1
+
+
+@pytest.mark.parametrize("body", sorted(params_files.BODIES))
+def test_body_file_equals_what_monopod_launch_writes(tmp_path, body):
+    preset = params_files.BODIES[body]
+    sc = scenario_mod.load(preset)
+    checked_in = yaml.safe_load((params_files.CONFIG_DIR / f"{body}.yaml").read_text())
+    files = launch.write_params(sc, tmp_path, "lockstep", record=False)
+    for node, path in ((launch.CONTROL_NODE, files.control_params),
+                       (launch.DRIVER_NODE, files.driver_params),
+                       (launch.SIM_NODE, files.sim_params)):
+        written = yaml.safe_load(path.read_text())[node]["ros__parameters"]
+        mine = checked_in[node]["ros__parameters"]
+        if node == launch.SIM_NODE:
+            # launch names its copy of the scenario, the file names the preset
+            assert scenario_mod.load(written.pop("scenario")) == sc
+            assert mine.pop("scenario") == preset
+        assert mine == written, node
+    control = from_parameters(checked_in[launch.CONTROL_NODE]["ros__parameters"])
+    assert control.gravity_mps2 == sc.gravity_mps2 and control.robot == sc.robot
+    assert control.thresholds == sc.contact_thresholds
+
+
+def _controller(tmp_path, *ros_args: str, run_s: float | None = None):
+    env = launch.graph_env(next(_DOMAINS), tmp_path)
+    cmd = launch.node_command(launch.CONTROL_MODULE, *ros_args)
+    if run_s is None:
+        return subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=120)
+    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            text=True)
+    deadline = time.monotonic() + run_s
+    while time.monotonic() < deadline and proc.poll() is None:
+        time.sleep(0.2)
+    proc.send_signal(signal.SIGINT)
+    out, _ = proc.communicate(timeout=30)
+    return proc.returncode, out
+
+
+@pytest.mark.parametrize("args, message", [
+    ([], "monopod_control: parameter gravity_mps2: required"),
+    (["--params-file", str(params_files.CONFIG_DIR / "mars.yaml"), "-p",
+      "monopod_control:robot.body_mas_kg:=4.0"],
+     "monopod_control: parameter robot.body_mas_kg: unknown for monopod_control"),
+    (["--params-file", str(params_files.CONFIG_DIR / "mars.yaml"), "-p",
+      "monopod_control:initial.t:=1765432100.0"], "monopod_control: parameter initial.t: must be 0"),
+])
+def test_controller_refuses_bad_configuration_on_one_line(tmp_path, args, message):
+    result = _controller(tmp_path, *args)
+    assert result.returncode == 2, result.stderr
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(message), result.stderr
+
+
+def test_controller_logs_its_configuration(tmp_path):
+    code, out = _controller(tmp_path, "--params-file",
+                            str(params_files.CONFIG_DIR / "moon.yaml"), run_s=15.0)
+    assert code == 0, out
+    line = next(l for l in out.splitlines() if "configuration " in l)
+    sc = scenario_mod.load(params_files.BODIES["moon"])
+    th = sc.contact_thresholds
+    for part in (f"g={sc.gravity_mps2:g} m/s^2", f"robot M={sc.robot.body_mass_kg:g} kg",
+                 f"contact {th.touchdown_N:.4g}/{th.liftoff_N:.4g} N"):
+        assert part in line, (part, line)
