@@ -51,7 +51,7 @@ from monopod_msgs_py.contact_rule import ContactThresholds
 from monopod_msgs_py.diagnostics import DIAGNOSTICS_PERIOD_S, Level, RateMeter, Status
 from monopod_msgs_py.driver import COMMAND_TIMEOUT_S, DriverLoop, DriverParams
 from monopod_msgs_py.node_main import EXIT_OK, run_node
-from monopod_msgs_py.node_params import ParamError, declare
+from monopod_msgs_py.node_params import ParamError, console_main, declare
 from monopod_msgs_py.robot import RobotParams
 from monopod_msgs_py.samples import COL, N_SENSOR_FIELDS
 from monopod_msgs_py.sensors import SensorNoise
@@ -357,8 +357,9 @@ def _close(node: DriverNode) -> None:
 
 def main(args: list[str] | None = None) -> int:
     """Console script ``monopod_driver``: 0 done, 1 the robot failed, 2 bad parameters."""
-    return run_node(DriverNode, label=NODE_NAME, args=sys.argv if args is None else args,
-                    body=lambda node, executor: node.run(executor), close=_close)
+    return console_main(args, NODE_NAME, __doc__, lambda argv: run_node(
+        DriverNode, label=NODE_NAME, args=argv, body=lambda node, executor: node.run(executor),
+        close=_close))
 
 
 if __name__ == "__main__":
