@@ -223,10 +223,12 @@ class DriverNode(Node):
             self.get_logger().debug(f"stride {cmd.stride} in force")
 
     def _now_ns(self) -> int:
-        """The driver's clock: the stamp a tick sampled now would carry."""
+        """The robot's time: the nominal stamp of the latest tick (a command taken now
+        applies from the next one). When the loop lags the wall clock, this is what the robot
+        experiences; on hardware it is the clock now."""
         if self._tick < 0:
             return 0
-        return self._origin_ns + (time.monotonic_ns() - self._start_mono)
+        return self._origin_ns + self._tick * self.period_ns
 
     # --- the run -----------------------------------------------------------------------
     def _wait_until(self, executor: Executor, ready: Callable[[], bool], timeout_s: float) -> bool:
@@ -256,6 +258,9 @@ class DriverNode(Node):
         failure = None
         while rclpy.ok() and (n_ticks is None or k < n_ticks):
             due = self._start_mono + k * self.period_ns
+            # Commands are taken every tick, also when catching up after a stall (a command
+            # that waits behind a burst of ticks would be late in the robot's time).
+            executor.spin_once(timeout_sec=0)
             while (wait := due - time.monotonic_ns()) > 0:
                 executor.spin_once(timeout_sec=wait / 1e9)
             if time.monotonic_ns() - due > self.period_ns:
