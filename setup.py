@@ -9,13 +9,16 @@ setup(
     name=PACKAGE,
     version="0.1.0",
     packages=find_packages(include=["monopod_msgs_py*", "monopod_sim*", "monopod_control*",
-                                    "monopod_bringup*", "monopod_bag*", "monopod_tools*"]),
+                                    "monopod_bringup*", "monopod_bag*", "monopod_tools*",
+                                    "monopod_hardware*"]),
     package_data={"monopod_sim": ["scenarios/*.yaml"]},
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
         (f"share/{PACKAGE}/launch", glob("launch/*.py")),
         (f"share/{PACKAGE}/config", glob("monopod_bringup/config/*")),
+        # Robot description files (URDF and meshes), when the repository has them.
+        (f"share/{PACKAGE}/description", glob("description/*")),
     ],
     install_requires=["numpy", "scipy", "numba", "pyyaml"],
     zip_safe=False,
@@ -29,6 +32,7 @@ setup(
             "monopod_play = monopod_bag.play_node:main",
             "monopod_sim = monopod_sim.node:main",
             "monopod_control = monopod_control.node:main",
+            "monopod_driver = monopod_hardware.driver_node:main",
         ],
     },
 )

@@ -28,13 +28,14 @@ from typing import Sequence
 import yaml
 
 from monopod_bringup import fastdds, supervisor
-from monopod_bringup.setups import controller_setup, open_loop_command
-from monopod_control.params import to_parameters
+from monopod_bringup.params_files import CONTROL_NODE, DRIVER_NODE, SIM_NODE, node_parameters
 from monopod_sim import scenario as scenario_mod
 
-SIM_MODULE, CONTROL_MODULE, RECORD_MODULE = (
-    "monopod_sim.node", "monopod_control.node", "monopod_bag.record_node")
-SIM_NODE, CONTROL_NODE = "monopod_sim", "monopod_control"
+SIM_MODULE, CONTROL_MODULE, RECORD_MODULE, DRIVER_MODULE = (
+    "monopod_sim.node", "monopod_control.node", "monopod_bag.record_node",
+    "monopod_hardware.driver_node")
+HARDWARE = ("sim", "mock")
+"""``--hardware``: the simulator plays the robot, or the template driver on mock hardware."""
 # Domains launch picks from; 0 (the default everyone shares) is avoided on purpose.
 DOMAIN_RANGE = (100, 199)
 STOP_TIMEOUT_S = 15.0
@@ -51,6 +52,7 @@ class GraphFiles:
     control_params: Path
     bag: Path
     log_dir: Path
+    driver_params: Path
     heartbeat_dir: Path
     sim_status: Path
 
@@ -60,28 +62,27 @@ def write_params(sc: scenario_mod.Scenario, out: str | Path, mode: str = "lockst
     """Write the scenario and both nodes' params files into ``out``.
 
     ``sim_parameters`` adds or overrides simulator parameters (``command_timeout_s``, ...).
+    The parameters are :func:`monopod_bringup.params_files.node_parameters` (the generator
+    of the checked-in ``config/<body>.yaml`` files), one file per node.
     """
-    if open_loop_command(sc) is not None:
-        raise scenario_mod.ScenarioError(
-            "open-loop scenarios have no controller node; use monopod simulate")
-    # Built (and checked: gait feasibility) before anything is written.
-    control = to_parameters(controller_setup(sc))
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    files = GraphFiles(out, out / "scenario.yaml", out / f"{SIM_NODE}.params.yaml",
-                       out / f"{CONTROL_NODE}.params.yaml", out / "bag", out / "log",
-                       out / "log" / "heartbeat", out / "log" / f"{SIM_NODE}.status.json")
-    files.scenario.write_text(sc.to_yaml())
-    sim = {"scenario": str(files.scenario.resolve()), "mode": mode,
-           "wait_for_subscribers": 2 if record else 1,
-           "status_file": str(files.sim_status.resolve()), **sim_parameters}
+    status = out / "log" / f"{SIM_NODE}.status.json"
+    # Built (and checked: gait feasibility) before anything is written.
+    params = node_parameters(sc, str((out / "scenario.yaml").resolve()), mode, record,
+                             **{"status_file": str(status.resolve()), **sim_parameters})
     if mode == "realtime":
         # The consumer of the 1 kHz ticks is as time-critical as their producer (measured:
         # a normal-priority controller on a loaded machine misses decisions, the robot falls).
-        control["realtime_priority"] = CONTROL_RT_PRIORITY
-    for path, node, values in ((files.sim_params, SIM_NODE, sim),
-                               (files.control_params, CONTROL_NODE, control)):
-        path.write_text(yaml.safe_dump({node: {"ros__parameters": values}}, sort_keys=False))
+        params[CONTROL_NODE]["ros__parameters"]["realtime_priority"] = CONTROL_RT_PRIORITY
+    out.mkdir(parents=True, exist_ok=True)
+    files = GraphFiles(out, out / "scenario.yaml", out / f"{SIM_NODE}.params.yaml",
+                       out / f"{CONTROL_NODE}.params.yaml", out / "bag", out / "log",
+                       out / f"{DRIVER_NODE}.params.yaml", out / "log" / "heartbeat",
+                       out / "log" / f"{SIM_NODE}.status.json")
+    files.scenario.write_text(sc.to_yaml())
+    for path, node in ((files.sim_params, SIM_NODE), (files.control_params, CONTROL_NODE),
+                       (files.driver_params, DRIVER_NODE)):
+        path.write_text(yaml.safe_dump({node: params[node]}, sort_keys=False))
     return files
 
 
@@ -114,6 +115,7 @@ class Graph:
     files: GraphFiles
     env: dict[str, str]
     processes: dict[str, subprocess.Popen] = field(default_factory=dict)
+    hardware: str = "sim"
     outcome: supervisor.Outcome | None = None
     sensor_rate_hz: float = 1000.0
 
@@ -134,7 +136,12 @@ class Graph:
         f.sim_status.unlink(missing_ok=True)
         commands["controller"] = node_command(CONTROL_MODULE, "--params-file",
                                               str(f.control_params))
-        commands["simulator"] = node_command(SIM_MODULE, "--params-file", str(f.sim_params))
+        # The robot's side: the simulator, or the template driver on mock hardware (it runs
+        # in real time; "simulator" names that process either way).
+        commands["simulator"] = (
+            node_command(SIM_MODULE, "--params-file", str(f.sim_params)) if self.hardware == "sim"
+            else node_command(DRIVER_MODULE, "--params-file", str(f.driver_params), "-p",
+                              f"wait_for_subscribers:={2 if record else 1}"))
         for name, cmd in commands.items():
             # Own session: a terminal's Ctrl-C reaches only us, and we stop the nodes in order.
             self.processes[name] = subprocess.Popen(cmd, env=self.env, start_new_session=True,
@@ -173,6 +180,9 @@ def conclude(graph: Graph, problem: str | None, codes: dict[str, int],
              record: bool) -> supervisor.Outcome:
     """The run's outcome; a recorded bag is checked for every tick the simulator published."""
     status = supervisor.sim_status(graph.files.sim_status)
+    if graph.hardware != "sim" and not status and codes.get("simulator") in (0, 1):
+        # The mock driver writes no status file: its exit code is all there is.
+        status = {"status": "driver finished" if codes["simulator"] == 0 else "driver failed"}
     gaps = None
     if record and problem is None and codes.get("recorder") == 0 and status:
         from monopod_bag.completeness import sensor_gaps
@@ -184,19 +194,24 @@ def conclude(graph: Graph, problem: str | None, codes: dict[str, int],
 
 def launch(sc: scenario_mod.Scenario, out: str | Path, mode: str = "lockstep",
            record: bool = True, domain_id: int | None = None,
-           record_topics: Sequence[str] = ()) -> tuple[Graph, dict[str, int]]:
-    """Run a whole graph until the simulator exits, a node fails, or Ctrl-C / SIGTERM; the
-    graph (its ``outcome``: exit code and one line, :mod:`monopod_bringup.supervisor`) and
-    each node's exit code.
+           record_topics: Sequence[str] = (), hardware: str = "sim",
+           ) -> tuple[Graph, dict[str, int]]:
+    """Run a whole graph until the simulator (or the driver) exits, a node fails, or Ctrl-C
+    / SIGTERM; the graph (its ``outcome``: exit code and one line,
+    :mod:`monopod_bringup.supervisor`) and each node's exit code.
 
-    ``record_topics`` limits the recording (default: every contract topic).
+    ``record_topics`` limits the recording (default: every contract topic); ``hardware``
+    is one of :data:`HARDWARE` (``mock`` always runs in real time).
     """
+    if hardware not in HARDWARE:
+        raise ValueError(f"hardware must be one of {HARDWARE}, got {hardware!r}")
     files = write_params(sc, out, mode, record)
     domain = domain_id if domain_id is not None else random.randint(*DOMAIN_RANGE)
     graph = Graph(files, graph_env(domain, files.log_dir, files.heartbeat_dir),
-                  sensor_rate_hz=sc.sensors.rate_hz)
+                  hardware=hardware, sensor_rate_hz=sc.sensors.rate_hz)
     files.log_dir.mkdir(exist_ok=True)
-    print(f"monopod launch: {sc.name} ({mode}, {sc.duration_s:g} s) in ROS_DOMAIN_ID={domain}, "
+    print(f"monopod launch: {sc.name} ({mode if hardware == 'sim' else 'mock hardware'}, "
+          f"{sc.duration_s:g} s) in ROS_DOMAIN_ID={domain}, "
           f"files in {files.out}", flush=True)
     problem, interrupted = None, False
     previous = signal.signal(signal.SIGTERM, _terminate)
