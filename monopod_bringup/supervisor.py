@@ -168,8 +168,8 @@ def conclude(problem: str | None, codes: dict[str, int], status: dict,
         peer = {"controller_lost": "monopod_control (controller)",
                 "recorder_lost": "monopod_recorder (recorder)"}.get(run_status, "a peer")
         return Outcome(EXIT_NODE_FAILED, f"node failure: {peer} stopped answering; the "
-                                         f"simulator held the safe command and ended the run "
-                                         f"at t={status.get('t_s', float('nan')):.3f} s")
+                                         f"simulator held the safe command and ended the run"
+                                         f"{_at(status)}")
     # Without its status file the simulator did not end the run itself: it crashed (an
     # uncaught exception is exit code 1 too) or was killed.
     if sim not in (0, SIM_EXIT_RUN_FAILED) or not status:
@@ -185,8 +185,10 @@ def conclude(problem: str | None, codes: dict[str, int], status: dict,
         return Outcome(EXIT_BAG_INCOMPLETE, f"bag incomplete: sensor ticks missing: {lost}")
     if sim == SIM_EXIT_RUN_FAILED:
         return Outcome(EXIT_ROBOT_FAILED, f"robot failure: the run ended by "
-                                          f"{run_status or 'a failure'} at "
-                                          f"t={status.get('t_s', float('nan')):.3f} s")
-    return Outcome(EXIT_DONE, f"done: {run_status or 'finished'} at "
-                              f"t={status.get('t_s', float('nan')):.3f} s"
+                                          f"{run_status or 'a failure'}{_at(status)}")
+    return Outcome(EXIT_DONE, f"done: {run_status or 'finished'}{_at(status)}"
                               + (", bag complete" if bag_gaps is not None else ""))
+
+
+def _at(status: dict) -> str:
+    return f" at t={status['t_s']:.3f} s" if "t_s" in status else ""
