@@ -66,10 +66,9 @@ def write_params(sc: scenario_mod.Scenario, out: str | Path, mode: str = "lockst
     of the checked-in ``config/<body>.yaml`` files), one file per node.
     """
     out = Path(out)
-    status = out / "log" / f"{SIM_NODE}.status.json"
     # Built (and checked: gait feasibility) before anything is written.
     params = node_parameters(sc, str((out / "scenario.yaml").resolve()), mode, record,
-                             **{"status_file": str(status.resolve()), **sim_parameters})
+                             **sim_parameters)
     if mode == "realtime":
         # The consumer of the 1 kHz ticks is as time-critical as their producer (measured:
         # a normal-priority controller on a loaded machine misses decisions, the robot falls).
@@ -139,7 +138,10 @@ class Graph:
         # The robot's side: the simulator, or the template driver on mock hardware (it runs
         # in real time; "simulator" names that process either way).
         commands["simulator"] = (
-            node_command(SIM_MODULE, "--params-file", str(f.sim_params)) if self.hardware == "sim"
+            # The status file is launch's plumbing, not configuration: on the command line, so
+            # the params file stays the checked-in config/<body>.yaml.
+            node_command(SIM_MODULE, "--params-file", str(f.sim_params), "-p",
+                         f"status_file:={f.sim_status.resolve()}") if self.hardware == "sim"
             else node_command(DRIVER_MODULE, "--params-file", str(f.driver_params), "-p",
                               f"wait_for_subscribers:={2 if record else 1}"))
         for name, cmd in commands.items():

@@ -10,6 +10,7 @@ Each test runs its graph in its own ROS_DOMAIN_ID, from ``MONOPOD_GRAPH_DOMAIN_B
 """
 from __future__ import annotations
 
+import importlib
 import itertools
 import os
 import signal
@@ -194,6 +195,10 @@ def _node_commands(tmp_path: Path) -> dict[str, list[str]]:
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT], ids=["TERM", "INT"])
 @pytest.mark.parametrize("node", ["sim", "control", "record"])
 def test_node_stops_cleanly_on_a_signal_during_start_up(tmp_path, node, sig):
+    # Compiled modules cached first: a signal while the interpreter itself starts and
+    # compiles the module, before its first line runs, is Python's (documented limit).
+    importlib.import_module({"sim": launch.SIM_MODULE, "control": launch.CONTROL_MODULE,
+                             "record": launch.RECORD_MODULE}[node])
     env = launch.graph_env(next(_DOMAINS), tmp_path)
     for delay in (0.3, 1.0, 2.5):
         command = [a.replace("/bag", f"/bag{delay}") for a in _node_commands(tmp_path)[node]]
