@@ -7,10 +7,10 @@ from __future__ import annotations
 
 import math
 
-from monopod_sim.jit import kernel
+from monopod_sim.jit import inline_kernel, kernel
 
 
-@kernel
+@inline_kernel
 def damping_coefficient(k_g: float, c_a: float) -> float:
     """b_g = 1.5 c_a k_g (eq 2, the Marhefka-Orin form)."""
     return 1.5 * c_a * k_g
@@ -35,7 +35,7 @@ def final_depth(y_cmax: float, y_e_prev: float, lam_c: float, lam_r: float, n: f
     return y_cmax * (1.0 - q) + y_e_prev * q
 
 
-@kernel
+@inline_kernel
 def normal_force(y_g: float, ydot_g: float, y_ref: float, lam: float, k_g: float,
                  b_g: float, n: float) -> float:
     """Hunt-Crossley normal force (eq 1), clamped at 0 (no adhesion).
@@ -56,7 +56,7 @@ def normal_force(y_g: float, ydot_g: float, y_ref: float, lam: float, k_g: float
     return f if f > 0.0 else 0.0
 
 
-@kernel
+@inline_kernel
 def friction_force(sticking: bool, f_parallel: float, f_normal: float, v_t: float,
                    slip_dir: float, mu_c: float, stick_speed: float) -> float:
     """Tangential ground force F_t (eq 7).

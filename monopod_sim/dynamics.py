@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from monopod_sim.jit import kernel
+from monopod_sim.jit import inline_kernel, kernel
 
 from monopod_sim.contact import damping_coefficient, friction_force, normal_force
 from monopod_sim.params import P_B, P_CA, P_G, P_K, P_L, P_M, P_MF, P_N, P_VSTICK
@@ -31,7 +31,7 @@ FLIGHT, STANCE = 0.0, 1.0
 COMPRESSION, RESTITUTION = 0.0, 1.0
 
 
-@kernel
+@inline_kernel
 def leg_geometry(s: np.ndarray) -> tuple:
     """Leg length l, sin/cos of gamma, l-dot and gamma-dot from the body and foot states."""
     rx = s[S_XF] - s[S_X]
@@ -46,7 +46,7 @@ def leg_geometry(s: np.ndarray) -> tuple:
     return l, sg, cg, ldot, gdot
 
 
-@kernel
+@inline_kernel
 def leg_forces_on_foot(s: np.ndarray, tau: float, p: np.ndarray) -> tuple:
     """Spring, damper and hip-torque force on the foot (eqs 10-11 without F_x, F_y), and l."""
     l, sg, cg, ldot, gdot = leg_geometry(s)
@@ -56,7 +56,7 @@ def leg_forces_on_foot(s: np.ndarray, tau: float, p: np.ndarray) -> tuple:
     return fx, fy, l, sg, cg, ldot, gdot
 
 
-@kernel
+@inline_kernel
 def contact_kinematics(s: np.ndarray, h: np.ndarray) -> tuple:
     """Foot penetration y_g, its rate and the tangential speed in the contact frame (eqs 14-17)."""
     c, sn = h[H_CPHI], h[H_SPHI]
@@ -68,7 +68,7 @@ def contact_kinematics(s: np.ndarray, h: np.ndarray) -> tuple:
     return y_g, ydot_g, v_t
 
 
-@kernel
+@inline_kernel
 def ground_force(s: np.ndarray, h: np.ndarray, p: np.ndarray) -> tuple:
     """Ground force on the foot: (F_x, F_y, F_n, F_t, F_parallel, v_t, y_g, ydot_g).
 
@@ -94,7 +94,7 @@ def ground_force(s: np.ndarray, h: np.ndarray, p: np.ndarray) -> tuple:
     return (-f_n * sn + f_t * c, f_n * c + f_t * sn, f_n, f_t, f_par, v_t, y_g, ydot_g)
 
 
-@kernel
+@inline_kernel
 def rhs(s: np.ndarray, h: np.ndarray, p: np.ndarray, ds: np.ndarray) -> None:
     """Time derivative of ``s`` into ``ds`` (eqs 8-11; integrals of the energy balance)."""
     tau = h[H_TAU]

@@ -23,7 +23,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from monopod_sim.jit import kernel
+from monopod_sim.jit import inline_kernel, kernel
 
 from monopod_msgs_py import driver
 from monopod_msgs_py.samples import COL
@@ -111,7 +111,7 @@ MIN_STEP_S = 1e-13
 ROOT_TOL_S = 1e-12
 
 
-@kernel
+@inline_kernel
 def surface(x: float, table: np.ndarray, x0: float, dx: float) -> tuple:
     """Undeformed height, tan(phi) and node index at x (linear between nodes)."""
     n = table.shape[0]
@@ -131,7 +131,7 @@ def surface(x: float, table: np.ndarray, x0: float, dx: float) -> tuple:
     return y, tan_phi, cell
 
 
-@kernel
+@inline_kernel
 def touchdown_gap(s: np.ndarray, table: np.ndarray, x0: float, dx: float,
                   memory: np.ndarray) -> float:
     """Penetration of the foot below the deformed surface under it (>= 0: in contact)."""
@@ -140,7 +140,7 @@ def touchdown_gap(s: np.ndarray, table: np.ndarray, x0: float, dx: float,
     return -cphi * (s[S_YF] - y) - memory[cell, MEM_YE]
 
 
-@kernel
+@inline_kernel
 def hole_gap(s: np.ndarray, h: np.ndarray, table: np.ndarray, x0: float, dx: float,
              memory: np.ndarray) -> float:
     """Penetration of the foot below the bottom of the footprint it just left."""
@@ -425,14 +425,14 @@ def integrate_interval(t: float, t_end: float, s: np.ndarray, h: np.ndarray, p: 
     return ST_DONE
 
 
-@kernel
+@inline_kernel
 def tick_time(tick: int, p: np.ndarray) -> float:
     """Time of sensor tick ``tick`` [s]: k / rate, which round-trips exactly through a
     nanosecond ROS stamp (k * (1 / rate) does not)."""
     return tick / p[P_RATE]
 
 
-@kernel
+@inline_kernel
 def quantize(value: float, resolution: float) -> float:
     """Encoder reading with the given resolution (0 = exact)."""
     if resolution <= 0.0:

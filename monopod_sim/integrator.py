@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from monopod_sim.jit import kernel
+from monopod_sim.jit import inline_kernel, kernel
 
 from monopod_sim.dynamics import N_MECH, N_S, rhs
 
@@ -72,7 +72,7 @@ def step(s: np.ndarray, hyb: np.ndarray, p: np.ndarray, dt: float, rtol: float,
     return math.sqrt(acc / N_MECH)
 
 
-@kernel
+@inline_kernel
 def next_step_size(dt: float, err: float) -> float:
     """Standard step-size update for a 5th-order pair."""
     if err == 0.0:
@@ -95,7 +95,7 @@ def prepare_dense(s: np.ndarray, s_new: np.ndarray, dt: float, w: np.ndarray) ->
                          + D7 * k7[i])
 
 
-@kernel
+@inline_kernel
 def dense(w: np.ndarray, theta: float, out: np.ndarray) -> None:
     """State at fraction ``theta`` of the last accepted step (4th order)."""
     t1 = 1.0 - theta
