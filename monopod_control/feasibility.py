@@ -18,6 +18,7 @@ reports both the commanded and the effective target).
 """
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -94,6 +95,10 @@ def periodic_gait(speed_mps: float, clearance_m: float, robot: RobotParams,
     return gamma, tau
 
 
+# Memoised: the bisection costs ~25 shooting solves (~5 ms), and every run computes the same
+# limits twice (scenario check, controller), a sweep worker once per body and clearance. The
+# arguments are frozen dataclasses and floats, the result a frozen dataclass: sharing is safe.
+@functools.lru_cache(maxsize=256)
 def gait_limits(robot: RobotParams, gravity_mps2: float, clearance_m: float,
                 config: XmpConfig, min_foot_clearance_m: float) -> GaitLimits:
     """The reachable commands of ``robot`` at ``gravity_mps2`` (see the module docstring).
