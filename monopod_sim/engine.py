@@ -356,14 +356,18 @@ def apply_event(kind: int, t: float, s: np.ndarray, h: np.ndarray, p: np.ndarray
 def integrate_interval(t: float, t_end: float, s: np.ndarray, h: np.ndarray, p: np.ndarray,
                        table: np.ndarray, x0: float, dx: float, memory: np.ndarray,
                        dt_try: np.ndarray, w: np.ndarray, events: np.ndarray,
-                       c: np.ndarray, scratch: np.ndarray, kinds: np.ndarray) -> int:
+                       c: np.ndarray, scratch: np.ndarray, kinds: np.ndarray,
+                       w0_valid: bool) -> int:
     """Integrate from t to t_end with the hybrid events; returns a kernel status code.
 
     ``w[0]`` is rhs(s) on return (the left-limit derivative at t_end, used by the IMU);
-    ``scratch`` (4 x N_S) and ``kinds`` are work space, allocated once per :func:`advance`.
+    ``w0_valid``: it already is rhs(s) for the current ``h`` on entry (the held torque did
+    not change), so the first stage is not evaluated again. ``scratch`` (4 x N_S) and
+    ``kinds`` are work space, allocated once per :func:`advance`.
     """
     s_new, tmp, v_old, v_new = scratch[0], scratch[1], scratch[2], scratch[3]
-    rhs(s, h, p, w[0])
+    if not w0_valid:
+        rhs(s, h, p, w[0])
     rtol, atol = p[P_RTOL], p[P_ATOL]
     fresh = True  # event values at s must be (re)computed
     while t_end - t > MIN_STEP_S:
@@ -555,10 +559,15 @@ def advance(s: np.ndarray, h: np.ndarray, c: np.ndarray, last_row: np.ndarray,
                 c[C_STRIDE] += 1
                 if stop_on_decision:
                     return ST_DECISION
-        h[H_TAU] = driver_torque(last_row, c[C_IN_CONTACT] == 1, cmd, p)
+        tau = driver_torque(last_row, c[C_IN_CONTACT] == 1, cmd, p)
+        # w[0] = rhs(s) for the held torque (FSAL of the last step, or the rhs after an event):
+        # with the same torque (a stance tick: constant tau_s) it is reused as it is. The
+        # sign test keeps -0.0 and 0.0 apart, so reuse is bit-identical to re-evaluating.
+        same_tau = tau == h[H_TAU] and math.copysign(1.0, tau) == math.copysign(1.0, h[H_TAU])
+        h[H_TAU] = tau
         status = integrate_interval(t, tick_time(c[C_TICK] + 1, p), s, h, p, table, x0, dx,
                                     memory, dt_try, w, events_out, c, scratch,
-                                    kinds)
+                                    kinds, same_tau)
         if status != ST_DONE:
             return status
         c[C_TICK] += 1
