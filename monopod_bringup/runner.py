@@ -136,8 +136,64 @@ class StallWatch:
         return abs(x_m - x0) / (t_s - t0) < STALL_SPEED_FRACTION * slowest
 
 
+class Recorder:
+    """The run's trajectory, written into buffers sized once for the whole run.
+
+    Keeps every ``truth_every``-th tick of the ground truth (counted from tick 0) and the
+    last tick, and the sensor ticks alike unless ``sensors`` is False. One allocation per log
+    instead of a list of segments concatenated at the end: the peak memory of a long run is
+    one copy of what is kept, and with decimation it grows by 1/``truth_every`` of the full
+    logs per simulated second.
+    """
+
+    def __init__(self, n_ticks: int, truth_every: int = 1, sensors: bool = True) -> None:
+        if truth_every < 1:
+            raise ValueError(f"truth_every must be >= 1, got {truth_every!r}")
+        self.every = int(truth_every)
+        n_keep = (n_ticks - 1) // self.every + 2   # the decimated grid and the last tick
+        self._truth = np.empty((n_keep, engine.N_TRUTH))
+        self._sensors = np.empty((n_keep if sensors else 0, len(SENSOR_FIELDS)))
+        self._keep_sensors = sensors
+        self._n = 0            # rows kept
+        self._ticks = 0        # ticks seen
+        self._last_kept = True
+        self._last_truth = self._last_sensors = None
+
+    def add(self, truth: np.ndarray, sensors: np.ndarray) -> None:
+        """Append one segment (its rows are ticks ``self._ticks ...``)."""
+        n = truth.shape[0]
+        if n == 0:
+            return
+        if self.every == 1:
+            rows = slice(None)
+        else:
+            first = (-self._ticks) % self.every
+            rows = slice(first, n, self.every)
+        kept_truth = truth[rows]
+        k = kept_truth.shape[0]
+        self._truth[self._n:self._n + k] = kept_truth
+        if self._keep_sensors:
+            self._sensors[self._n:self._n + k] = sensors[rows]
+        self._n += k
+        self._ticks += n
+        self._last_kept = (self._ticks - 1) % self.every == 0
+        self._last_truth, self._last_sensors = truth[-1], sensors[-1]
+
+    def arrays(self) -> tuple[np.ndarray, np.ndarray]:
+        """(truth, sensors) as kept, the run's last tick included."""
+        n = self._n
+        if not self._last_kept and self._last_truth is not None:
+            self._truth[n] = self._last_truth
+            if self._keep_sensors:
+                self._sensors[n] = self._last_sensors
+            n += 1
+        sensors = self._sensors[:n] if self._keep_sensors else self._sensors
+        return self._truth[:n], sensors
+
+
 def run(scenario: Scenario, open_loop: tuple[float, float] | None = None,
-        controller: Controller | None = None) -> RunResult:
+        controller: Controller | None = None, truth_every: int = 1,
+        record_sensors: bool = True) -> RunResult:
     """Simulate a scenario closed-loop (or open-loop with fixed per-stride commands).
 
     Parameters
@@ -149,6 +205,17 @@ def run(scenario: Scenario, open_loop: tuple[float, float] | None = None,
         controller.
     controller : Controller, optional
         A prebuilt controller (replay tests, custom policies with the facade's interface).
+    truth_every : int
+        Keep every n-th tick of the ground truth (and of the sensors) in the result, plus
+        the last; 1 (default) keeps all. The simulation itself is unchanged; the stride table
+        and summary are computed from what is kept, so with n > 1 an apex is found on the
+        coarser grid (crater-mars, n = 10: apex heights within 0.08 mm of the full table,
+        apex speeds equal, run totals equal; tested to 0.5 mm) and a stride's work is counted
+        between kept ticks. For long runs: the result grows by 1/n of the full logs per
+        simulated second.
+    record_sensors : bool
+        Keep the sensor ticks in the result (False: an empty array; the controller still
+        sees every tick).
     """
     open_loop = open_loop if open_loop is not None else open_loop_command(scenario)
     plant = build_plant(scenario)
@@ -163,7 +230,8 @@ def run(scenario: Scenario, open_loop: tuple[float, float] | None = None,
     commands = [first]
     plant.set_command(first.touchdown_angle, first.stance_torque)
     n_total = int(round(scenario.duration_s * scenario.sensors.rate_hz)) + 1
-    parts_truth, parts_sens, parts_ev = [], [], []
+    recorder = Recorder(n_total, truth_every, record_sensors)
+    parts_ev = []
     status = "completed"
     done = 0
     progress = StallWatch() if ctrl is not None else None
@@ -180,8 +248,7 @@ def run(scenario: Scenario, open_loop: tuple[float, float] | None = None,
                 horizon = min(horizon, pending - done)
         seg = plant.advance(horizon)
         done += seg.sensors.shape[0]
-        parts_truth.append(seg.truth)
-        parts_sens.append(seg.sensors)
+        recorder.add(seg.truth, seg.sensors)
         parts_ev.append(seg.events)
         new = ctrl.process(as_received(seg.sensors)) if ctrl is not None else []
         if seg.status not in ("decision", "done"):
@@ -207,9 +274,8 @@ def run(scenario: Scenario, open_loop: tuple[float, float] | None = None,
         elif new:
             raise RuntimeError("controller detected a liftoff the motor driver did not")
     wall = time.perf_counter() - wall0
-    truth = np.concatenate(parts_truth)
-    result = RunResult(scenario, status, truth, np.concatenate(parts_sens),
-                       np.concatenate(parts_ev), commands,
+    truth, sensors = recorder.arrays()
+    result = RunResult(scenario, status, truth, sensors, np.concatenate(parts_ev), commands,
                        list(ctrl.stride_log) if ctrl is not None else [],
                        infeasible=list(ctrl.infeasible) if ctrl is not None else [],
                        wall_s=wall)

@@ -36,17 +36,24 @@ def _report(result, out: Path, fmt: str) -> int:
     return 0 if result.status == "completed" else 1
 
 
+def _recording(args: argparse.Namespace) -> dict:
+    """The runner's recording options from the command line."""
+    if args.truth_every < 1:
+        raise UsageError(f"--truth-every must be >= 1, got {args.truth_every}")
+    return {"truth_every": args.truth_every, "record_sensors": not args.no_sensors}
+
+
 def _simulate(args: argparse.Namespace) -> int:
     from monopod_bringup.runner import run
     sc = _load(args)
-    result = run(sc, open_loop=_open_loop(args.open_loop))
+    result = run(sc, open_loop=_open_loop(args.open_loop), **_recording(args))
     return _report(result, Path(args.out), args.format)
 
 
 def _run(args: argparse.Namespace) -> int:
     from monopod_bringup.runner import run
     sc = _load(args)
-    result = run(sc)
+    result = run(sc, **_recording(args))
     code = _report(result, Path(args.out), args.format)
     if args.plot:
         from monopod_tools.plots import plot_run
@@ -60,6 +67,11 @@ def _common(p: argparse.ArgumentParser, default_out: str) -> None:
     p.add_argument("--format", choices=["npz", "csv"], default="npz",
                    help="trajectory file format")
     p.add_argument("--duration", type=float, help="override duration_s [s]")
+    p.add_argument("--truth-every", type=int, default=1, metavar="N",
+                   help="keep every N-th tick of the trajectory (and the last); strides and "
+                        "summary are computed from what is kept (default 1: all)")
+    p.add_argument("--no-sensors", action="store_true",
+                   help="leave the sensor ticks out of the trajectory file")
 
 
 def register(sub: argparse._SubParsersAction) -> None:
