@@ -6,11 +6,18 @@ the world frame.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from monopod_msgs_py.samples import COL
+
+# Sensor-tick columns as plain ints for the kernel.
+_T, _FA, _FL, _GAM, _LEN, _LDOT, _GDOT = (
+    COL[k] for k in ("t", "force_axial", "force_lateral", "leg_angle", "leg_length",
+                     "leg_length_rate", "leg_angle_rate"))
 
 # Columns of the array built by :func:`stance_rows` (and of StanceLog.rows), as plain ints
 # for the numba kernels and as slices for numpy.
@@ -39,12 +46,32 @@ def world_force(force_axial: np.ndarray, force_lateral: np.ndarray,
 def stance_rows(ticks: np.ndarray, estimates: np.ndarray) -> np.ndarray:
     """Stance-log rows for ticks and their estimator output ``(n, 9)``."""
     ticks = np.atleast_2d(ticks)
-    gamma = ticks[:, COL["leg_angle"]]
-    return np.column_stack((
-        ticks[:, COL["t"]], estimates[:, 0:4], estimates[:, 4:8],
-        ticks[:, COL["leg_length"]], ticks[:, COL["leg_length_rate"]], gamma,
-        ticks[:, COL["leg_angle_rate"]],
-        world_force(ticks[:, COL["force_axial"]], ticks[:, COL["force_lateral"]], gamma)))
+    out = np.empty((ticks.shape[0], N_COLUMNS))
+    _fill_rows(ticks, np.atleast_2d(estimates), out)
+    return out
+
+
+@njit(cache=True)
+def _fill_rows(ticks: np.ndarray, estimates: np.ndarray, out: np.ndarray) -> None:
+    """:func:`stance_rows` in one pass (a column_stack of ten arrays cost ~30 us a stance).
+
+    The force is :func:`world_force` term by term; math.sin/cos here and np.sin/cos there
+    both call the C library on this machine's numpy (no AVX-512 SVML path), so the rows are
+    bit-identical to the numpy version.
+    """
+    for n in range(ticks.shape[0]):
+        gamma = ticks[n, _GAM]
+        s, c = math.sin(gamma), math.cos(gamma)
+        fa, fl = ticks[n, _FA], ticks[n, _FL]
+        out[n, T] = ticks[n, _T]
+        for j in range(8):
+            out[n, BODY_X + j] = estimates[n, j]
+        out[n, LEG_LENGTH] = ticks[n, _LEN]
+        out[n, LEG_LENGTH_RATE] = ticks[n, _LDOT]
+        out[n, LEG_ANGLE] = gamma
+        out[n, LEG_ANGLE_RATE] = ticks[n, _GDOT]
+        out[n, FORCE_X] = -fa * s + fl * c
+        out[n, FORCE_Y] = fa * c + fl * s
 
 
 @dataclass(frozen=True)

@@ -200,7 +200,9 @@ def run_point(scenario_data: dict, window_m: tuple[float, float] | None) -> dict
     Module-level so that Dask can ship it to worker processes.
     """
     from monopod_bringup.runner import run
-    result = run(scenario_mod.from_dict(scenario_data))
+    # A row needs the ground truth, not the sensor ticks: leaving them out of the result
+    # changes no figure and keeps a worker's memory down.
+    result = run(scenario_mod.from_dict(scenario_data), record_sensors=False)
     s = result.summary
     tracking = s.get("tracking", {}).get("vs_commanded", {})
     row = {
