@@ -12,6 +12,7 @@ Run: ``.venv/bin/python benchmarks/bench_physics.py``
 from __future__ import annotations
 
 import os
+import statistics
 import time
 
 import numpy as np
@@ -36,13 +37,21 @@ def _one_core() -> None:
 
 
 def realtime(sc: scenario.Scenario, open_loop: tuple[float, float] | None) -> tuple:
-    """Best-of-REPEATS real-time factor, status and simulated seconds of a runner run."""
+    """Real-time factors of REPEATS runner runs (run loop wall time, and the whole run's CPU
+    time: setup, loop, stride table), status, simulated seconds and strides."""
     run(sc.replace(duration_s=0.5), open_loop=open_loop)  # compile / load the numba cache
-    best, result = 0.0, None
+    loop, whole, result = [], [], None
     for _ in range(REPEATS):
+        cpu0 = time.thread_time()
         result = run(sc, open_loop=open_loop)
-        best = max(best, result.truth[-1, 0] / result.wall_s)
-    return best, result.status, float(result.truth[-1, 0]), len(result.strides)
+        whole.append(result.truth[-1, 0] / (time.thread_time() - cpu0))
+        loop.append(result.truth[-1, 0] / result.wall_s)
+    return loop, whole, result.status, float(result.truth[-1, 0]), len(result.strides)
+
+
+def _spread(factors: list[float]) -> str:
+    f = sorted(factors)
+    return f"min {f[0]:.0f} / median {statistics.median(f):.0f} / max {f[-1]:.0f}"
 
 
 def plant_for(sc: scenario.Scenario) -> Plant:
@@ -71,11 +80,15 @@ def main() -> None:
     sc = scenario.load("crater-mars")
     print(f"== (a) real-time factor, crater-mars, {sc.duration_s:.0f} s simulated, one core, "
           f"best of {REPEATS} ==")
+    print(f"  load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
     for label, cmd in (("closed loop (x-MP, runner)", None), ("open loop", OPEN_LOOP_COMMAND)):
-        rt, status, t_sim, strides = realtime(sc, cmd)
+        loop, whole, status, t_sim, strides = realtime(sc, cmd)
+        rt = max(loop)
         flag = "OK" if rt >= TARGET_RT else f"below the {TARGET_RT:.0f}x target"
         print(f"  {label:28s} {rt:8.0f}x real time  ({status}, {t_sim:.1f} s, "
               f"{strides} strides)  {flag}")
+        print(f"  {'':28s} run loop, wall: {_spread(loop)}; whole run (setup, loop, "
+              f"stride table), CPU time: {_spread(whole)}")
 
     print(f"\n== (b) vs solve_ivp, open loop {OPEN_LOOP_COMMAND}, first {ACCURACY_TICKS} ticks "
           f"({ACCURACY_TICKS / 1000:.1f} s) ==")

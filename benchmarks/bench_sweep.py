@@ -1,7 +1,9 @@
-"""Throughput of the Figs 8-9 gravity sweep: simulated seconds per wall second (target >= 1500).
+"""Sweep throughput: simulated seconds per wall second (target >= 1500 on 2 cores).
 
-Runs the experiment's sweep (crater, 35 gravities, 18 s each) on a Dask LocalCluster on
-loopback with one single-threaded worker per core. The cluster is started and every worker's
+Runs the Figs 8-9 gravity sweep (crater, 35 gravities, 18 s each) and the robustness campaign
+(``sweeps/robustness.yaml``: 900 runs of 30 s; target: under 30 s wall) on one Dask
+LocalCluster on loopback with one single-threaded worker per core; the workers keep their
+loaded numba code from run to run and rows stream to the table as runs finish. The cluster is started and every worker's
 numba kernels are loaded by a warm-up sweep first, so the figure measures the sweep itself;
 start-up is printed separately. The sum of simulated time includes runs that fell early.
 """
@@ -17,6 +19,7 @@ from distributed import Client
 from monopod_tools import experiments, sweep
 
 TARGET = 1500.0
+ROBUSTNESS = Path(__file__).resolve().parents[1] / "sweeps" / "robustness.yaml"
 
 
 def main() -> None:
@@ -32,17 +35,24 @@ def main() -> None:
             sweep.run_sweep(sweep.load_spec(warm), tmp_path / "warm.csv",
                             scheduler=cluster.scheduler_address, progress=False)
             startup = time.perf_counter() - t0
-            spec = sweep.load_spec(experiments.gravity_spec(tmp_path / "gravity-sweep"))
-            t1 = time.perf_counter()
-            table = sweep.run_sweep(spec, scheduler=cluster.scheduler_address, progress=False)
-            wall = time.perf_counter() - t1
+            print(f"workers: {workers}, cluster start + warm-up: {startup:.1f} s, load average "
+                  f"{os.getloadavg()[0]:.1f}")
+            specs = (("Figs 8-9 gravity sweep",
+                      experiments.gravity_spec(tmp_path / "gravity-sweep")),
+                     ("robustness campaign", ROBUSTNESS))
+            for label, spec_path in specs:
+                spec = sweep.load_spec(spec_path)
+                t1 = time.perf_counter()
+                table = sweep.run_sweep(spec, tmp_path / f"{spec_path.stem}.csv",
+                                        scheduler=cluster.scheduler_address, progress=False)
+                wall = time.perf_counter() - t1
+                sim = float(table["sim_s"].sum())
+                per_run = table["sim_s"] / table["wall_s"]
+                print(f"{label}: {len(table)} runs ({(table['status'] != 'completed').sum()} not "
+                      f"completed), simulated {sim:.0f} s in {wall:.1f} s wall: "
+                      f"{sim / wall:.0f} sim-s per wall-s (target >= {TARGET:.0f}); per-run "
+                      f"realtime factor median {per_run.median():.0f}")
             client.close()
-    sim = float(table["sim_s"].sum())
-    per_run = table["sim_s"] / table["wall_s"]
-    print(f"workers: {workers}, runs: {len(table)} ({(table['status'] != 'completed').sum()} "
-          f"not completed), cluster start + warm-up: {startup:.1f} s")
-    print(f"simulated {sim:.0f} s in {wall:.1f} s wall: {sim / wall:.0f} sim-s per wall-s "
-          f"(target >= {TARGET:.0f}); per-run realtime factor median {per_run.median():.0f}")
 
 
 if __name__ == "__main__":
