@@ -40,13 +40,15 @@ def realtime(sc: scenario.Scenario, open_loop: tuple[float, float] | None) -> tu
     """Real-time factors of REPEATS runner runs (run loop wall time, and the whole run's CPU
     time: setup, loop, stride table), status, simulated seconds and strides."""
     run(sc.replace(duration_s=0.5), open_loop=open_loop)  # compile / load the numba cache
-    loop, whole, result = [], [], None
+    loop, loop_cpu, whole, result = [], [], [], None
     for _ in range(REPEATS):
         cpu0 = time.thread_time()
         result = run(sc, open_loop=open_loop)
         whole.append(result.truth[-1, 0] / (time.thread_time() - cpu0))
         loop.append(result.truth[-1, 0] / result.wall_s)
-    return loop, whole, result.status, float(result.truth[-1, 0]), len(result.strides)
+        loop_cpu.append(result.truth[-1, 0] / result.cpu_s)
+    return (loop, loop_cpu, whole, result.status, float(result.truth[-1, 0]),
+            len(result.strides))
 
 
 def _spread(factors: list[float]) -> str:
@@ -82,13 +84,14 @@ def main() -> None:
           f"best of {REPEATS} ==")
     print(f"  load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
     for label, cmd in (("closed loop (x-MP, runner)", None), ("open loop", OPEN_LOOP_COMMAND)):
-        loop, whole, status, t_sim, strides = realtime(sc, cmd)
+        loop, loop_cpu, whole, status, t_sim, strides = realtime(sc, cmd)
         rt = max(loop)
         flag = "OK" if rt >= TARGET_RT else f"below the {TARGET_RT:.0f}x target"
         print(f"  {label:28s} {rt:8.0f}x real time  ({status}, {t_sim:.1f} s, "
               f"{strides} strides)  {flag}")
-        print(f"  {'':28s} run loop, wall: {_spread(loop)}; whole run (setup, loop, "
-              f"stride table), CPU time: {_spread(whole)}")
+        print(f"  {'':28s} run loop, wall: {_spread(loop)}")
+        print(f"  {'':28s} run loop, CPU time: {_spread(loop_cpu)}")
+        print(f"  {'':28s} whole run (setup, loop, stride table), CPU time: {_spread(whole)}")
 
     print(f"\n== (b) vs solve_ivp, open loop {OPEN_LOOP_COMMAND}, first {ACCURACY_TICKS} ticks "
           f"({ACCURACY_TICKS / 1000:.1f} s) ==")

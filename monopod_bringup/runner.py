@@ -56,6 +56,9 @@ class RunResult:
         Target changes clamped to the gait limits (commanded and effective targets).
     wall_s : float
         Wall-clock time of the simulation loop.
+    cpu_s : float
+        CPU time of this thread in the simulation loop (what the loop costs when the
+        machine is shared; not in the summary).
     """
 
     scenario: Scenario
@@ -69,6 +72,7 @@ class RunResult:
     summary: dict = field(default_factory=dict)
     infeasible: list[dict] = field(default_factory=list)
     wall_s: float = 0.0
+    cpu_s: float = 0.0
 
     def write(self, out_dir: str | Path, trajectory_format: str = "npz") -> Path:
         """Write trajectory (npz or csv), strides.csv, summary.json and scenario.yaml."""
@@ -235,7 +239,7 @@ def run(scenario: Scenario, open_loop: tuple[float, float] | None = None,
     status = "completed"
     done = 0
     progress = StallWatch() if ctrl is not None else None
-    wall0 = time.perf_counter()
+    wall0, cpu0 = time.perf_counter(), time.thread_time()
     while done < n_total:
         # A stride is a few hundred ticks; asking for more only allocates (and pages in)
         # output buffers that a decision leaves unused.
@@ -273,12 +277,12 @@ def run(scenario: Scenario, open_loop: tuple[float, float] | None = None,
             plant.set_command(cmd.touchdown_angle, cmd.stance_torque)
         elif new:
             raise RuntimeError("controller detected a liftoff the motor driver did not")
-    wall = time.perf_counter() - wall0
+    wall, cpu = time.perf_counter() - wall0, time.thread_time() - cpu0
     truth, sensors = recorder.arrays()
     result = RunResult(scenario, status, truth, sensors, np.concatenate(parts_ev), commands,
                        list(ctrl.stride_log) if ctrl is not None else [],
                        infeasible=list(ctrl.infeasible) if ctrl is not None else [],
-                       wall_s=wall)
+                       wall_s=wall, cpu_s=cpu)
     result.strides = stride_table(result, plant.terrain)
     result.summary = summarize(result, plant.terrain)
     return result
