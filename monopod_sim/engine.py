@@ -23,7 +23,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from monopod_sim.jit import kernel
+from monopod_sim.jit import inline_kernel, kernel
 
 from monopod_msgs_py import driver
 from monopod_msgs_py.samples import COL
@@ -111,7 +111,7 @@ MIN_STEP_S = 1e-13
 ROOT_TOL_S = 1e-12
 
 
-@kernel
+@inline_kernel
 def surface(x: float, table: np.ndarray, x0: float, dx: float) -> tuple:
     """Undeformed height, tan(phi) and node index at x (linear between nodes)."""
     n = table.shape[0]
@@ -131,7 +131,7 @@ def surface(x: float, table: np.ndarray, x0: float, dx: float) -> tuple:
     return y, tan_phi, cell
 
 
-@kernel
+@inline_kernel
 def touchdown_gap(s: np.ndarray, table: np.ndarray, x0: float, dx: float,
                   memory: np.ndarray) -> float:
     """Penetration of the foot below the deformed surface under it (>= 0: in contact)."""
@@ -140,7 +140,7 @@ def touchdown_gap(s: np.ndarray, table: np.ndarray, x0: float, dx: float,
     return -cphi * (s[S_YF] - y) - memory[cell, MEM_YE]
 
 
-@kernel
+@inline_kernel
 def hole_gap(s: np.ndarray, h: np.ndarray, table: np.ndarray, x0: float, dx: float,
              memory: np.ndarray) -> float:
     """Penetration of the foot below the bottom of the footprint it just left."""
@@ -356,14 +356,18 @@ def apply_event(kind: int, t: float, s: np.ndarray, h: np.ndarray, p: np.ndarray
 def integrate_interval(t: float, t_end: float, s: np.ndarray, h: np.ndarray, p: np.ndarray,
                        table: np.ndarray, x0: float, dx: float, memory: np.ndarray,
                        dt_try: np.ndarray, w: np.ndarray, events: np.ndarray,
-                       c: np.ndarray, scratch: np.ndarray, kinds: np.ndarray) -> int:
+                       c: np.ndarray, scratch: np.ndarray, kinds: np.ndarray,
+                       w0_valid: bool) -> int:
     """Integrate from t to t_end with the hybrid events; returns a kernel status code.
 
     ``w[0]`` is rhs(s) on return (the left-limit derivative at t_end, used by the IMU);
-    ``scratch`` (4 x N_S) and ``kinds`` are work space, allocated once per :func:`advance`.
+    ``w0_valid``: it already is rhs(s) for the current ``h`` on entry (the held torque did
+    not change), so the first stage is not evaluated again. ``scratch`` (4 x N_S) and
+    ``kinds`` are work space, allocated once per :func:`advance`.
     """
     s_new, tmp, v_old, v_new = scratch[0], scratch[1], scratch[2], scratch[3]
-    rhs(s, h, p, w[0])
+    if not w0_valid:
+        rhs(s, h, p, w[0])
     rtol, atol = p[P_RTOL], p[P_ATOL]
     fresh = True  # event values at s must be (re)computed
     while t_end - t > MIN_STEP_S:
@@ -425,14 +429,14 @@ def integrate_interval(t: float, t_end: float, s: np.ndarray, h: np.ndarray, p: 
     return ST_DONE
 
 
-@kernel
+@inline_kernel
 def tick_time(tick: int, p: np.ndarray) -> float:
     """Time of sensor tick ``tick`` [s]: k / rate, which round-trips exactly through a
     nanosecond ROS stamp (k * (1 / rate) does not)."""
     return tick / p[P_RATE]
 
 
-@kernel
+@inline_kernel
 def quantize(value: float, resolution: float) -> float:
     """Encoder reading with the given resolution (0 = exact)."""
     if resolution <= 0.0:
@@ -555,10 +559,15 @@ def advance(s: np.ndarray, h: np.ndarray, c: np.ndarray, last_row: np.ndarray,
                 c[C_STRIDE] += 1
                 if stop_on_decision:
                     return ST_DECISION
-        h[H_TAU] = driver_torque(last_row, c[C_IN_CONTACT] == 1, cmd, p)
+        tau = driver_torque(last_row, c[C_IN_CONTACT] == 1, cmd, p)
+        # w[0] = rhs(s) for the held torque (FSAL of the last step, or the rhs after an event):
+        # with the same torque (a stance tick: constant tau_s) it is reused as it is. The
+        # sign test keeps -0.0 and 0.0 apart, so reuse is bit-identical to re-evaluating.
+        same_tau = tau == h[H_TAU] and math.copysign(1.0, tau) == math.copysign(1.0, h[H_TAU])
+        h[H_TAU] = tau
         status = integrate_interval(t, tick_time(c[C_TICK] + 1, p), s, h, p, table, x0, dx,
                                     memory, dt_try, w, events_out, c, scratch,
-                                    kinds)
+                                    kinds, same_tau)
         if status != ST_DONE:
             return status
         c[C_TICK] += 1

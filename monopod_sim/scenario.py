@@ -37,8 +37,9 @@ from monopod_sim.terrain import TerrainSpec
 PRESET_PACKAGE = "monopod_sim.scenarios"
 MAX_DURATION_S = 3600.0
 """Longest run a scenario may ask for [s]. The headless runner keeps every tick's ground truth
-and sensor row in memory (~0.3 MB per simulated second at 1 kHz), so an hour is ~1 GB; a
-longer run needs a streaming runner (issue 14)."""
+and sensor row in memory (~0.3 MB per simulated second at 1 kHz), so an hour is ~1 GB
+(decimated, ``truth_every`` / ``record_sensors``, far less); a longer bound needs a runner
+that streams to disk."""
 
 
 class ScenarioError(ValueError):
