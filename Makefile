@@ -14,11 +14,12 @@ export ROS_LOG_DIR ?= $(shell mktemp -d /tmp/monopod-roslog.XXXXXX)
 
 venv: $(STAMP)
 
-$(STAMP): requirements.txt setup.py
+$(STAMP): requirements.txt setup.py tools/tf2_msgs/build.sh tools/tf2_msgs/requirements-build.txt
 	@command -v $(PYTHON) >/dev/null || { echo "need $(PYTHON) on PATH (Python 3.11)"; exit 2; }
 	$(PYTHON) -m venv $(VENV)
 	$(VENV)/bin/pip install -q -r requirements.txt
 	$(VENV)/bin/pip install -q --no-deps --no-build-isolation -e .
+	tools/tf2_msgs/build.sh $(VENV)   # /tf's type: no tf2_msgs wheel on the index
 	touch $(STAMP)
 
 demo: $(STAMP)
