@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 import rclpy
-from geometry_msgs.msg import WrenchStamped
+from geometry_msgs.msg import PointStamped, WrenchStamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock, ClockType
@@ -121,6 +121,9 @@ class ControllerNode(Node):
             JointState, topics.STRIDE_COMMAND.name, topics.STRIDE_COMMAND.qos.profile())
         self._estimate_pub = self.create_publisher(
             Odometry, topics.STATE_ESTIMATE.name, topics.STATE_ESTIMATE.qos.profile())
+        self._prediction_pub = self.create_publisher(
+            PointStamped, topics.PREDICTED_TOUCHDOWN.name,
+            topics.PREDICTED_TOUCHDOWN.qos.profile())
         sensor_qos = dataclasses.replace(topics.SENSOR_QOS, depth=SENSOR_QUEUE_DEPTH).profile()
         for slot, (topic, cls) in enumerate(zip(topics.SENSOR_TOPICS,
                                                 (WrenchStamped, JointState, Imu))):
@@ -185,8 +188,21 @@ class ControllerNode(Node):
     def _publish_command(self, cmd: StrideCommand) -> None:
         self.commands.append(cmd)
         self._command_pub.publish(convert.command_to_msg(cmd))
+        self._publish_prediction(cmd)
         self.get_logger().debug(f"stride {cmd.stride} at t={cmd.t:.3f} s: gamma_td="
                                 f"{cmd.touchdown_angle:.4f} rad, tau_s={cmd.stance_torque:.3f} N m")
+
+    def _publish_prediction(self, cmd: StrideCommand) -> None:
+        """The stride's predicted touchdown point, for viewers (x-MP only logs one)."""
+        log = self.controller.stride_log
+        if not log or log[-1].get("stride") != cmd.stride or "predicted_td_x" not in log[-1]:
+            return
+        msg = PointStamped()
+        msg.header.stamp = convert.seconds_to_time(cmd.t)
+        msg.header.frame_id = topics.PREDICTED_TOUCHDOWN.frame_id
+        msg.point.x, msg.point.z = (float(log[-1][k]) for k in ("predicted_td_x",
+                                                                "predicted_td_y"))
+        self._prediction_pub.publish(msg)
 
     # --- diagnostics ---------------------------------------------------------------------
     def _check_streams(self) -> None:

@@ -28,6 +28,8 @@ MARKER_RATE_HZ = 30.0
 FRAME_ODOM = "odom"
 FRAME_BASE = "base_link"
 FRAME_FOOT_SENSOR = "foot_sensor"
+FRAME_LEG = "leg"
+FRAME_FOOT = "foot"
 
 JOINT_NAMES: tuple[str, str] = ("leg_angle", "leg_length")
 """Order of the joints in ``/monopod/joint_states`` (receivers must still look up by name)."""
@@ -102,8 +104,13 @@ COMMAND_QOS = QosSpec(reliability="reliable", durability="transient_local", dept
 SENSOR_WRITER_DEPTH = 1000
 DIAGNOSTIC_QOS = QosSpec(reliability="reliable", durability="volatile", depth=100)
 VIZ_QOS = QosSpec(reliability="reliable", durability="volatile", depth=10)
-# Matches rclcpp/rclpy's ClockQoS, which the time source subscribes with.
-CLOCK_QOS = QosSpec(reliability="best_effort", durability="volatile", depth=1)
+# Reliable so that a recorder gets every tick; a reliable writer also matches the
+# best-effort, depth-1 ClockQoS that rclcpp/rclpy time sources subscribe with.
+CLOCK_QOS = QosSpec(reliability="reliable", durability="volatile", depth=1)
+# As robot_state_publisher: the description is latched for late joiners (RViz, Foxglove).
+DESCRIPTION_QOS = QosSpec(reliability="reliable", durability="transient_local", depth=1)
+# As tf2_ros.TransformBroadcaster (reliable, volatile, depth 100).
+TF_QOS = QosSpec(reliability="reliable", durability="volatile", depth=100)
 
 
 @dataclass(frozen=True)
@@ -171,12 +178,24 @@ MARKERS = Topic("/monopod/markers", "visualization_msgs/msg/MarkerArray", VIZ_QO
                 MARKER_RATE_HZ, FRAME_ODOM, Direction.VIZ)
 CLOCK = Topic("/clock", "rosgraph_msgs/msg/Clock", CLOCK_QOS, SENSOR_RATE_HZ, "",
               Direction.CLOCK)
+# Robot-side visualization (monopod_viz.node, any driver): the URDF, the transforms from the
+# measured joint states and the estimated body state, and overlays from the measurements.
+ROBOT_DESCRIPTION = Topic("/robot_description", "std_msgs/msg/String", DESCRIPTION_QOS, None,
+                          "", Direction.VIZ)
+TF = Topic("/tf", "tf2_msgs/msg/TFMessage", TF_QOS, ESTIMATE_RATE_HZ, FRAME_ODOM, Direction.VIZ)
+ROBOT_MARKERS = Topic("/monopod/robot_markers", "visualization_msgs/msg/MarkerArray", VIZ_QOS,
+                      MARKER_RATE_HZ, FRAME_ODOM, Direction.VIZ)
+# The controller's predicted touchdown point of the coming stride (x-MP eqs 18-23), one per
+# stride, stamped with the decision tick; latched like the command it belongs to.
+PREDICTED_TOUCHDOWN = Topic("/monopod/predicted_touchdown", "geometry_msgs/msg/PointStamped",
+                            COMMAND_QOS, None, FRAME_ODOM, Direction.ESTIMATE)
 
 SENSOR_TOPICS: tuple[Topic, ...] = (FOOT_FORCE, JOINT_STATES, IMU)
 """What a hardware driver must publish, once each per tick, with identical stamps."""
 COMMAND_TOPICS: tuple[Topic, ...] = (STRIDE_COMMAND,)
 """What a hardware driver must subscribe to."""
 ALL_TOPICS: tuple[Topic, ...] = (FOOT_FORCE, JOINT_STATES, IMU, STRIDE_COMMAND, STATE_ESTIMATE,
-                                 GROUND_TRUTH, GROUND_TRUTH_TERRAIN, MARKERS, CLOCK)
+                                 GROUND_TRUTH, GROUND_TRUTH_TERRAIN, MARKERS, CLOCK,
+                                 ROBOT_DESCRIPTION, TF, ROBOT_MARKERS, PREDICTED_TOUCHDOWN)
 BY_NAME: dict[str, Topic] = {t.name: t for t in ALL_TOPICS}
 """Topic lookup by name."""

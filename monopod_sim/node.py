@@ -39,14 +39,14 @@ from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState
-from std_msgs.msg import ColorRGBA
-from visualization_msgs.msg import Marker, MarkerArray
+from visualization_msgs.msg import MarkerArray
 
 from monopod_msgs_py import convert, topics
 from monopod_sim import engine, scenario as scenario_mod
 from monopod_sim.plant import Plant, Segment
 from monopod_sim.scenario import Scenario, ScenarioError
-from monopod_sim.terrain import MEM_I, MEM_YE, T_Y
+from monopod_sim.terrain import MEM_I, MEM_YE, T_KG, T_Y
+from monopod_viz import markers as viz_markers
 
 MODES = ("lockstep", "realtime")
 EXECUTORS = {"events": EventsExecutor, "single_threaded": SingleThreadedExecutor}
@@ -58,6 +58,7 @@ LOCKSTEP_CHUNK_TICKS = 20
 MARKER_HALF_WINDOW_M = 1.5   # terrain and footprints drawn this far around the body
 ACK_TIMEOUT_S = 2.0
 TR = {name: i for i, name in enumerate(engine.TRUTH_FIELDS)}
+EV_X_G, EV_Y_G = 10, 11    # event columns of the ground contact point (engine.N_EV_COLS)
 EXIT_OK, EXIT_RUN_FAILED, EXIT_BAD_PARAMETERS = 0, 1, 2
 
 
@@ -81,10 +82,6 @@ def _nest(leaves: dict[str, Any]) -> dict:
             node = node.setdefault(p, {})
         node[last] = value
     return out
-
-
-def _color(r: float, g: float, b: float, a: float = 1.0) -> ColorRGBA:
-    return ColorRGBA(r=r, g=g, b=b, a=a)
 
 
 class SimulatorNode(Node):
@@ -156,8 +153,10 @@ class SimulatorNode(Node):
         self._truth_every = max(1, round(self.rate_hz / truth_rate))
         self._marker_every = max(1, round(self.rate_hz / marker_rate))
         # Built once: making ~300 Points per marker message would cost ~2 ms each time.
-        self._ground_points = [Point(x=float(x), z=float(y)) for x, y in
-                               zip(self.plant.terrain.x_m, self.plant.terrain.table[:, T_Y])]
+        terrain = self.plant.terrain
+        self._ground_points = viz_markers.points(terrain.x_m, terrain.table[:, T_Y])
+        self._ground_colors = viz_markers.colors(viz_markers.soil_rgb(terrain.table[:, T_KG]))
+        self._touchdowns: list[Point] = []     # true touchdown points so far (events)
         noise = sc.sensors
         self._imu_cov = convert.ImuCovariance(
             accel_variance=(noise.accel_std_mps2 ** 2, 0.0, noise.accel_std_mps2 ** 2),
@@ -168,8 +167,9 @@ class SimulatorNode(Node):
         self._pubs = [self.create_publisher(
             cls, t.name, dataclasses.replace(t.qos, depth=topics.SENSOR_WRITER_DEPTH).profile())
             for cls, t in zip((WrenchStamped, JointState, Imu), topics.SENSOR_TOPICS)]
-        self._clock_pub = self.create_publisher(Clock, topics.CLOCK.name,
-                                                topics.CLOCK.qos.profile())
+        # Reliable with a deep history, so that a recorder gets every tick (docs/bags.md).
+        self._clock_pub = self.create_publisher(Clock, topics.CLOCK.name, dataclasses.replace(
+            topics.CLOCK.qos, depth=topics.SENSOR_WRITER_DEPTH).profile())
         self._truth_pub = self.create_publisher(Odometry, topics.GROUND_TRUTH.name,
                                                 topics.GROUND_TRUTH.qos.profile())
         self._terrain_pub = self.create_publisher(
@@ -275,6 +275,8 @@ class SimulatorNode(Node):
         length = np.hypot(tr[:, TR["x_ft"]] - tr[:, TR["x"]], tr[:, TR["y_ft"]] - tr[:, TR["y"]])
         spring = robot.leg_stiffness_N_per_m * (robot.leg_rest_length_m - length)
         tau = tr[:, TR["tau"]]
+        for ev in seg.events[seg.events[:, 0] == engine.EV_TOUCHDOWN]:
+            self._touchdowns.append(Point(x=float(ev[EV_X_G]), z=float(ev[EV_Y_G])))
         for i, row in enumerate(seg.sensors):
             for pub, msg in zip(self._pubs, convert.tick_to_msgs(
                     row, (tau[i], spring[i]), self._imu_cov)):
@@ -290,38 +292,22 @@ class SimulatorNode(Node):
                 self._marker_pub.publish(self._markers(t, tr[i]))
 
     def _markers(self, t: float, truth: np.ndarray) -> MarkerArray:
-        stamp = convert.seconds_to_time(t)
-        body = Point(x=float(truth[TR["x"]]), z=float(truth[TR["y"]]))
-        foot = Point(x=float(truth[TR["x_ft"]]), z=float(truth[TR["y_ft"]]))
-
-        def marker(ident: int, kind: int, scale: float, color: ColorRGBA) -> Marker:
-            m = Marker(id=ident, type=kind, action=Marker.ADD, color=color)
-            m.header.stamp = stamp
-            m.header.frame_id = topics.FRAME_ODOM
-            m.ns = "monopod"
-            m.pose.orientation.w = 1.0
-            m.scale.x = m.scale.y = m.scale.z = scale
-            return m
-
-        body_m = marker(0, Marker.SPHERE, 0.08, _color(0.2, 0.4, 0.9))
-        body_m.pose.position = body
-        leg = marker(1, Marker.LINE_LIST, 0.015, _color(0.3, 0.3, 0.3))
-        leg.points = [body, foot]
-        foot_m = marker(2, Marker.SPHERE, 0.03, _color(0.9, 0.3, 0.1))
-        foot_m.pose.position = foot
+        """Terrain (soil colours), footprints, true touchdowns and body around the robot."""
+        x, y = float(truth[TR["x"]]), float(truth[TR["y"]])
         terrain = self.plant.terrain
-        lo, hi = np.searchsorted(terrain.x_m, [body.x - MARKER_HALF_WINDOW_M,
-                                               body.x + MARKER_HALF_WINDOW_M])
-        xs, ys = terrain.x_m[lo:hi], terrain.table[lo:hi, T_Y]
-        ground = marker(3, Marker.LINE_STRIP, 0.01, _color(0.55, 0.4, 0.25))
-        ground.points = self._ground_points[lo:hi]
+        lo, hi = np.searchsorted(terrain.x_m, [x - MARKER_HALF_WINDOW_M,
+                                               x + MARKER_HALF_WINDOW_M])
         # Footprints: cells with impacts, drawn at their permanent depth (terrain memory).
         mem = terrain.memory[lo:hi]
         hit = mem[:, MEM_I] > 0
-        prints = marker(4, Marker.CUBE_LIST, terrain.dx_m, _color(0.9, 0.8, 0.1))
-        prints.points = [Point(x=float(x), z=float(y - ye))
-                         for x, y, ye in zip(xs[hit], ys[hit], mem[hit, MEM_YE])]
-        return MarkerArray(markers=[body_m, leg, foot_m, ground, prints])
+        depth = mem[hit, MEM_YE]
+        prints = viz_markers.points(terrain.x_m[lo:hi][hit],
+                                    terrain.table[lo:hi, T_Y][hit] - depth)
+        view = [p for p in self._touchdowns if abs(p.x - x) <= MARKER_HALF_WINDOW_M]
+        return viz_markers.sim_markers(
+            convert.seconds_to_ns(t), (x, y), (float(truth[TR["x_ft"]]), float(truth[TR["y_ft"]])),
+            self._ground_points[lo:hi], self._ground_colors[lo:hi], prints,
+            viz_markers.colors(viz_markers.footprint_rgb(depth)), terrain.dx_m, view)
 
     # --- the run -----------------------------------------------------------------------
     def run(self, executor: Executor) -> int:

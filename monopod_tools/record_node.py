@@ -1,8 +1,11 @@
 """Recorder node: subscribes to contract topics and writes a rosbag2 MCAP bag.
 
-Messages are stored as received (raw CDR, no decoding), with ``log_time`` = receive time (system
-clock, as rmw stamps it) and ``publish_time`` = the message's header stamp, read straight from
-the CDR bytes (messages without a leading stamp, e.g. ``MarkerArray``, use the receive time).
+Messages are stored as received (raw CDR, no decoding), with ``log_time`` = the message's
+header stamp (sim time on a simulator graph), read straight from the CDR bytes, so that viewers
+(Foxglove's timeline, ``ros2 bag play``) show the signals of one instant together; arrays of
+stamped messages (``MarkerArray``, ``TFMessage``) use their first element's stamp, messages
+without any stamp (``/robot_description``) the newest stamp recorded so far. ``publish_time`` =
+the recorder's wall-clock receive time (:mod:`monopod_viz.bag_time`).
 The EventsExecutor cannot deliver rmw message info, hence no source timestamps. SIGINT / SIGTERM close the bag properly; after a SIGKILL the bag loses at most one open
 chunk and :func:`monopod_tools.bag.recover` rebuilds it.
 """
@@ -22,22 +25,13 @@ from rclpy.parameter import Parameter
 
 from monopod_msgs_py import topics as contract
 from monopod_tools.bag import BagError, BagWriter
-from monopod_tools.bag.cdr import stamp_ns
 from monopod_tools.bag.writer import DEFAULT_CHUNK_SIZE
+from monopod_viz import bag_time
 
 
 # Ten seconds of ticks: a recorder starved of CPU on a loaded machine fell more than a second
 # behind a lockstep simulator and lost the samples its queue could not hold.
 _RECORD_DEPTH = 10_000
-_STAMP_TYPES = ("std_msgs/Header", "builtin_interfaces/Time")
-
-
-def _starts_with_stamp(msg_class: type) -> bool:
-    """Whether the CDR of a type starts with a ``builtin_interfaces/Time`` (own or header's)."""
-    first = next(iter(msg_class.get_fields_and_field_types().values()))
-    return first in _STAMP_TYPES
-
-
 class BagRecorder(Node):
     """Records a list of contract topics into one bag directory.
 
@@ -67,6 +61,7 @@ class BagRecorder(Node):
                            f"(known: {', '.join(contract.BY_NAME)})")
         output = output or time.strftime("monopod_%Y%m%d-%H%M%S", time.gmtime())
         self.bag = BagWriter(output, chunk_size=chunk_size)
+        self._latest_stamp = [0]   # newest header stamp so far [ns], for unstamped messages
         # Sensor topics last: the simulator starts once the recorder is on them, and the
         # earlier subscriptions (stride commands above all) have then had time to match.
         for name in sorted(names, key=lambda n: contract.BY_NAME[n].direction
@@ -83,11 +78,16 @@ class BagRecorder(Node):
     def _writer_for(self, name: str):
         write = self.bag.write
         clock = time.time_ns
-        if not _starts_with_stamp(contract.BY_NAME[name].msg_class()):
-            return lambda data: write(name, data, clock())
+        stamp_of = bag_time.stamp_reader(contract.BY_NAME[name].msg_class())
+        latest = self._latest_stamp
 
         def on_message(data: bytes) -> None:
-            write(name, data, clock(), stamp_ns(data))
+            ns = stamp_of(data)
+            if ns is None:
+                ns = latest[0]
+            elif ns > latest[0]:
+                latest[0] = ns
+            write(name, data, ns, clock())
         return on_message
 
     def close(self) -> None:

@@ -1,0 +1,58 @@
+"""Which time a bag logs a message at: its header stamp, read from the CDR bytes.
+
+Foxglove's timeline and ``ros2 bag play`` run on MCAP ``log_time``. Logging the recorder's
+wall-clock receive time put signals of one instant seconds apart in a viewer (the 1 kHz sensor
+topics lag a loaded recorder), so the recorder logs the header stamp -- sim time on a
+simulator graph -- and keeps the receive time as ``publish_time``.
+"""
+from __future__ import annotations
+
+import struct
+from typing import Callable
+
+_STAMP_TYPES = ("std_msgs/Header", "builtin_interfaces/Time")
+_ENCAPSULATION = 4
+_LE = {True: struct.Struct("<iI"), False: struct.Struct(">iI")}
+_COUNT = {True: struct.Struct("<I"), False: struct.Struct(">I")}
+
+
+def _leading(data: bytes, offset: int) -> int:
+    sec, nanosec = _LE[data[1] == 1].unpack_from(data, offset)
+    return sec * 1_000_000_000 + nanosec
+
+
+def stamped_first(data: bytes) -> int:
+    """Stamp of a message whose first field is a ``Header`` or a ``Time`` [ns]."""
+    return _leading(data, _ENCAPSULATION)
+
+
+def stamped_sequence_first(data: bytes) -> int | None:
+    """Stamp of the first element of a message that is a sequence of stamped messages
+    (``MarkerArray``, ``TFMessage``); None when the sequence is empty."""
+    (count,) = _COUNT[data[1] == 1].unpack_from(data, _ENCAPSULATION)
+    return _leading(data, _ENCAPSULATION + 4) if count else None
+
+
+def _first_type(msg_class: type) -> str:
+    return next(iter(msg_class.get_fields_and_field_types().values()))
+
+
+def stamp_reader(msg_class: type) -> Callable[[bytes], int | None]:
+    """A function giving the log time of a CDR message of ``msg_class`` [ns], None if unstamped.
+
+    Parameters
+    ----------
+    msg_class : type
+        The rclpy message class (its field table tells where the stamp is).
+    """
+    first = _first_type(msg_class)
+    if first in _STAMP_TYPES:
+        return stamped_first
+    if first.startswith("sequence<") and "/" in first:
+        element = first[len("sequence<"):-1]
+        package, name = element.split("/")
+        import importlib
+        cls = getattr(importlib.import_module(f"{package}.msg"), name)
+        if _first_type(cls) in _STAMP_TYPES:
+            return stamped_sequence_first
+    return lambda data: None

@@ -1,0 +1,118 @@
+"""ROS 2 graph -> Foxglove bridge: every contract topic, as received, over the Foxglove
+WebSocket protocol (``monopod launch ... --foxglove``).
+
+Subscribes to each topic of :data:`monopod_msgs_py.topics.ALL_TOPICS` with raw (CDR)
+delivery and forwards the bytes unchanged with log time = header stamp
+(:mod:`monopod_viz.bag_time`), so Foxglove's timeline runs on sim time. Sensor topics are
+read best effort: a viewer needs no back-pressure on the driver, and a slow WebSocket client
+loses frames, not ticks of the graph. Latched topics (transient local) are re-sent to every
+new client.
+
+Run: ``python -m monopod_viz.bridge_node --ros-args -p port:=8765`` (console script
+``monopod_foxglove``).
+"""
+from __future__ import annotations
+
+import dataclasses
+import sys
+from typing import Any
+
+import rclpy
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.executors import ExternalShutdownException
+from rclpy.experimental import EventsExecutor
+from rclpy.node import Node
+
+from monopod_msgs_py import topics
+from monopod_viz import bag_time
+from monopod_viz.foxglove_live import DEFAULT_HOST, DEFAULT_PORT, LiveServer
+
+NODE_NAME = "monopod_foxglove"
+EXIT_OK, EXIT_BAD_PARAMETERS = 0, 2
+
+
+class FoxgloveBridge(Node):
+    """See the module docstring.
+
+    Parameters (ROS)
+    ----------------
+    port : int
+        WebSocket port (8765; 0 = any free port, logged).
+    host : str
+        Interface to bind (127.0.0.1).
+    topics : list of str
+        Topics to serve (default every contract topic).
+    """
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__(NODE_NAME, **kwargs)
+        port = self.declare_parameter("port", DEFAULT_PORT, ParameterDescriptor(
+            description="WebSocket port", read_only=True)).value
+        host = self.declare_parameter("host", DEFAULT_HOST, ParameterDescriptor(
+            description="interface to bind", read_only=True)).value
+        names = self.declare_parameter("topics", [t.name for t in topics.ALL_TOPICS],
+                                       ParameterDescriptor(description="topics to serve",
+                                                           read_only=True)).value
+        unknown = [n for n in names if n not in topics.BY_NAME]
+        if unknown:
+            raise ValueError(f"parameter topics: not contract topics: {', '.join(unknown)}")
+        self.server = LiveServer(port=port, host=host)
+        self._latest = [0]
+        for name in names:
+            topic = topics.BY_NAME[name]
+            qos = topic.qos
+            if topic.direction is topics.Direction.SENSOR:
+                qos = dataclasses.replace(qos, reliability="best_effort")
+            self.server.add_topic(name, topic.ros_type,
+                                  latched=qos.durability == "transient_local")
+            self.create_subscription(topic.msg_class(), name, self._forwarder(topic),
+                                     qos.profile(), raw=True)
+        self.forwarded = 0
+        self.get_logger().info(f"Foxglove WebSocket server on ws://{host}:{self.server.port} "
+                               f"serving {len(names)} topics")
+
+    def _forwarder(self, topic: topics.Topic):
+        stamp_of = bag_time.stamp_reader(topic.msg_class())
+        log = self.server.log
+        latest = self._latest
+        name = topic.name
+
+        def forward(data: bytes) -> None:
+            ns = stamp_of(data)
+            if ns is None:
+                ns = latest[0]
+            elif ns > latest[0]:
+                latest[0] = ns
+            log(name, data, ns)
+            self.forwarded += 1
+        return forward
+
+
+def main(args: list[str] | None = None) -> int:
+    """Console script ``monopod_foxglove``: 0 on a clean stop, 2 on bad parameters."""
+    rclpy.init(args=sys.argv if args is None else args)
+    node = None
+    executor = EventsExecutor()
+    try:
+        try:
+            node = FoxgloveBridge()
+        except (ValueError, OSError, RuntimeError, rclpy.exceptions.ParameterException) as exc:
+            print(f"{NODE_NAME}: {exc}", file=sys.stderr)
+            return EXIT_BAD_PARAMETERS
+        executor.add_node(node)
+        while rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)
+            node.server.poll()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        executor.shutdown()
+        if node is not None:
+            node.server.close()
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return EXIT_OK
+
+
+if __name__ == "__main__":
+    sys.exit(main())

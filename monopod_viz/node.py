@@ -1,0 +1,183 @@
+"""Robot state publisher and robot-side markers: the 3-D view from the robot's own topics.
+
+Works with any driver (simulator or hardware): it reads only the contract's sensor topics,
+the controller's state estimate and predicted touchdown point, and publishes
+
+* ``/robot_description`` (std_msgs/String, transient local): the URDF of
+  :mod:`monopod_viz.description` for the ``robot.*`` parameters (or ``description_file``);
+* ``/tf`` (tf2_msgs/TFMessage): odom -> base_link -> leg -> foot -> foot_sensor from the
+  *measured* joint states and the body state of ``body_topic`` (default the estimate), one
+  message per body state with the joint state of the same stamp (robot_state_publisher's job;
+  that node is C++ and not installable from the package index);
+* ``/monopod/robot_markers``: force arrow, estimated body, predicted and measured touchdown
+  points (:func:`monopod_viz.markers.robot_markers`) at ``marker_rate_hz`` of stamp time.
+
+Run: ``python -m monopod_viz.node --ros-args -p robot.body_mass_kg:=4.0`` (console script
+``monopod_viz``).
+"""
+from __future__ import annotations
+
+import dataclasses
+import sys
+from pathlib import Path
+from typing import Any
+
+import rclpy
+from geometry_msgs.msg import Point, PointStamped, WrenchStamped
+from nav_msgs.msg import Odometry
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.executors import ExternalShutdownException
+from rclpy.experimental import EventsExecutor
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import String
+from tf2_msgs.msg import TFMessage
+from visualization_msgs.msg import MarkerArray
+
+from monopod_msgs_py import contact_rule, convert, topics
+from monopod_msgs_py.robot import RobotParams
+from monopod_tools.bag import cdr
+from monopod_viz import description, kinematics, markers
+from monopod_viz.tf_stream import TfPairer, tf_message
+
+NODE_NAME = "monopod_viz"
+BODY_TOPICS = (topics.STATE_ESTIMATE.name, topics.GROUND_TRUTH.name)
+MAX_TOUCHDOWNS = 12          # touchdown points drawn (the latest ones)
+EXIT_OK, EXIT_BAD_PARAMETERS = 0, 2
+
+
+class RobotVizNode(Node):
+    """See the module docstring.
+
+    Parameters (ROS)
+    ----------------
+    robot.<field> : float
+        :class:`~monopod_msgs_py.robot.RobotParams` fields for the generated URDF.
+    description_file : str
+        URDF file to publish instead of the generated one ("" = generate).
+    body_topic : str
+        Odometry topic giving odom -> base_link: the estimate (default) or, in simulation,
+        ``/monopod/ground_truth``.
+    marker_rate_hz : float
+        Marker rate in stamp (sim) time [Hz].
+    force_scale_m_per_N : float
+        Length of the force arrow per newton [m/N].
+    """
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__(NODE_NAME, **kwargs)
+        defaults = RobotParams()
+        values = {f.name: self._param(f"robot.{f.name}", float(getattr(defaults, f.name)),
+                                      f"robot parameter {f.name} for the URDF")
+                  for f in dataclasses.fields(RobotParams)}
+        self.robot = RobotParams(**values)
+        path = self._param("description_file", "", "URDF to publish (empty: generate)")
+        self.body_topic = self._param("body_topic", topics.STATE_ESTIMATE.name,
+                                      "odometry topic for odom -> base_link")
+        rate = self._param("marker_rate_hz", topics.MARKER_RATE_HZ, "marker rate [Hz]")
+        self.force_scale = self._param("force_scale_m_per_N", markers.FORCE_SCALE_M_PER_N,
+                                       "force arrow length per newton [m/N]")
+        if self.body_topic not in BODY_TOPICS:
+            raise ValueError(f"parameter body_topic: one of {', '.join(BODY_TOPICS)}, got "
+                             f"{self.body_topic!r}")
+        if not rate > 0:
+            raise ValueError(f"parameter marker_rate_hz must be > 0, got {rate}")
+        self._marker_period_ns = round(1e9 / rate)
+        self.urdf = Path(path).read_text() if path else description.urdf(self.robot)
+
+        self._description_pub = self.create_publisher(
+            String, topics.ROBOT_DESCRIPTION.name, topics.ROBOT_DESCRIPTION.qos.profile())
+        self._description_pub.publish(String(data=self.urdf))
+        self._tf_pub = self.create_publisher(TFMessage, topics.TF.name, topics.TF.qos.profile())
+        self._marker_pub = self.create_publisher(MarkerArray, topics.ROBOT_MARKERS.name,
+                                                 topics.ROBOT_MARKERS.qos.profile())
+        sensor_qos = dataclasses.replace(topics.SENSOR_QOS, depth=1000).profile()
+        # Raw CDR and struct decoding: two 1 kHz topics cost ~5 us a message this way
+        # instead of ~60 us through rclpy's deserializer.
+        self.create_subscription(JointState, topics.JOINT_STATES.name, self._on_joints,
+                                 sensor_qos, raw=True)
+        self.create_subscription(WrenchStamped, topics.FOOT_FORCE.name, self._on_force,
+                                 sensor_qos, raw=True)
+        body = topics.BY_NAME[self.body_topic]
+        self.create_subscription(Odometry, body.name, self._on_body, body.qos.profile())
+        self.create_subscription(PointStamped, topics.PREDICTED_TOUCHDOWN.name,
+                                 self._on_predicted, topics.PREDICTED_TOUCHDOWN.qos.profile())
+        self._pairer = TfPairer()
+        self._thresholds = contact_rule.ContactThresholds()
+        self._in_contact = False
+        self._joints: tuple[float, float] | None = None     # latest (gamma, l)
+        self._body: tuple[float, float] | None = None       # latest body (x, z)
+        self._predicted: list[Point] = []
+        self._measured: list[Point] = []
+        self._next_marker_ns = 0
+        self.tf_count = 0
+        self.get_logger().info(f"publishing {topics.ROBOT_DESCRIPTION.name} "
+                               f"({len(self.urdf)} chars), {topics.TF.name} from "
+                               f"{topics.JOINT_STATES.name} + {self.body_topic}")
+
+    def _param(self, name: str, default: Any, text: str) -> Any:
+        return self.declare_parameter(name, default, ParameterDescriptor(
+            description=text, read_only=True)).value
+
+    def _publish_poses(self, poses) -> None:
+        for pose in poses:
+            self._tf_pub.publish(tf_message(pose))
+            self.tf_count += 1
+
+    def _on_joints(self, data: bytes) -> None:
+        ns, angle, length, _, _ = cdr.joint_states(data)
+        self._joints = (angle, length)
+        self._publish_poses(self._pairer.add_joints(ns, angle, length))
+
+    def _on_body(self, msg: Odometry) -> None:
+        p = msg.pose.pose.position
+        self._body = (p.x, p.z)
+        self._publish_poses(self._pairer.add_body(convert.time_to_ns(msg.header.stamp),
+                                                  p.x, p.z))
+
+    def _on_predicted(self, msg: PointStamped) -> None:
+        self._predicted = (self._predicted + [msg.point])[-MAX_TOUCHDOWNS:]
+
+    def _on_force(self, data: bytes) -> None:
+        ns, axial, lateral = cdr.wrench(data)
+        touching = contact_rule.next_in_contact(self._in_contact, axial,
+                                                self._thresholds.touchdown_N,
+                                                self._thresholds.liftoff_N)
+        if touching and not self._in_contact and self._body and self._joints:
+            # The touchdown tick of the contact rule: where the robot believes its foot is.
+            x, z = kinematics.foot_position(*self._body, *self._joints)
+            self._measured = (self._measured + [Point(x=x, z=z)])[-MAX_TOUCHDOWNS:]
+        self._in_contact = touching
+        if ns >= self._next_marker_ns:
+            self._next_marker_ns = ns + self._marker_period_ns
+            self._marker_pub.publish(markers.robot_markers(
+                ns, axial, lateral, self._body, self._predicted, self._measured,
+                self.force_scale))
+
+
+def main(args: list[str] | None = None) -> int:
+    """Console script ``monopod_viz``: 0 on a clean stop, 2 on bad parameters."""
+    rclpy.init(args=sys.argv if args is None else args)
+    node = None
+    executor = EventsExecutor()
+    try:
+        try:
+            node = RobotVizNode()
+        except (ValueError, OSError, rclpy.exceptions.ParameterException) as exc:
+            print(f"{NODE_NAME}: {exc}", file=sys.stderr)
+            return EXIT_BAD_PARAMETERS
+        executor.add_node(node)
+        while rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        executor.shutdown()
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return EXIT_OK
+
+
+if __name__ == "__main__":
+    sys.exit(main())
