@@ -29,6 +29,8 @@ setup(
             "monopod_play = monopod_tools.play_node:main",
             "monopod_sim = monopod_sim.node:main",
             "monopod_control = monopod_control.node:main",
+            "monopod_viz = monopod_viz.node:main",
+            "monopod_foxglove = monopod_viz.bridge_node:main",
         ],
     },
 )

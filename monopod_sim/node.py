@@ -57,6 +57,7 @@ NOT_OVERRIDABLE = ("name", "description", "controller", "commands")
 LOCKSTEP_CHUNK_TICKS = 20
 MARKER_HALF_WINDOW_M = 1.5   # terrain and footprints drawn this far around the body
 ACK_TIMEOUT_S = 2.0
+VIZ_WRITER_DEPTH = 300     # ten seconds of markers
 TR = {name: i for i, name in enumerate(engine.TRUTH_FIELDS)}
 EV_X_G, EV_Y_G = 10, 11    # event columns of the ground contact point (engine.N_EV_COLS)
 EXIT_OK, EXIT_RUN_FAILED, EXIT_BAD_PARAMETERS = 0, 1, 2
@@ -175,8 +176,9 @@ class SimulatorNode(Node):
         self._terrain_pub = self.create_publisher(
             Vector3Stamped, topics.GROUND_TRUTH_TERRAIN.name,
             topics.GROUND_TRUTH_TERRAIN.qos.profile())
-        self._marker_pub = self.create_publisher(MarkerArray, topics.MARKERS.name,
-                                                 topics.MARKERS.qos.profile())
+        # Deep writer history: a recorder that falls behind must not lose markers either.
+        self._marker_pub = self.create_publisher(MarkerArray, topics.MARKERS.name, dataclasses.replace(
+            topics.MARKERS.qos, depth=VIZ_WRITER_DEPTH).profile())
         self.create_subscription(JointState, topics.STRIDE_COMMAND.name, self._on_command,
                                  topics.STRIDE_COMMAND.qos.profile())
         self.create_subscription(Odometry, topics.STATE_ESTIMATE.name, self._on_estimate,
@@ -320,7 +322,7 @@ class SimulatorNode(Node):
                                f"{self.scenario.duration_s:g} s")
         status = (self._run_lockstep if self.mode == "lockstep" else self._run_realtime)(executor)
         wall = time.monotonic() - wall0
-        for pub in self._pubs:
+        for pub in (*self._pubs, self._marker_pub):
             pub.wait_for_all_acked(Duration(seconds=ACK_TIMEOUT_S))
         t_end = self.plant.t
         summary = (f"t={t_end:.3f} s after {wall:.2f} s wall ({t_end / max(wall, 1e-9):.2f}x "

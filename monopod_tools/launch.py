@@ -13,6 +13,7 @@ On a real ROS 2 install ``launch/monopod.launch.py`` starts the same nodes.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import random
@@ -36,6 +37,8 @@ from monopod_tools.runner import controller_setup, open_loop_command
 SIM_MODULE, CONTROL_MODULE, RECORD_MODULE = (
     "monopod_sim.node", "monopod_control.node", "monopod_tools.record_node")
 SIM_NODE, CONTROL_NODE = "monopod_sim", "monopod_control"
+VIZ_MODULE, FOXGLOVE_MODULE = "monopod_viz.node", "monopod_viz.bridge_node"
+VIZ_NODE = "monopod_viz"
 # Domains launch picks from; 0 (the default everyone shares) is avoided on purpose.
 DOMAIN_RANGE = (100, 199)
 STOP_TIMEOUT_S = 15.0
@@ -51,10 +54,12 @@ class GraphFiles:
     control_params: Path
     bag: Path
     log_dir: Path
+    viz_params: Path | None = None
 
 
 def write_params(sc: scenario_mod.Scenario, out: str | Path, mode: str = "lockstep",
-                 record: bool = True, **sim_parameters: object) -> GraphFiles:
+                 record: bool = True, foxglove: bool = False,
+                 **sim_parameters: object) -> GraphFiles:
     """Write the scenario and both nodes' params files into ``out``.
 
     ``sim_parameters`` adds or overrides simulator parameters (``command_timeout_s``, ...).
@@ -69,12 +74,20 @@ def write_params(sc: scenario_mod.Scenario, out: str | Path, mode: str = "lockst
     # The plant only supplies the release state and the ground under it, as in the runner.
     plant = Plant(sc.plant_params(), sc.build_terrain(), sc.initial, seed=sc.seed)
     control = to_parameters(controller_setup(sc, plant))
+    # Sensor subscribers the simulator waits for: controller, viz node, recorder, bridge.
     sim = {"scenario": str(files.scenario.resolve()), "mode": mode,
-           "wait_for_subscribers": 2 if record else 1, **sim_parameters}
+           "wait_for_subscribers": 2 + int(record) + int(foxglove), **sim_parameters}
+    files.viz_params = out / f"{VIZ_NODE}.params.yaml"
     for path, node, values in ((files.sim_params, SIM_NODE, sim),
-                               (files.control_params, CONTROL_NODE, control)):
+                               (files.control_params, CONTROL_NODE, control),
+                               (files.viz_params, VIZ_NODE, viz_parameters(sc))):
         path.write_text(yaml.safe_dump({node: {"ros__parameters": values}}, sort_keys=False))
     return files
+
+
+def viz_parameters(sc: scenario_mod.Scenario) -> dict:
+    """The robot description node's parameters: the scenario's robot (its URDF)."""
+    return {"robot": dataclasses.asdict(sc.robot)}
 
 
 def graph_env(domain_id: int, log_dir: str | Path) -> dict[str, str]:
@@ -98,10 +111,13 @@ class Graph:
     env: dict[str, str]
     processes: dict[str, subprocess.Popen] = field(default_factory=dict)
 
-    def start(self, record: bool, record_topics: Sequence[str] = (), **popen: object) -> None:
-        """Start recorder and controller, then the simulator (it waits for subscribers).
+    def start(self, record: bool, record_topics: Sequence[str] = (),
+              foxglove_port: int | None = None, **popen: object) -> None:
+        """Start recorder, viz node, bridge and controller, then the simulator (it waits for
+        subscribers).
 
-        ``record_topics`` limits the recording to these topics (default: all of the contract).
+        ``record_topics`` limits the recording to these topics (default: all of the contract);
+        ``foxglove_port`` starts the Foxglove bridge on that port.
         """
         f = self.files
         commands = {}
@@ -110,6 +126,9 @@ class Graph:
                 if record_topics else ()
             commands["recorder"] = node_command(RECORD_MODULE, "-p", f"output:={f.bag}",
                                                 *topic_args)
+        commands["viz"] = node_command(VIZ_MODULE, "--params-file", str(f.viz_params))
+        if foxglove_port is not None:
+            commands["foxglove"] = node_command(FOXGLOVE_MODULE, "-p", f"port:={foxglove_port}")
         commands["controller"] = node_command(CONTROL_MODULE, "--params-file",
                                               str(f.control_params))
         commands["simulator"] = node_command(SIM_MODULE, "--params-file", str(f.sim_params))
@@ -125,7 +144,7 @@ class Graph:
     def stop(self) -> dict[str, int]:
         """SIGINT each process still running (simulator, controller, recorder); exit codes."""
         codes = {}
-        for name in ("simulator", "controller", "recorder"):
+        for name in ("simulator", "controller", "viz", "foxglove", "recorder"):
             proc = self.processes.get(name)
             if proc is None:
                 continue
@@ -142,19 +161,23 @@ class Graph:
 
 def launch(sc: scenario_mod.Scenario, out: str | Path, mode: str = "lockstep",
            record: bool = True, domain_id: int | None = None,
-           record_topics: Sequence[str] = ()) -> tuple[Graph, dict[str, int]]:
+           record_topics: Sequence[str] = (),
+           foxglove_port: int | None = None) -> tuple[Graph, dict[str, int]]:
     """Run a whole graph until the simulator exits (or Ctrl-C); the graph and exit codes.
 
-    ``record_topics`` limits the recording (default: every contract topic).
+    ``record_topics`` limits the recording (default: every contract topic);
+    ``foxglove_port`` also serves every topic to Foxglove on that port.
     """
-    files = write_params(sc, out, mode, record)
+    files = write_params(sc, out, mode, record, foxglove_port is not None)
     domain = domain_id if domain_id is not None else random.randint(*DOMAIN_RANGE)
     graph = Graph(files, graph_env(domain, files.log_dir))
     files.log_dir.mkdir(exist_ok=True)
     print(f"monopod launch: {sc.name} ({mode}, {sc.duration_s:g} s) in ROS_DOMAIN_ID={domain}, "
           f"files in {files.out}", flush=True)
     try:
-        graph.start(record, record_topics)
+        graph.start(record, record_topics, foxglove_port)
+        if foxglove_port is not None:
+            print(f"monopod launch: Foxglove: open ws://127.0.0.1:{foxglove_port}", flush=True)
         graph.wait()
     except KeyboardInterrupt:
         print("monopod launch: interrupted, stopping the graph", file=sys.stderr)
@@ -189,7 +212,8 @@ def _run(args: argparse.Namespace) -> int:
         raise UsageError(f"--record-topics must include the sensor topics; missing "
                          f"{', '.join(missing)}")
     start = time.monotonic()
-    graph, codes = launch(sc, args.out, args.mode, record, args.domain_id, args.record_topics)
+    graph, codes = launch(sc, args.out, args.mode, record, args.domain_id, args.record_topics,
+                          args.foxglove_port if args.foxglove else None)
     print(f"graph ran {time.monotonic() - start:.1f} s wall")
     _report(graph, codes, record)
     return codes.get("simulator", 1)
@@ -208,6 +232,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="record only these topics (default: every contract topic); the "
                         "sensor topics must be among them, the simulator waits for their "
                         "recorder subscription")
+    p.add_argument("--foxglove", action="store_true",
+                   help="serve every topic over the Foxglove WebSocket protocol (127.0.0.1)")
+    p.add_argument("--foxglove-port", type=int, default=8765, help="port (default %(default)s)")
     p.add_argument("--domain-id", type=int,
                    help=f"ROS_DOMAIN_ID (default: random in {DOMAIN_RANGE[0]}..{DOMAIN_RANGE[1]})")
     p.set_defaults(func=_run)

@@ -22,7 +22,7 @@ from monopod_tools.bag import msgdef
 
 DEFAULT_PORT = 8765
 DEFAULT_HOST = "127.0.0.1"
-SUBPROTOCOL = "foxglove.websocket.v1"
+SUBPROTOCOL = "foxglove.sdk.v1"   # what foxglove-sdk 0.30 accepts in the handshake
 
 
 @dataclass

@@ -29,7 +29,7 @@ from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
-from sensor_msgs.msg import JointState
+from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import String
 from tf2_msgs.msg import TFMessage
 from visualization_msgs.msg import MarkerArray
@@ -42,6 +42,7 @@ from monopod_viz.tf_stream import TfPairer, tf_message
 
 NODE_NAME = "monopod_viz"
 BODY_TOPICS = (topics.STATE_ESTIMATE.name, topics.GROUND_TRUTH.name)
+WRITER_DEPTH = 1000
 MAX_TOUCHDOWNS = 12          # touchdown points drawn (the latest ones)
 EXIT_OK, EXIT_BAD_PARAMETERS = 0, 2
 
@@ -88,9 +89,13 @@ class RobotVizNode(Node):
         self._description_pub = self.create_publisher(
             String, topics.ROBOT_DESCRIPTION.name, topics.ROBOT_DESCRIPTION.qos.profile())
         self._description_pub.publish(String(data=self.urdf))
-        self._tf_pub = self.create_publisher(TFMessage, topics.TF.name, topics.TF.qos.profile())
+        # Deep writer histories (not part of QoS matching): a recorder that falls behind a
+        # lockstep graph must not lose transforms or markers.
+        self._tf_pub = self.create_publisher(TFMessage, topics.TF.name, dataclasses.replace(
+            topics.TF.qos, depth=WRITER_DEPTH).profile())
         self._marker_pub = self.create_publisher(MarkerArray, topics.ROBOT_MARKERS.name,
-                                                 topics.ROBOT_MARKERS.qos.profile())
+                                                 dataclasses.replace(topics.ROBOT_MARKERS.qos,
+                                                                     depth=WRITER_DEPTH).profile())
         sensor_qos = dataclasses.replace(topics.SENSOR_QOS, depth=1000).profile()
         # Raw CDR and struct decoding: two 1 kHz topics cost ~5 us a message this way
         # instead of ~60 us through rclpy's deserializer.
@@ -98,6 +103,9 @@ class RobotVizNode(Node):
                                  sensor_qos, raw=True)
         self.create_subscription(WrenchStamped, topics.FOOT_FORCE.name, self._on_force,
                                  sensor_qos, raw=True)
+        # Not needed for the view, but a driver waits for a number of subscribers on each
+        # sensor topic before its first tick, and this node must count on all three.
+        self.create_subscription(Imu, topics.IMU.name, lambda data: None, sensor_qos, raw=True)
         body = topics.BY_NAME[self.body_topic]
         self.create_subscription(Odometry, body.name, self._on_body, body.qos.profile())
         self.create_subscription(PointStamped, topics.PREDICTED_TOUCHDOWN.name,
@@ -109,7 +117,7 @@ class RobotVizNode(Node):
         self._body: tuple[float, float] | None = None       # latest body (x, z)
         self._predicted: list[Point] = []
         self._measured: list[Point] = []
-        self._next_marker_ns = 0
+        self._marker_slot = -1
         self.tf_count = 0
         self.get_logger().info(f"publishing {topics.ROBOT_DESCRIPTION.name} "
                                f"({len(self.urdf)} chars), {topics.TF.name} from "
@@ -148,8 +156,9 @@ class RobotVizNode(Node):
             x, z = kinematics.foot_position(*self._body, *self._joints)
             self._measured = (self._measured + [Point(x=x, z=z)])[-MAX_TOUCHDOWNS:]
         self._in_contact = touching
-        if ns >= self._next_marker_ns:
-            self._next_marker_ns = ns + self._marker_period_ns
+        slot = ns // self._marker_period_ns     # markers on a fixed grid of stamp time
+        if slot != self._marker_slot:
+            self._marker_slot = slot
             self._marker_pub.publish(markers.robot_markers(
                 ns, axial, lateral, self._body, self._predicted, self._measured,
                 self.force_scale))

@@ -1,0 +1,273 @@
+"""Seeing the robot: the URDF, the transforms, the viz markers, bag log times and the live
+Foxglove server (issue 12)."""
+from __future__ import annotations
+
+import math
+import os
+import socket
+import threading
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import numpy as np
+import pytest
+from rclpy.serialization import deserialize_message, serialize_message
+
+from monopod_msgs_py import topics
+from monopod_msgs_py.robot import RobotParams
+from monopod_sim import engine, scenario as scenario_mod
+from monopod_tools import launch, runner
+from monopod_tools.bag import BagReader, msgdef
+from monopod_tools.bag.cdr import joint_states, stamp_ns
+from monopod_viz import bag_time, description, kinematics
+from monopod_viz.tf_stream import Pose, TfPairer, tf_message, transforms_of
+
+from foxglove_client import collect
+
+TR = {name: i for i, name in enumerate(engine.TRUTH_FIELDS)}
+# Paper Table 2, as printed (not via RobotParams, which the URDF is generated from).
+TABLE2 = {"M": 4.0, "m": 0.5, "L": 0.3, "k": 12000.0, "b": 3.0}
+_DOMAIN = int(os.environ.get("MONOPOD_GRAPH_DOMAIN_BASE", "40")) + 20
+
+
+# -- URDF ----------------------------------------------------------------------------------
+
+def _urdf(robot: RobotParams = RobotParams()) -> tuple[dict, dict]:
+    root = ET.fromstring(description.urdf(robot))
+    assert root.tag == "robot" and root.get("name") == "monopod"
+    return ({link.get("name"): link for link in root.findall("link")},
+            {joint.get("name"): joint for joint in root.findall("joint")})
+
+
+def _mass(link: ET.Element) -> float:
+    return float(link.find("inertial/mass").get("value"))
+
+
+def test_urdf_parses_into_one_tree_with_the_contract_frames():
+    links, joints = _urdf()
+    assert set(links) == {topics.FRAME_BASE, topics.FRAME_LEG, topics.FRAME_FOOT,
+                          topics.FRAME_FOOT_SENSOR}
+    parents = {j.find("child").get("link"): j.find("parent").get("link")
+               for j in joints.values()}
+    assert set(parents) == set(links) - {topics.FRAME_BASE}      # base_link is the one root
+    assert parents == {"leg": "base_link", "foot": "leg", "foot_sensor": "foot"}
+    # Joint names are the joint_states names, so measured states map onto the model.
+    assert {"leg_angle": "revolute", "leg_length": "prismatic"}.items() <= \
+        {n: j.get("type") for n, j in joints.items()}.items()
+    assert set(topics.JOINT_NAMES) <= set(joints)
+    assert joints["foot_sensor_joint"].get("type") == "fixed"
+
+
+def test_urdf_masses_and_lengths_equal_table2():
+    links, joints = _urdf()
+    assert _mass(links["base_link"]) == TABLE2["M"] == RobotParams().body_mass_kg
+    assert _mass(links["foot"]) == TABLE2["m"] == RobotParams().foot_mass_kg
+    assert links["leg"].find("inertial") is None           # leg mass lumped into m
+    total = sum(_mass(link) for link in links.values() if link.find("inertial") is not None)
+    assert total == pytest.approx(RobotParams().total_mass_kg)
+    slide = joints["leg_length"]
+    assert float(slide.find("limit").get("upper")) == TABLE2["L"]
+    assert float(slide.find("dynamics").get("damping")) == TABLE2["b"]
+    assert float(joints["leg_angle"].find("limit").get("effort")) == \
+        RobotParams().torque_limit_Nm
+    assert "k = 12000 N/m" in description.urdf()
+
+
+def test_urdf_follows_the_robot_parameters():
+    robot = RobotParams(body_mass_kg=5.25, foot_mass_kg=0.75, leg_rest_length_m=0.42,
+                        leg_damping_Ns_per_m=1.5)
+    links, joints = _urdf(robot)
+    assert (_mass(links["base_link"]), _mass(links["foot"])) == (5.25, 0.75)
+    assert float(joints["leg_length"].find("limit").get("upper")) == 0.42
+    assert float(joints["leg_length"].find("dynamics").get("damping")) == 1.5
+
+
+def test_checked_in_urdf_is_the_generated_one():
+    path = Path(__file__).resolve().parents[1] / "description" / description.FILE_NAME
+    assert path.read_text() == description.urdf(), \
+        "regenerate with: python -m monopod_viz.description description/monopod.urdf"
+
+
+# -- transforms -------------------------------------------------------------------------------
+
+def test_chain_equals_closed_form_and_sensor_axis():
+    rng = np.random.default_rng(3)
+    for x, z, g, length in rng.uniform([-5, 0, -0.6, 0.2], [5, 1, 0.6, 0.3], size=(50, 4)):
+        tf = kinematics.tree(x, z, g, length)
+        assert kinematics.origin_in(tf, "odom", "foot") == pytest.approx(
+            [*kinematics.foot_position(x, z, g, length)][:1] + [0.0]
+            + [kinematics.foot_position(x, z, g, length)[1]], abs=1e-12)
+        # foot_sensor +z: from the foot toward the hip, (-sin g, 0, cos g) (docs/contract.md)
+        axis = kinematics.lookup(tf, "odom", "foot_sensor")[:3, 2]
+        assert axis == pytest.approx([-math.sin(g), 0.0, math.cos(g)], abs=1e-12)
+    with pytest.raises(LookupError):
+        kinematics.lookup(kinematics.leg(0.1, 0.3), "odom", "foot")
+
+
+def test_tf_foot_equals_simulator_truth_within_encoder_resolution():
+    sc = scenario_mod.load("crater-mars").replace(duration_s=3.0)
+    result = runner.run(sc)
+    sensors = sc.sensors
+    truth, ticks = result.truth, result.sensors
+    # A round trip through the wire format: what a TF listener would get.
+    errors, stance = [], 0
+    for row, meas in zip(truth[::7], ticks[::7]):
+        pose = Pose(0, row[TR["x"]], row[TR["y"]], meas[3], meas[4])
+        msg = deserialize_message(serialize_message(tf_message(pose)),
+                                  type(tf_message(pose)))
+        foot = kinematics.origin_in(transforms_of(msg), "odom", "foot")
+        errors.append(math.hypot(foot[0] - row[TR["x_ft"]], foot[2] - row[TR["y_ft"]]))
+        stance += row[TR["phase"]] != 0
+    bound = (sc.robot.leg_rest_length_m * sensors.leg_angle_resolution_rad
+             + sensors.leg_length_resolution_m) / 2 + 1e-12
+    assert stance > 10                                     # stances and flights both seen
+    assert max(errors) <= bound
+    assert max(errors) > bound / 20                        # quantization is actually there
+    # Sensitivity: the mirrored convention (gamma about +y) misses the truth by far.
+    wrong = max(math.hypot(*np.subtract(kinematics.foot_position(r[TR["x"]], r[TR["y"]],
+                                                                 -m[3], m[4]),
+                                        (r[TR["x_ft"]], r[TR["y_ft"]])))
+                for r, m in zip(truth[::7], ticks[::7]))
+    assert wrong > 100 * bound
+
+
+def test_pairer_matches_body_and_joint_states_by_stamp():
+    p = TfPairer()
+    assert p.add_body(10, 1.0, 0.5) == []                  # joint state not yet in
+    assert p.add_joints(5, 0.0, 0.3) == []
+    assert p.add_joints(10, 0.1, 0.29) == [Pose(10, 1.0, 0.5, 0.1, 0.29)]
+    assert p.add_joints(20, 0.2, 0.28) == []
+    assert p.add_body(20, 1.1, 0.5) == [Pose(20, 1.1, 0.5, 0.2, 0.28)]
+    # An estimator stamp between ticks takes the newest joint state before it.
+    assert p.add_body(15, 1.05, 0.5) == [Pose(15, 1.05, 0.5, 0.1, 0.29)]
+    assert p.add_body(30, 1.2, 0.5) == []
+    assert p.add_joints(31, 0.3, 0.27) == [Pose(30, 1.2, 0.5, 0.2, 0.28)]
+
+
+def test_log_time_readers():
+    from std_msgs.msg import String
+    from visualization_msgs.msg import Marker, MarkerArray
+    pose = Pose(12_345_678_901, 1.0, 0.4, 0.1, 0.3)
+    tf = tf_message(pose)
+    assert bag_time.stamp_reader(type(tf))(serialize_message(tf)) == 12_345_678_901
+    marker = Marker()
+    marker.header.stamp.sec, marker.header.stamp.nanosec = 7, 5
+    read = bag_time.stamp_reader(MarkerArray)
+    assert read(serialize_message(MarkerArray(markers=[marker]))) == 7_000_000_005
+    assert read(serialize_message(MarkerArray())) is None
+    assert bag_time.stamp_reader(String)(serialize_message(String(data="x"))) is None
+
+
+# -- the live graph, its Foxglove server and its bag --------------------------------------
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture(scope="module")
+def live(tmp_path_factory):
+    """A 3 s lockstep graph with recorder and Foxglove bridge, and what a client saw."""
+    sc = scenario_mod.load("crater-mars").replace(duration_s=3.0)
+    out = tmp_path_factory.mktemp("viz")
+    port = _free_port()
+    done: dict = {}
+    thread = threading.Thread(target=lambda: done.update(codes=launch.launch(
+        sc, out, "lockstep", record=True, domain_id=_DOMAIN, foxglove_port=port)[1]))
+    thread.start()
+    wanted = [topics.TF.name, topics.JOINT_STATES.name, topics.ROBOT_DESCRIPTION.name,
+              topics.MARKERS.name, topics.ROBOT_MARKERS.name]
+    try:
+        seen = collect(f"ws://127.0.0.1:{port}", wanted, connect_timeout_s=120,
+                       listen_s=180, want={topics.TF.name: 150, topics.JOINT_STATES.name: 1500,
+                                           topics.MARKERS.name: 30})
+    finally:
+        thread.join(300)
+    return sc, out / "bag", seen, done.get("codes")
+
+
+@pytest.mark.timeout(600)
+def test_live_server_advertises_every_topic_with_its_ros2_schema(live):
+    _, _, seen, codes = live
+    assert codes and set(codes.values()) == {0}, codes
+    assert "time" in seen.server_info["capabilities"]
+    by_topic = {ch["topic"]: ch for ch in seen.channels.values()}
+    assert set(by_topic) == {t.name for t in topics.ALL_TOPICS}
+    for t in topics.ALL_TOPICS:
+        ch = by_topic[t.name]
+        assert (ch["encoding"], ch["schemaEncoding"], ch["schemaName"]) == \
+            ("cdr", "ros2msg", t.ros_type)
+        assert ch["schema"] == msgdef.full_text(t.ros_type)
+
+
+@pytest.mark.timeout(600)
+def test_live_server_messages_decode(live):
+    from std_msgs.msg import String
+    from tf2_msgs.msg import TFMessage
+    from visualization_msgs.msg import MarkerArray
+    _, _, seen, _ = live
+    urdf = deserialize_message(seen.messages[topics.ROBOT_DESCRIPTION.name][0][1], String).data
+    assert urdf == description.urdf(RobotParams())
+    joints = {}
+    for log_ns, data in seen.messages[topics.JOINT_STATES.name]:
+        ns, angle, length, _, _ = joint_states(data)
+        assert log_ns == ns                                 # log time = header stamp
+        joints[ns] = (angle, length)
+    tfs = seen.messages[topics.TF.name]
+    assert len(tfs) >= 150
+    matched = 0
+    for log_ns, data in tfs:
+        msg = deserialize_message(data, TFMessage)
+        assert [(t.header.frame_id, t.child_frame_id) for t in msg.transforms] == [
+            ("odom", "base_link"), ("base_link", "leg"), ("leg", "foot"), ("foot", "foot_sensor")]
+        stamp = msg.transforms[0].header.stamp
+        assert log_ns == stamp.sec * 10**9 + stamp.nanosec
+        if log_ns in joints:                                # from the measured joint states
+            leg = kinematics.origin_in(transforms_of(msg), "base_link", "foot")
+            angle, length = joints[log_ns]
+            assert leg == pytest.approx([length * math.sin(angle), 0, -length * math.cos(angle)],
+                                        abs=1e-12)
+            matched += 1
+    assert matched > 100
+    markers = deserialize_message(seen.messages[topics.MARKERS.name][-1][1], MarkerArray)
+    assert {"terrain", "footprints", "touchdown/actual", "truth/body"} <= \
+        {m.ns for m in markers.markers}
+    robot = deserialize_message(seen.messages[topics.ROBOT_MARKERS.name][-1][1], MarkerArray)
+    assert {"force", "estimate/body", "touchdown/predicted"} <= {m.ns for m in robot.markers}
+    assert seen.times and seen.times == sorted(seen.times)
+
+
+@pytest.mark.timeout(600)
+def test_bag_holds_description_tf_markers_on_sim_time(live):
+    sc, bag, _, _ = live
+    n_ticks = round(sc.duration_s * sc.sensors.rate_hz) + 1
+    with BagReader(bag) as reader:
+        counts = {name: info.message_count for name, info in reader.topics.items()}
+        assert counts[topics.ROBOT_DESCRIPTION.name] == 1
+        assert counts[topics.CLOCK.name] == n_ticks          # reliable /clock: every tick
+        assert counts[topics.TF.name] == counts[topics.STATE_ESTIMATE.name]
+        assert counts[topics.MARKERS.name] > 0 and counts[topics.ROBOT_MARKERS.name] > 0
+        assert counts[topics.PREDICTED_TOUCHDOWN.name] == counts[topics.STRIDE_COMMAND.name]
+        for m in reader.raw_messages([topics.JOINT_STATES.name, topics.IMU.name,
+                                      topics.STRIDE_COMMAND.name]):
+            assert m.log_time_ns == stamp_ns(m.data)
+        tf_msgs = [(m.log_time_ns, reader.decode(m)) for m in reader.raw_messages([topics.TF.name])]
+    # Against the headless run (lockstep = headless, bit for bit): the leg from TF equals the
+    # true foot relative to the body within the encoder resolution; the body is estimated.
+    result = runner.run(sc)
+    rows = {round(t * 1e9): r for t, r in zip(result.truth[:, 0], result.truth)}
+    sensors = sc.sensors
+    bound = (sc.robot.leg_rest_length_m * sensors.leg_angle_resolution_rad
+             + sensors.leg_length_resolution_m) / 2 + 1e-12
+    leg_err, body_err = [], []
+    for ns, msg in tf_msgs:
+        row = rows[ns]
+        tf = transforms_of(msg)
+        leg = kinematics.origin_in(tf, "base_link", "foot")
+        leg_err.append(math.hypot(leg[0] - (row[TR["x_ft"]] - row[TR["x"]]),
+                                  leg[2] - (row[TR["y_ft"]] - row[TR["y"]])))
+        body = kinematics.origin_in(tf, "odom", "base_link")
+        body_err.append(math.hypot(body[0] - row[TR["x"]], body[2] - row[TR["y"]]))
+    assert max(leg_err) <= bound
+    assert max(body_err) < 0.02                             # estimator error (README: mm)
