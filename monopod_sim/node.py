@@ -30,7 +30,7 @@ from typing import Any
 
 import numpy as np
 import rclpy
-from geometry_msgs.msg import Point, Vector3Stamped, WrenchStamped
+from geometry_msgs.msg import Vector3Stamped, WrenchStamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.duration import Duration
@@ -45,8 +45,7 @@ from monopod_msgs_py import convert, topics
 from monopod_sim import engine, scenario as scenario_mod
 from monopod_sim.plant import Plant, Segment
 from monopod_sim.scenario import Scenario, ScenarioError
-from monopod_sim.terrain import MEM_I, MEM_YE, T_KG, T_Y
-from monopod_viz import markers as viz_markers
+from monopod_viz.scene import TerrainScene
 
 MODES = ("lockstep", "realtime")
 EXECUTORS = {"events": EventsExecutor, "single_threaded": SingleThreadedExecutor}
@@ -55,11 +54,9 @@ SAFE_COMMAND = (0.0, 0.0)   # gamma_td [rad], tau_s [N m]: leg to neutral, no st
 NOT_OVERRIDABLE = ("name", "description", "controller", "commands")
 # Lockstep publishes at most this many ticks between two looks at incoming messages.
 LOCKSTEP_CHUNK_TICKS = 20
-MARKER_HALF_WINDOW_M = 1.5   # terrain and footprints drawn this far around the body
 ACK_TIMEOUT_S = 2.0
 VIZ_WRITER_DEPTH = 300     # ten seconds of markers
 TR = {name: i for i, name in enumerate(engine.TRUTH_FIELDS)}
-EV_X_G, EV_Y_G = 10, 11    # event columns of the ground contact point (engine.N_EV_COLS)
 EXIT_OK, EXIT_RUN_FAILED, EXIT_BAD_PARAMETERS = 0, 1, 2
 
 
@@ -153,11 +150,7 @@ class SimulatorNode(Node):
         self.n_ticks = int(round(sc.duration_s * self.rate_hz)) + 1   # as the headless runner
         self._truth_every = max(1, round(self.rate_hz / truth_rate))
         self._marker_every = max(1, round(self.rate_hz / marker_rate))
-        # Built once: making ~300 Points per marker message would cost ~2 ms each time.
-        terrain = self.plant.terrain
-        self._ground_points = viz_markers.points(terrain.x_m, terrain.table[:, T_Y])
-        self._ground_colors = viz_markers.colors(viz_markers.soil_rgb(terrain.table[:, T_KG]))
-        self._touchdowns: list[Point] = []     # true touchdown points so far (events)
+        self._scene = TerrainScene(self.plant.terrain)
         noise = sc.sensors
         self._imu_cov = convert.ImuCovariance(
             accel_variance=(noise.accel_std_mps2 ** 2, 0.0, noise.accel_std_mps2 ** 2),
@@ -277,8 +270,7 @@ class SimulatorNode(Node):
         length = np.hypot(tr[:, TR["x_ft"]] - tr[:, TR["x"]], tr[:, TR["y_ft"]] - tr[:, TR["y"]])
         spring = robot.leg_stiffness_N_per_m * (robot.leg_rest_length_m - length)
         tau = tr[:, TR["tau"]]
-        for ev in seg.events[seg.events[:, 0] == engine.EV_TOUCHDOWN]:
-            self._touchdowns.append(Point(x=float(ev[EV_X_G]), z=float(ev[EV_Y_G])))
+        self._scene.add_events(seg.events)
         for i, row in enumerate(seg.sensors):
             for pub, msg in zip(self._pubs, convert.tick_to_msgs(
                     row, (tau[i], spring[i]), self._imu_cov)):
@@ -295,21 +287,9 @@ class SimulatorNode(Node):
 
     def _markers(self, t: float, truth: np.ndarray) -> MarkerArray:
         """Terrain (soil colours), footprints, true touchdowns and body around the robot."""
-        x, y = float(truth[TR["x"]]), float(truth[TR["y"]])
-        terrain = self.plant.terrain
-        lo, hi = np.searchsorted(terrain.x_m, [x - MARKER_HALF_WINDOW_M,
-                                               x + MARKER_HALF_WINDOW_M])
-        # Footprints: cells with impacts, drawn at their permanent depth (terrain memory).
-        mem = terrain.memory[lo:hi]
-        hit = mem[:, MEM_I] > 0
-        depth = mem[hit, MEM_YE]
-        prints = viz_markers.points(terrain.x_m[lo:hi][hit],
-                                    terrain.table[lo:hi, T_Y][hit] - depth)
-        view = [p for p in self._touchdowns if abs(p.x - x) <= MARKER_HALF_WINDOW_M]
-        return viz_markers.sim_markers(
-            convert.seconds_to_ns(t), (x, y), (float(truth[TR["x_ft"]]), float(truth[TR["y_ft"]])),
-            self._ground_points[lo:hi], self._ground_colors[lo:hi], prints,
-            viz_markers.colors(viz_markers.footprint_rgb(depth)), terrain.dx_m, view)
+        return self._scene.markers(convert.seconds_to_ns(t),
+                                   (float(truth[TR["x"]]), float(truth[TR["y"]])),
+                                   (float(truth[TR["x_ft"]]), float(truth[TR["y_ft"]])))
 
     # --- the run -----------------------------------------------------------------------
     def run(self, executor: Executor) -> int:

@@ -50,7 +50,8 @@ def animate(source: str | Path, out: str | Path, fps: float = 25.0, dpi: int = 8
     Parameters
     ----------
     source : str or Path
-        Run directory or trajectory.npz (with scenario.yaml beside it).
+        Run directory or trajectory.npz (with scenario.yaml beside it), or a bag
+        (:mod:`monopod_viz.animate_bag`: drawn from the bag alone).
     out : str or Path
         Output file; the extension picks the format.
     fps : float
@@ -66,6 +67,12 @@ def animate(source: str | Path, out: str | Path, fps: float = 25.0, dpi: int = 8
                            "or write a .gif")
     if not fps > 0:
         raise AnimateError(f"fps must be > 0, got {fps}")
+    from monopod_viz.animate_bag import animate_bag, is_bag
+    if is_bag(source):
+        try:
+            return animate_bag(source, out, fps, dpi)
+        except ValueError as exc:   # BagError is reported by the CLI as well
+            raise AnimateError(str(exc)) from None
     truth, events, sc = load_run(source)
     import matplotlib
     matplotlib.use("Agg")
@@ -114,10 +121,14 @@ def animate(source: str | Path, out: str | Path, fps: float = 25.0, dpi: int = 8
 def _cli(args: argparse.Namespace) -> int:
     from monopod_tools.cli import UsageError
     src = Path(args.source)
-    out = args.out or str((src if src.is_dir() else src.parent) / "run.gif")
+    from monopod_tools.bag import BagError
+    from monopod_viz.animate_bag import is_bag
+    default = src.with_suffix(".gif") if is_bag(src) else \
+        (src if src.is_dir() else src.parent) / "run.gif"   # never inside a bag directory
+    out = args.out or str(default)
     try:
         print(f"wrote {animate(src, out, args.fps)}")
-    except AnimateError as exc:
+    except (AnimateError, BagError) as exc:
         raise UsageError(str(exc)) from None
     return 0
 
@@ -125,7 +136,7 @@ def _cli(args: argparse.Namespace) -> int:
 def register(sub: argparse._SubParsersAction) -> None:
     """Add the ``animate`` subcommand."""
     p = sub.add_parser("animate", help="animate a run: terrain, footprints, body, leg")
-    p.add_argument("source", help="run directory (monopod run --out) or trajectory.npz")
+    p.add_argument("source", help="run directory (monopod run --out), trajectory.npz, or a bag")
     p.add_argument("--out", help="output .gif or .mp4 (default: SOURCE_DIR/run.gif)")
     p.add_argument("--fps", type=float, default=25.0, help="frames per simulated second")
     p.set_defaults(func=_cli)

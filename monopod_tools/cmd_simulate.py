@@ -46,7 +46,11 @@ def _simulate(args: argparse.Namespace) -> int:
 def _run(args: argparse.Namespace) -> int:
     from monopod_tools.runner import run
     sc = _load(args)
-    result = run(sc)
+    if args.foxglove:
+        from monopod_viz.headless_live import serve_run
+        result = serve_run(sc, args.foxglove_port, args.foxglove_speed)
+    else:
+        result = run(sc)
     code = _report(result, Path(args.out), args.format)
     if args.plot:
         from monopod_tools.plots import plot_run
@@ -73,4 +77,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("run", help="closed-loop headless run with the scenario's controller")
     _common(p, "out/run")
     p.add_argument("--plot", action="store_true", help="draw the Fig 4 panels (PNG)")
+    p.add_argument("--foxglove", action="store_true",
+                   help="serve the run live over the Foxglove WebSocket protocol (127.0.0.1), "
+                        "paced to --foxglove-speed x real time; Ctrl-C stops serving")
+    p.add_argument("--foxglove-port", type=int, default=8765, help="port (default %(default)s)")
+    p.add_argument("--foxglove-speed", type=float, default=1.0,
+                   help="sim seconds per wall second (default %(default)s; 0 = unpaced)")
     p.set_defaults(func=_run)

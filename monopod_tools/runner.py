@@ -170,7 +170,7 @@ def controller_setup(scenario: Scenario, plant: Plant) -> ControllerSetup:
 
 
 def run(scenario: Scenario, open_loop: tuple[float, float] | None = None,
-        controller: Controller | None = None) -> RunResult:
+        controller: Controller | None = None, on_segment=None) -> RunResult:
     """Simulate a scenario closed-loop (or open-loop with fixed per-stride commands).
 
     Parameters
@@ -182,6 +182,9 @@ def run(scenario: Scenario, open_loop: tuple[float, float] | None = None,
         controller.
     controller : Controller, optional
         A prebuilt controller (replay tests, custom policies with the facade's interface).
+    on_segment : callable, optional
+        ``on_segment(seg, plant, commands, ctrl)`` after each segment's commands are set
+        (live views: :mod:`monopod_viz.headless_live`); it must not change the plant.
     """
     open_loop = open_loop if open_loop is not None else open_loop_command(scenario)
     plant = Plant(scenario.plant_params(), scenario.build_terrain(), scenario.initial,
@@ -234,6 +237,8 @@ def run(scenario: Scenario, open_loop: tuple[float, float] | None = None,
             plant.set_command(cmd.touchdown_angle, cmd.stance_torque)
         elif new:
             raise RuntimeError("controller detected a liftoff the motor driver did not")
+        if on_segment is not None:
+            on_segment(seg, plant, commands, ctrl)
     wall = time.perf_counter() - wall0
     truth = np.concatenate(parts_truth)
     result = RunResult(scenario, status, truth, np.concatenate(parts_sens),
