@@ -5,12 +5,15 @@ controller and recorder as separate processes over loopback DDS) into a scratch 
 then stores
 
 * ``bags/<preset>/`` -- the bag (rosbag2 directory: ``metadata.yaml`` + ``<preset>_0.mcap``,
-  zstd chunks), every contract topic except ``/monopod/markers`` (RViz only, and half the size);
+  zstd chunks), every contract topic: sensors, commands, estimate, truth, reliable ``/clock``,
+  and what a viewer needs (``/robot_description``, ``/tf``, both marker topics), logged at
+  their header stamps (sim time);
 * ``bags/<preset>.yaml`` -- the scenario file the simulator ran (the preset with the duration
   set), which ``monopod bag plot`` and the replay tests read.
 
-A golden bag is accepted only if it holds every sensor tick and its stride commands equal the
-headless runner's for the same scenario (lockstep must be exact). Usage::
+A golden bag is accepted only if it holds every sensor tick and every ``/clock`` tick, one
+``/tf`` per state estimate, the robot description, and its stride commands equal the headless
+runner's for the same scenario (lockstep must be exact). Usage::
 
     .venv/bin/python bags/make_golden.py [PRESET ...] [--domain-id N]
 """
@@ -36,7 +39,7 @@ BAGS_DIR = Path(__file__).resolve().parent
 # crater (x = 2..6 m) at 0.45-0.6 m/s and end a little past its far rim.
 GOLDEN_S: dict[str, float] = {"fig4-mars-rough": 10.0, "crater-earth": 11.0,
                               "crater-mars": 11.0, "crater-moon": 11.0}
-RECORDED = [t.name for t in topics.ALL_TOPICS if t is not topics.MARKERS]
+RECORDED = [t.name for t in topics.ALL_TOPICS]
 
 
 def record(sc: scenario_mod.Scenario, domain_id: int, out: Path) -> tuple[Path | None, str]:
@@ -51,12 +54,19 @@ def record(sc: scenario_mod.Scenario, domain_id: int, out: Path) -> tuple[Path |
         with BagReader(graph.files.bag) as reader:
             n_ticks = len(sensor_ticks(reader))
             mismatch = compare_commands(runner.run(sc).commands, recorded_commands(reader))
+            counts = {name: info.message_count for name, info in reader.topics.items()}
     except BagError as exc:          # a tick the recorder lost in the middle of the run
         return None, str(exc)
     if n_ticks != expected:
         return None, f"bag holds {n_ticks} of {expected} sensor ticks"
     if mismatch:
         return None, f"lockstep bag differs from the headless run: {mismatch}"
+    viewer = {topics.CLOCK.name: expected, topics.ROBOT_DESCRIPTION.name: 1,
+              topics.TF.name: counts.get(topics.STATE_ESTIMATE.name, -1)}
+    short = {name: (counts.get(name, 0), n) for name, n in viewer.items()
+             if counts.get(name, 0) != n}
+    if short or not counts.get(topics.MARKERS.name) or not counts.get(topics.ROBOT_MARKERS.name):
+        return None, f"viewer topics incomplete (recorded, expected): {short or 'markers'}"
     return graph.files.bag, ""
 
 
@@ -94,7 +104,9 @@ def main() -> int:
         for preset in args.presets:
             dest = make(preset, args.domain_id, Path(tmp))
             size = sum(f.stat().st_size for f in dest.iterdir())
-            print(f"{dest}: {size / 1e6:.2f} MB", flush=True)
+            with BagReader(dest) as reader:
+                strides = reader.topics[topics.STRIDE_COMMAND.name].message_count
+            print(f"{dest}: {size / 1e6:.2f} MB, {strides} stride commands", flush=True)
     return 0
 
 

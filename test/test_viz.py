@@ -271,3 +271,90 @@ def test_bag_holds_description_tf_markers_on_sim_time(live):
         body_err.append(math.hypot(body[0] - row[TR["x"]], body[2] - row[TR["y"]]))
     assert max(leg_err) <= bound
     assert max(body_err) < 0.02                             # estimator error (README: mm)
+
+
+# -- the headless live view and animation from bags -------------------------------------------
+
+@pytest.mark.timeout(300)
+def test_headless_run_is_served_live_and_unchanged():
+    from std_msgs.msg import String
+    from tf2_msgs.msg import TFMessage
+    from monopod_viz import headless_live
+    sc = scenario_mod.load("crater-mars").replace(duration_s=1.5)
+    port = _free_port()
+    done: dict = {}
+    thread = threading.Thread(target=lambda: done.update(result=headless_live.serve_run(
+        sc, port=port, speed=1.0, hold_s=1.0)))
+    thread.start()
+    try:
+        seen = collect(f"ws://127.0.0.1:{port}", [topics.TF.name, topics.ROBOT_DESCRIPTION.name,
+                                                  topics.MARKERS.name], connect_timeout_s=30,
+                       listen_s=60)
+    finally:
+        thread.join(120)
+    assert [c for c in done["result"].commands] == runner.run(sc).commands
+    assert {ch["topic"] for ch in seen.channels.values()} == \
+        {t.name for t in headless_live.SERVED}
+    urdf = deserialize_message(seen.messages[topics.ROBOT_DESCRIPTION.name][0][1], String).data
+    assert urdf == description.urdf(sc.robot)
+    assert len(seen.messages[topics.TF.name]) > 50         # paced: the client saw it running
+    msg = deserialize_message(seen.messages[topics.TF.name][-1][1], TFMessage)
+    assert msg.transforms[-1].child_frame_id == topics.FRAME_FOOT_SENSOR
+
+
+@pytest.mark.timeout(300)
+def test_animate_a_bag_alone(live, tmp_path):
+    from PIL import Image
+    from monopod_tools.bag import BagWriter
+    from monopod_tools.cli import main
+    _, bag, _, _ = live
+    out = tmp_path / "viz.gif"
+    assert main(["animate", str(bag), "--out", str(out), "--fps", "4"]) == 0
+    with Image.open(out) as im:
+        assert im.n_frames >= 10
+    # Without /tf and markers (an older or a hardware bag): truth / estimate + joint states.
+    slim = tmp_path / "slim"
+    keep = [topics.GROUND_TRUTH.name, topics.JOINT_STATES.name, topics.FOOT_FORCE.name]
+    with BagReader(bag) as reader, BagWriter(slim) as writer:
+        for name in keep:
+            info = reader.topics[name]
+            writer.add_topic(name, info.ros_type, definition=reader.schema_text(info.ros_type),
+                             offered_qos=info.qos)
+        for m in reader.raw_messages(keep):
+            writer.write(m.topic, m.data, m.log_time_ns, m.publish_time_ns)
+    assert main(["animate", str(slim), "--out", str(tmp_path / "slim.gif"), "--fps", "4"]) == 0
+    assert main(["animate", str(tmp_path / "nothing"), "--out", str(tmp_path / "x.gif")]) == 2
+
+
+def _resolve(msg, path: str):
+    """Follow a Foxglove message path (``a.b[0].c``) on an rclpy message."""
+    import re
+    value = msg
+    for name, index in re.findall(r"\.?([A-Za-z_][A-Za-z0-9_]*)(?:\[(\d+)\])?", path):
+        value = getattr(value, name)
+        if index:
+            value = list(value) + [0.0] * (int(index) + 1)   # arrays are empty by default
+            value = value[int(index)]
+    return value
+
+
+def test_foxglove_layout_panels_and_paths_exist():
+    import json
+    layout = json.loads((Path(__file__).resolve().parents[1] / "docs" / "foxglove"
+                         / "monopod-layout.json").read_text())
+    panels = layout["configById"]
+    assert {k.split("!")[0] for k in panels} == {"3D", "Plot"}
+
+    def leaves(node):
+        return [node] if isinstance(node, str) else leaves(node["first"]) + leaves(node["second"])
+    assert sorted(leaves(layout["layout"])) == sorted(panels)
+    three_d = panels["3D!monopod"]
+    assert three_d["followTf"] == topics.FRAME_BASE
+    assert set(three_d["topics"]) <= {t.name for t in topics.ALL_TOPICS}
+    titles = " ".join(p.get("title", "") for p in panels.values()).lower()
+    assert all(word in titles for word in ("speed", "height", "torque"))
+    for key, panel in panels.items():
+        for path in panel.get("paths", []):
+            topic, _, fields = path["value"].partition(".")
+            msg = topics.BY_NAME[topic].msg_class()()
+            assert isinstance(_resolve(msg, fields), float), path["value"]
