@@ -376,8 +376,10 @@ def test_recorder_node_records_until_sigint(tmp_path):
             # what arrived is the published stream, in order, stamped by the header
             ticks = [convert.time_to_ns(msg.header.stamp) // 1_000_000 for _, msg in got]
             assert ticks == sorted(set(ticks)) and ticks[-1] < n
-            assert all(m.publish_time_ns == convert.time_to_ns(msg.header.stamp)
+            # log time = header stamp (viewers' timeline), publish time = wall-clock receipt
+            assert all(m.log_time_ns == convert.time_to_ns(msg.header.stamp)
                        for m, msg in got)
+            assert all(m.publish_time_ns > 1.6e18 for m, _ in got)
 
 
 def test_player_publishes_bag(bag, tmp_path):
