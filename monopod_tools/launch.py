@@ -86,8 +86,10 @@ def write_params(sc: scenario_mod.Scenario, out: str | Path, mode: str = "lockst
 
 
 def viz_parameters(sc: scenario_mod.Scenario) -> dict:
-    """The robot description node's parameters: the scenario's robot (its URDF)."""
-    return {"robot": dataclasses.asdict(sc.robot)}
+    """The viz node's parameters: the scenario's robot (its URDF) and contact rule."""
+    rule = sc.contact_thresholds
+    return {"robot": dataclasses.asdict(sc.robot), "touchdown_N": float(rule.touchdown_N),
+            "liftoff_N": float(rule.liftoff_N)}
 
 
 def graph_env(domain_id: int, log_dir: str | Path) -> dict[str, str]:

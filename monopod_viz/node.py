@@ -63,6 +63,9 @@ class RobotVizNode(Node):
         Marker rate in stamp (sim) time [Hz].
     force_scale_m_per_N : float
         Length of the force arrow per newton [m/N].
+    touchdown_N, liftoff_N : float
+        The contact rule the controller applies (measured touchdown points are drawn at its
+        touchdown ticks).
     """
 
     def __init__(self, **kwargs: Any) -> None:
@@ -78,6 +81,12 @@ class RobotVizNode(Node):
         rate = self._param("marker_rate_hz", topics.MARKER_RATE_HZ, "marker rate [Hz]")
         self.force_scale = self._param("force_scale_m_per_N", markers.FORCE_SCALE_M_PER_N,
                                        "force arrow length per newton [m/N]")
+        default_rule = contact_rule.ContactThresholds()
+        self._thresholds = contact_rule.ContactThresholds(
+            self._param("touchdown_N", default_rule.touchdown_N,
+                        "contact rule: touchdown force (the controller's) [N]"),
+            self._param("liftoff_N", default_rule.liftoff_N,
+                        "contact rule: liftoff force (the controller's) [N]"))
         if self.body_topic not in BODY_TOPICS:
             raise ValueError(f"parameter body_topic: one of {', '.join(BODY_TOPICS)}, got "
                              f"{self.body_topic!r}")
@@ -111,7 +120,6 @@ class RobotVizNode(Node):
         self.create_subscription(PointStamped, topics.PREDICTED_TOUCHDOWN.name,
                                  self._on_predicted, topics.PREDICTED_TOUCHDOWN.qos.profile())
         self._pairer = TfPairer()
-        self._thresholds = contact_rule.ContactThresholds()
         self._in_contact = False
         self._joints: tuple[float, float] | None = None     # latest (gamma, l)
         self._body: tuple[float, float] | None = None       # latest body (x, z)
