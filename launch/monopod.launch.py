@@ -1,8 +1,9 @@
-"""ROS 2 launch file: simulator + controller (+ recorder) of the monopod graph.
+"""ROS 2 launch file: simulator + controller + viz node (+ recorder, + Foxglove bridge).
 
 Usage on a ROS 2 Jazzy install (colcon build; source install/setup.bash):
     ros2 launch monopod monopod.launch.py sim_params:=/path/monopod_sim.params.yaml \
-        control_params:=/path/monopod_control.params.yaml record:=true bag:=/path/bag
+        control_params:=/path/monopod_control.params.yaml viz_params:=/path/monopod_viz.params.yaml \
+        record:=true bag:=/path/bag foxglove:=false
 Generate both params files from a scenario with ``monopod launch SCENARIO --out DIR``
 (it writes them before starting the nodes) so that the graph and the headless runner share one
 configuration. Without them the nodes use their defaults (fig4-mars-rough, lockstep).
@@ -26,6 +27,13 @@ def generate_launch_description() -> LaunchDescription:
         DeclareLaunchArgument("control_params", description="monopod_control params file"),
         DeclareLaunchArgument("record", default_value="true", description="record a bag"),
         DeclareLaunchArgument("bag", default_value="", description="bag directory"),
+        DeclareLaunchArgument("viz_params", description="monopod_viz params file"),
+        DeclareLaunchArgument("foxglove", default_value="false",
+                              description="serve every topic on ws://127.0.0.1:8765"),
+        Node(package="monopod", executable="monopod_viz", name="monopod_viz",
+             parameters=[LaunchConfiguration("viz_params")], output="screen"),
+        Node(package="monopod", executable="monopod_foxglove", name="monopod_foxglove",
+             output="screen", condition=IfCondition(LaunchConfiguration("foxglove"))),
         Node(package="monopod", executable="monopod_record", name="monopod_recorder",
              parameters=[{"output": LaunchConfiguration("bag")}], output="screen",
              condition=IfCondition(LaunchConfiguration("record"))),
