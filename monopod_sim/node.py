@@ -302,7 +302,9 @@ class SimulatorNode(Node):
                                f"{self.scenario.duration_s:g} s")
         status = (self._run_lockstep if self.mode == "lockstep" else self._run_realtime)(executor)
         wall = time.monotonic() - wall0
-        for pub in (*self._pubs, self._marker_pub):
+        # Every reliable topic, so that a recorder behind the graph gets the run's last ticks.
+        for pub in (*self._pubs, self._clock_pub, self._truth_pub, self._terrain_pub,
+                    self._marker_pub):
             pub.wait_for_all_acked(Duration(seconds=ACK_TIMEOUT_S))
         t_end = self.plant.t
         summary = (f"t={t_end:.3f} s after {wall:.2f} s wall ({t_end / max(wall, 1e-9):.2f}x "

@@ -80,7 +80,8 @@ def write_params(sc: scenario_mod.Scenario, out: str | Path, mode: str = "lockst
     files.viz_params = out / f"{VIZ_NODE}.params.yaml"
     for path, node, values in ((files.sim_params, SIM_NODE, sim),
                                (files.control_params, CONTROL_NODE, control),
-                               (files.viz_params, VIZ_NODE, viz_parameters(sc))):
+                               (files.viz_params, VIZ_NODE,
+                                {**viz_parameters(sc), "wait_for_tf_subscribers": int(record)})):
         path.write_text(yaml.safe_dump({node: {"ros__parameters": values}}, sort_keys=False))
     return files
 

@@ -18,7 +18,9 @@ Run: ``python -m monopod_viz.node --ros-args -p robot.body_mass_kg:=4.0`` (conso
 from __future__ import annotations
 
 import dataclasses
+import signal
 import sys
+import time
 from pathlib import Path
 from typing import Any
 
@@ -26,7 +28,9 @@ import rclpy
 from geometry_msgs.msg import Point, PointStamped, WrenchStamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException
+from rclpy.signals import SignalHandlerOptions
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from sensor_msgs.msg import Imu, JointState
@@ -105,16 +109,11 @@ class RobotVizNode(Node):
         self._marker_pub = self.create_publisher(MarkerArray, topics.ROBOT_MARKERS.name,
                                                  dataclasses.replace(topics.ROBOT_MARKERS.qos,
                                                                      depth=WRITER_DEPTH).profile())
-        sensor_qos = dataclasses.replace(topics.SENSOR_QOS, depth=1000).profile()
-        # Raw CDR and struct decoding: two 1 kHz topics cost ~5 us a message this way
-        # instead of ~60 us through rclpy's deserializer.
-        self.create_subscription(JointState, topics.JOINT_STATES.name, self._on_joints,
-                                 sensor_qos, raw=True)
-        self.create_subscription(WrenchStamped, topics.FOOT_FORCE.name, self._on_force,
-                                 sensor_qos, raw=True)
-        # Not needed for the view, but a driver waits for a number of subscribers on each
-        # sensor topic before its first tick, and this node must count on all three.
-        self.create_subscription(Imu, topics.IMU.name, lambda data: None, sensor_qos, raw=True)
+        self._tf_subscribers = self._param(
+            "wait_for_tf_subscribers", 0, "matched /tf subscriptions (a recorder) to wait for "
+            "before subscribing to the sensors, which a driver waits for before its first tick")
+        self._sensor_qos = dataclasses.replace(topics.SENSOR_QOS, depth=1000).profile()
+        self._subscribed = False
         body = topics.BY_NAME[self.body_topic]
         self.create_subscription(Odometry, body.name, self._on_body, body.qos.profile())
         self.create_subscription(PointStamped, topics.PREDICTED_TOUCHDOWN.name,
@@ -127,9 +126,44 @@ class RobotVizNode(Node):
         self._measured: list[Point] = []
         self._marker_slot = -1
         self.tf_count = 0
+        self.callbacks = 0
+        self.subscribe_sensors()
         self.get_logger().info(f"publishing {topics.ROBOT_DESCRIPTION.name} "
                                f"({len(self.urdf)} chars), {topics.TF.name} from "
                                f"{topics.JOINT_STATES.name} + {self.body_topic}")
+
+    def subscribe_sensors(self) -> bool:
+        """Subscribe to the sensor topics once ``wait_for_tf_subscribers`` are matched on
+        ``/tf`` (a driver starts when its sensor topics have their subscribers, so a recorder
+        then gets the transforms from the first tick); whether subscribed."""
+        if self._subscribed or self._tf_pub.get_subscription_count() < self._tf_subscribers:
+            return self._subscribed
+        qos = self._sensor_qos
+        # Raw CDR and struct decoding: two 1 kHz topics cost ~5 us a message this way
+        # instead of ~60 us through rclpy's deserializer.
+        self.create_subscription(JointState, topics.JOINT_STATES.name, self._on_joints, qos,
+                                 raw=True)
+        self.create_subscription(WrenchStamped, topics.FOOT_FORCE.name, self._on_force, qos,
+                                 raw=True)
+        # Not needed for the view, but a driver waits for a number of subscribers on each
+        # sensor topic before its first tick, and this node must count on all three.
+        self.create_subscription(Imu, topics.IMU.name, lambda data: None, qos, raw=True)
+        self._subscribed = True
+        return True
+
+    def drain(self, executor, idle_s: float = 0.5, limit_s: float = 10.0) -> None:
+        """Process what is still queued (a node behind a finished lockstep run), then wait
+        until the transforms and markers are acknowledged (a recorder gets them all)."""
+        deadline = time.monotonic() + limit_s
+        last, quiet_since = -1, time.monotonic()
+        while time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.05)
+            if self.callbacks != last:
+                last, quiet_since = self.callbacks, time.monotonic()
+            elif time.monotonic() - quiet_since > idle_s:
+                break
+        for pub in (self._tf_pub, self._marker_pub):
+            pub.wait_for_all_acked(Duration(seconds=2.0))
 
     def _param(self, name: str, default: Any, text: str) -> Any:
         return self.declare_parameter(name, default, ParameterDescriptor(
@@ -141,6 +175,7 @@ class RobotVizNode(Node):
             self.tf_count += 1
 
     def _on_joints(self, data: bytes) -> None:
+        self.callbacks += 1
         ns, angle, length, _, _ = cdr.joint_states(data)
         self._joints = (angle, length)
         self._publish_poses(self._pairer.add_joints(ns, angle, length))
@@ -155,6 +190,7 @@ class RobotVizNode(Node):
         self._predicted = (self._predicted + [msg.point])[-MAX_TOUCHDOWNS:]
 
     def _on_force(self, data: bytes) -> None:
+        self.callbacks += 1
         ns, axial, lateral = cdr.wrench(data)
         touching = contact_rule.next_in_contact(self._in_contact, axial,
                                                 self._thresholds.touchdown_N,
@@ -173,8 +209,16 @@ class RobotVizNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    """Console script ``monopod_viz``: 0 on a clean stop, 2 on bad parameters."""
-    rclpy.init(args=sys.argv if args is None else args)
+    """Console script ``monopod_viz``: 0 on a clean stop, 2 on bad parameters.
+
+    SIGINT / SIGTERM are handled here, not by rclpy, so that the node can drain its queues
+    before it exits (:meth:`RobotVizNode.drain`).
+    """
+    rclpy.init(args=sys.argv if args is None else args,
+               signal_handler_options=SignalHandlerOptions.NO)
+    stop: list[int] = []
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda number, frame: stop.append(number))
     node = None
     executor = EventsExecutor()
     try:
@@ -184,8 +228,10 @@ def main(args: list[str] | None = None) -> int:
             print(f"{NODE_NAME}: {exc}", file=sys.stderr)
             return EXIT_BAD_PARAMETERS
         executor.add_node(node)
-        while rclpy.ok():
+        while not stop and rclpy.ok():
             executor.spin_once(timeout_sec=0.1)
+            node.subscribe_sensors()
+        node.drain(executor)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
