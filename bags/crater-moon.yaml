@@ -12,7 +12,7 @@ robot:
 contact:
   n: 1.5
   c_a: 0.2
-  impact_end_force_N: 5.0
+  impact_end_force_N: null
   stick_speed_mps: 0.0001
   cell_size_m: 0.01
 terrain:
@@ -44,9 +44,7 @@ initial:
 driver:
   kp_Nm_per_rad: 144.0
   kd_Nms_per_rad: 4.8
-thresholds:
-  touchdown_N: 5.0
-  liftoff_N: 2.5
+thresholds: null
 sensors:
   rate_hz: 1000.0
   force_std_N: 0.2
