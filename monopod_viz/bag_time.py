@@ -7,6 +7,7 @@ simulator graph -- and keeps the receive time as ``publish_time``.
 """
 from __future__ import annotations
 
+import importlib
 import struct
 from typing import Callable
 
@@ -51,7 +52,6 @@ def stamp_reader(msg_class: type) -> Callable[[bytes], int | None]:
     if first.startswith("sequence<") and "/" in first:
         element = first[len("sequence<"):-1]
         package, name = element.split("/")
-        import importlib
         cls = getattr(importlib.import_module(f"{package}.msg"), name)
         if _first_type(cls) in _STAMP_TYPES:
             return stamped_sequence_first

@@ -16,6 +16,7 @@ from __future__ import annotations
 import time
 
 import numpy as np
+from geometry_msgs.msg import Point, PointStamped
 from rclpy.serialization import serialize_message
 from std_msgs.msg import String
 
@@ -95,7 +96,7 @@ class HeadlessLive:
         t_touchdown = float(td[0, 1]) if len(td) else np.inf
         self._scene.add_events(seg.events)
         if ctrl is not None:
-            self._predicted = [markers.Point(x=float(e["predicted_td_x"]),
+            self._predicted = [Point(x=float(e["predicted_td_x"]),
                                              z=float(e["predicted_td_y"]))
                                for e in ctrl.stride_log if "predicted_td_x" in e][-12:]
         robot = self.sc.robot
@@ -134,14 +135,13 @@ class HeadlessLive:
         log = ctrl.stride_log if ctrl is not None else []
         for entry in log[self._logged:]:
             if "predicted_td_x" in entry:
-                self._send_prediction(markers.Point(x=float(entry["predicted_td_x"]),
+                self._send_prediction(Point(x=float(entry["predicted_td_x"]),
                                                     z=float(entry["predicted_td_y"])),
                                       convert.seconds_to_ns(float(entry["t_decision"])))
         self._logged = len(log)
         self._memory = after
 
     def _send_prediction(self, point, ns: int) -> None:
-        from geometry_msgs.msg import PointStamped
         msg = PointStamped(point=point)
         msg.header.stamp = convert.ns_to_time(ns)
         msg.header.frame_id = topics.FRAME_ODOM
