@@ -5,7 +5,7 @@ rosbag2_bagfile_information:
     nanoseconds: 11000000000
   starting_time:
     nanoseconds_since_epoch: 0
-  message_count: 49122
+  message_count: 49124
   topics_with_message_count:
   - topic_metadata:
       name: /monopod/stride_command
@@ -28,7 +28,7 @@ rosbag2_bagfile_information:
           nsec: 0
         avoid_ros_namespace_conventions: false
       type_description_hash: RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
-    message_count: 24
+    message_count: 25
   - topic_metadata:
       name: /monopod/state_estimate
       type: nav_msgs/msg/Odometry
@@ -226,7 +226,7 @@ rosbag2_bagfile_information:
           nsec: 0
         avoid_ros_namespace_conventions: false
       type_description_hash: RIHS01_4c0296af86e01e562e9e0405d138a01537247580076c58ea38d7923ac1045897
-    message_count: 24
+    message_count: 25
   - topic_metadata:
       name: /monopod/foot_force
       type: geometry_msgs/msg/WrenchStamped
@@ -303,7 +303,7 @@ rosbag2_bagfile_information:
       nanoseconds_since_epoch: 0
     duration:
       nanoseconds: 11000000000
-    message_count: 49122
+    message_count: 49124
   custom_data:
     compression: zstd
   ros_distro: jazzy
