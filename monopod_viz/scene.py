@@ -16,6 +16,10 @@ from monopod_sim.terrain import MEM_I, MEM_YE, T_KG, T_Y, Terrain
 from monopod_viz import markers
 
 HALF_WINDOW_M = 1.5     # terrain and footprints drawn this far around the body
+# The surface strip uses every second cell (2 cm with the default cells): the shape is the
+# same at viewing distance, and the strip is most of a bag's marker bytes. Footprints keep
+# every cell.
+STRIP_EVERY = 2
 EV_X_G, EV_Y_G = 10, 11  # event columns of the ground contact point (engine.N_EV_COLS)
 
 
@@ -30,8 +34,9 @@ class TerrainScene:
 
     def __init__(self, terrain: Terrain) -> None:
         self.terrain = terrain
-        self._ground = markers.points(terrain.x_m, terrain.table[:, T_Y])
-        self._colors = markers.colors(markers.soil_rgb(terrain.table[:, T_KG]))
+        every = slice(None, None, STRIP_EVERY)
+        self._ground = markers.points(terrain.x_m[every], terrain.table[every, T_Y])
+        self._colors = markers.colors(markers.soil_rgb(terrain.table[every, T_KG]))
         self.touchdowns: list[Point] = []
 
     def add_events(self, events: np.ndarray) -> None:
@@ -62,6 +67,7 @@ class TerrainScene:
         depth = mem[hit, MEM_YE]
         prints = markers.points(t.x_m[lo:hi][hit], t.table[lo:hi, T_Y][hit] - depth)
         view = [p for p in self.touchdowns if abs(p.x - x) <= HALF_WINDOW_M]
-        return markers.sim_markers(stamp_ns, body_xz, foot_xz, self._ground[lo:hi],
-                                   self._colors[lo:hi], prints,
+        strip = slice(lo // STRIP_EVERY, -(-hi // STRIP_EVERY))
+        return markers.sim_markers(stamp_ns, body_xz, foot_xz, self._ground[strip],
+                                   self._colors[strip], prints,
                                    markers.colors(markers.footprint_rgb(depth)), t.dx_m, view)
