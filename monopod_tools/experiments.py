@@ -17,6 +17,7 @@ Choices (design doc section 7):
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import functools
 import math
 from pathlib import Path
@@ -29,12 +30,12 @@ from monopod_sim import scenario as scenario_mod
 from monopod_sim.params import GRAVITY_PRESETS_MPS2
 from monopod_sim.scenario import Scenario
 from monopod_tools import plots
-from monopod_tools.runner import run, write_csv
+from monopod_bringup.runner import run, write_csv
 
 if TYPE_CHECKING:
     import pandas as pd
 
-    from monopod_tools.runner import RunResult
+    from monopod_bringup.runner import RunResult
 
 FIG4_PRESET = "fig4-mars-rough"
 CRATER_PRESETS = {"Earth": "crater-earth", "Mars": "crater-mars", "Moon": "crater-moon"}
@@ -47,8 +48,12 @@ SPEED_TOL_MPS, CLEARANCE_TOL_M = 0.05, 0.02  # "tracks the command" band (Fig 4 
 # "Converged" band for Fig 6's convergence distance: a fifth of the tracking band in speed, a
 # quarter in clearance, since the release state already lies inside the tracking band.
 CONVERGED_SPEED_MPS, CONVERGED_CLEARANCE_M = 0.01, 0.005
-SETTLE_STRIDES = 8  # Fig 4's "short transient" (monopod_tools.metrics)
+SETTLE_STRIDES = 8  # Fig 4's "short transient" (monopod_bringup.metrics)
 FINAL_TRACKING_M = 2.0  # Fig 6 convergence: the apexes on the last metres of the run
+# Fig 6's convergence claim needs a start away from the command: released at 0.4 m/s with a
+# 0.36 m apex for the 0.6 m/s, 0.32 m command, and watched for this long.
+OFFSET_START = (0.4, 0.36)
+OFFSET_RUN_S = 20.0
 
 
 def named_bodies(g_min: float = SWEEP_G[0], g_max: float = SWEEP_G[-1]) -> dict[str, float]:
@@ -95,6 +100,36 @@ def gravity_runs() -> dict[str, "RunResult"]:
 
 
 @functools.lru_cache(maxsize=1)
+def offset_start_runs() -> dict[str, "RunResult"]:
+    """Fig 6's "converges more slowly at lower g" tested as the paper means it: released away
+    from the command (:data:`OFFSET_START`) on flat stiff ground, on Earth, Mars and Moon."""
+    base = scenario_mod.load(SOIL_PRESETS["stiff"])
+    speed, height = OFFSET_START
+    return {name: run(base.replace(
+        name=f"offset-start-{name.lower()}", gravity=crater_scenario(p).gravity,
+        initial=dataclasses.replace(base.initial, speed_mps=speed, height_m=height),
+        duration_s=OFFSET_RUN_S))
+        for name, p in CRATER_PRESETS.items()}
+
+
+def convergence(result: "RunResult") -> dict[str, float]:
+    """Distance from the release [m] and strides until the apex speed, and the apex
+    clearance, enter the converged band for good (``inf``: never)."""
+    x, dv, dh = apex_errors(result)
+    out = {}
+    for name, err, band in (("speed", dv, CONVERGED_SPEED_MPS),
+                            ("clearance", dh, CONVERGED_CLEARANCE_M)):
+        outside = np.flatnonzero(np.abs(err) > band)
+        if outside.size and outside[-1] == err.size - 1:
+            out[f"{name}_distance_m"] = out[f"{name}_strides"] = math.inf
+            continue
+        first = int(outside[-1]) + 1 if outside.size else 0
+        out[f"{name}_distance_m"] = float(x[first] - result.scenario.initial.x_m)
+        out[f"{name}_strides"] = float(first)
+    return out
+
+
+@functools.lru_cache(maxsize=1)
 def soil_runs() -> dict[str, "RunResult"]:
     """Section 5.2's soil claim: flat stiff vs flat soft ground (Earth presets)."""
     return {name: run(scenario_mod.load(p)) for name, p in SOIL_PRESETS.items()}
@@ -107,7 +142,7 @@ def apex_errors(result: "RunResult") -> tuple[np.ndarray, np.ndarray, np.ndarray
     ctrl = result.scenario.controller
     rows = result.strides
     tr = result.truth
-    t = tr[:, 0]
+    t = tr[:, plots.TR["t"]]
     apex_x = np.interp([r["apex_t"] for r in rows], t, tr[:, plots.TR["x"]])
     speed = np.array([r["apex_forward_speed"] for r in rows]) - ctrl["speed_mps"]
     clear = np.array([r["apex_clearance"] for r in rows]) - ctrl["clearance_m"]
@@ -217,7 +252,7 @@ def _series_csv(results: dict[str, "RunResult"], path: Path,
 
 def _status_lines(results: dict[str, "RunResult"]) -> list[str]:
     return [f"{name}: {r.status} at x = {r.truth[-1, plots.TR['x']]:.2f} m, "
-            f"t = {r.truth[-1, 0]:.2f} s" for name, r in results.items()
+            f"t = {r.truth[-1, plots.TR['t']]:.2f} s" for name, r in results.items()
             if r.status != "completed"]
 
 
@@ -255,6 +290,17 @@ def fig6(out: Path, **_: object) -> list[str]:
         lines.append(f"{name}: {r.status}, settle distance {settle:.2f} m, last "
                      f"{FINAL_TRACKING_M:g} m: |dv| <= {fv:.3f} m/s, |dh| <= {fh:.3f} m")
     write_csv(d / "convergence.csv", summary)
+    offset = []
+    for name, r in offset_start_runs().items():
+        c = convergence(r)
+        offset.append({"body": name, "g": r.scenario.gravity_mps2, "status": r.status,
+                       "start_speed_mps": OFFSET_START[0], "start_height_m": OFFSET_START[1],
+                       **c})
+        lines.append(f"{name} from {OFFSET_START[0]} m/s, {OFFSET_START[1]} m: height "
+                     f"converged after {c['clearance_distance_m']:.2f} m "
+                     f"({c['clearance_strides']:.0f} strides), speed after "
+                     f"{c['speed_distance_m']:.2f} m ({c['speed_strides']:.0f} strides)")
+    write_csv(d / "offset_start_convergence.csv", offset)
     return lines + _status_lines(runs)
 
 

@@ -24,10 +24,10 @@ from pathlib import Path
 import numpy as np
 
 from monopod_msgs_py import topics
-from monopod_tools.bag import BagReader
-from monopod_tools.bag.cdr import joint_states, stamp_ns, wrench
+from monopod_bag import BagReader
+from monopod_bag.cdr import joint_states, stamp_ns, wrench
 from monopod_viz import kinematics
-from monopod_viz.bag_time import stamped_sequence_first as stamp_of_tf
+from monopod_bag.log_time import stamped_sequence_first as stamp_of_tf
 from monopod_viz.tf_stream import transforms_of
 
 VIEW_M = 1.6

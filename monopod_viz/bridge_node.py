@@ -3,7 +3,7 @@ WebSocket protocol (``monopod launch ... --foxglove``).
 
 Subscribes to each topic of :data:`monopod_msgs_py.topics.ALL_TOPICS` with raw (CDR)
 delivery and forwards the bytes unchanged with log time = header stamp
-(:mod:`monopod_viz.bag_time`), so Foxglove's timeline runs on sim time. Sensor topics are
+(:mod:`monopod_bag.log_time`), so Foxglove's timeline runs on sim time. Sensor topics are
 read best effort: a viewer needs no back-pressure on the driver, and a slow WebSocket client
 loses frames, not ticks of the graph. Latched topics (transient local) are re-sent to every
 new client.
@@ -19,16 +19,14 @@ from typing import Any
 
 import rclpy
 from rcl_interfaces.msg import ParameterDescriptor
-from rclpy.executors import ExternalShutdownException
-from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 
 from monopod_msgs_py import topics
-from monopod_viz import bag_time
+from monopod_msgs_py.node_main import EXIT_OK, run_node
+from monopod_bag import log_time as bag_time
 from monopod_viz.foxglove_live import DEFAULT_HOST, DEFAULT_PORT, LiveServer
 
 NODE_NAME = "monopod_foxglove"
-EXIT_OK, EXIT_BAD_PARAMETERS = 0, 2
 
 
 class FoxgloveBridge(Node):
@@ -88,30 +86,20 @@ class FoxgloveBridge(Node):
         return forward
 
 
-def main(args: list[str] | None = None) -> int:
-    """Console script ``monopod_foxglove``: 0 on a clean stop, 2 on bad parameters."""
-    rclpy.init(args=sys.argv if args is None else args)
-    node = None
-    executor = EventsExecutor()
-    try:
-        try:
-            node = FoxgloveBridge()
-        except (ValueError, OSError, RuntimeError, rclpy.exceptions.ParameterException) as exc:
-            print(f"{NODE_NAME}: {exc}", file=sys.stderr)
-            return EXIT_BAD_PARAMETERS
-        executor.add_node(node)
-        while rclpy.ok():
-            executor.spin_once(timeout_sec=0.1)
-            node.server.poll()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        executor.shutdown()
-        if node is not None:
-            node.server.close()
-            node.destroy_node()
-        rclpy.try_shutdown()
+def _serve(node: FoxgloveBridge, executor) -> int:
+    while rclpy.ok():
+        executor.spin_once(timeout_sec=0.1)
+        node.server.poll()
     return EXIT_OK
+
+
+def main(args: list[str] | None = None) -> int:
+    """Console script ``monopod_foxglove``: 0 on a clean stop, 2 on bad parameters (or a port
+    in use)."""
+    return run_node(FoxgloveBridge, label=NODE_NAME, args=sys.argv if args is None else args,
+                    body=_serve, executor="events",
+                    bad_input=(ValueError, OSError, RuntimeError),
+                    close=lambda node: node.server.close())
 
 
 if __name__ == "__main__":

@@ -163,7 +163,7 @@ def serve_run(scenario, port: int = 8765, speed: float = 1.0, hold_s: float | No
     hold_s : float or None
         Keep serving this long after the run ends (None = until Ctrl-C).
     """
-    from monopod_tools.runner import run
+    from monopod_bringup.runner import run
     server = LiveServer(port=port, host=host)
     print(f"Foxglove: open ws://{host}:{server.port} (Open connection -> Foxglove WebSocket)",
           flush=True)

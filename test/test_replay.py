@@ -26,13 +26,15 @@ import numpy as np
 import pytest
 import yaml
 
+from monopod_bag import BagError, BagReader, BagWriter, cdr, recover
+from monopod_bag.replay import (SENSOR_NAMES, compare_commands, recorded_commands, replay,
+                                replay_bag, scenario_path, sensor_ticks)
+from monopod_bringup import launch
+from monopod_bringup.setups import controller_setup
 from monopod_control.params import from_parameters
 from monopod_msgs_py import convert, topics
 from monopod_sim import scenario as scenario_mod
-from monopod_tools import cli, launch
-from monopod_tools.bag import BagError, BagReader, BagWriter, cdr, recover
-from monopod_tools.replay import (SENSOR_NAMES, compare_commands, recorded_commands, replay,
-                                  replay_bag, scenario_path, sensor_ticks, setup_for_scenario)
+from monopod_tools import cli
 from test_bag import assert_same
 
 REPO = Path(__file__).resolve().parents[1]
@@ -97,7 +99,7 @@ def test_replay_setup_is_the_controller_nodes(tmp_path):
     files = launch.write_params(sc, tmp_path)
     node_params = yaml.safe_load(files.control_params.read_text())
     assert from_parameters(node_params[launch.CONTROL_NODE]["ros__parameters"]) == \
-        setup_for_scenario(sc)
+        controller_setup(sc)
 
 
 def test_fast_sensor_decoding_equals_rclpy_conversion():
@@ -128,7 +130,7 @@ def test_core_replay_reproduces_recorded_commands(name):
 def fig4():
     bag = _golden("fig4-mars-rough")
     with BagReader(bag) as reader:
-        return setup_for_scenario(_scenario(bag)), sensor_ticks(reader), recorded_commands(reader)
+        return controller_setup(_scenario(bag)), sensor_ticks(reader), recorded_commands(reader)
 
 
 def _xmp(setup, **changes):
@@ -333,10 +335,9 @@ def test_damaged_bag_cli_exits_2_with_one_line(tmp_path, capsys, how, action):
     code = cli.main(["bag", action, str(bag)] + (["--out", str(tmp_path / "p.png")]
                                                  if action == "plot" else []))
     err = capsys.readouterr().err.strip()
-    if action == "info" and how == "corrupted_chunk":
-        assert code == 0          # info reads only the intact summary
-        return
-    assert code == 2, err
+    assert code == 2, err  # info verifies every chunk CRC: a corrupted chunk is exit 2 too
+    if how == "corrupted_chunk" and action == "info":
+        assert "chunk " in err and "offset " in err and "log time" in err, err
     assert len(err.splitlines()) == 1 and "Traceback" not in err, err
 
 

@@ -16,10 +16,11 @@ from rclpy.serialization import deserialize_message, serialize_message
 from monopod_msgs_py import topics
 from monopod_msgs_py.robot import RobotParams
 from monopod_sim import engine, scenario as scenario_mod
-from monopod_tools import launch, runner
-from monopod_tools.bag import BagReader, msgdef
-from monopod_tools.bag.cdr import joint_states, stamp_ns
-from monopod_viz import bag_time, description, kinematics
+from monopod_bringup import launch, runner
+from monopod_bag import BagReader, msgdef
+from monopod_bag.cdr import joint_states, stamp_ns
+from monopod_bag import log_time as bag_time
+from monopod_viz import description, kinematics
 from monopod_viz.tf_stream import Pose, TfPairer, tf_message, transforms_of
 
 from foxglove_client import collect
@@ -305,7 +306,7 @@ def test_headless_run_is_served_live_and_unchanged():
 @pytest.mark.timeout(300)
 def test_animate_a_bag_alone(live, tmp_path):
     from PIL import Image
-    from monopod_tools.bag import BagWriter
+    from monopod_bag import BagWriter
     from monopod_tools.cli import main
     _, bag, _, _ = live
     out = tmp_path / "viz.gif"

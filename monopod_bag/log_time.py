@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import importlib
 import struct
+import time
 from typing import Callable
 
 _STAMP_TYPES = ("std_msgs/Header", "builtin_interfaces/Time")
@@ -56,3 +57,30 @@ def stamp_reader(msg_class: type) -> Callable[[bytes], int | None]:
         if _first_type(cls) in _STAMP_TYPES:
             return stamped_sequence_first
     return lambda data: None
+
+
+class LogClock:
+    """The recorder's log-time clock: header stamps, carried on by the wall clock.
+
+    Messages are logged at their stamps; a message without one at the newest stamp so far.
+    :meth:`now` is the newest stamp plus the wall time since it arrived, so that "how old is
+    the open chunk" (crash safety: a chunk reaches the disk within its duration) still means
+    wall time when no message arrives.
+    """
+
+    def __init__(self) -> None:
+        self._stamp_ns = 0
+        self._wall_ns: int | None = None
+
+    def log_time(self, stamp_ns: int | None, wall_ns: int) -> int:
+        """Log time of a message with header stamp ``stamp_ns`` (None: unstamped)."""
+        if stamp_ns is None:
+            return self._stamp_ns
+        if stamp_ns >= self._stamp_ns or self._wall_ns is None:
+            self._stamp_ns, self._wall_ns = stamp_ns, wall_ns
+        return stamp_ns
+
+    def now(self, wall_ns: int | None = None) -> int:
+        """The current log time [ns]."""
+        wall = time.time_ns() if wall_ns is None else wall_ns
+        return self._stamp_ns + (wall - self._wall_ns if self._wall_ns is not None else 0)

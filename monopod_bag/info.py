@@ -6,7 +6,7 @@ import sys
 import time
 from pathlib import Path
 
-from monopod_tools.bag.reader import BagError, BagReader
+from monopod_bag.reader import BagError, BagReader
 
 
 def _stamp(ns: int) -> str:
@@ -25,10 +25,11 @@ def _size(n: int) -> str:
 def bag_info(bag: str | Path) -> str:
     """Human-readable summary of a bag (raises BagError)."""
     with BagReader(bag) as reader:
+        reader.verify()  # every chunk CRC, data and summary CRCs: damage is exit 2, not a listing
         topics = sorted(reader.topics.values(), key=lambda t: t.name)
         duration = (reader.end_ns - reader.start_ns) / 1e9 if reader.message_count else 0.0
         lines = [
-            f"Files:             {reader.path.name}",
+            f"Files:             {', '.join(p.name for p in reader.paths)}",
             f"Bag size:          {_size(reader.size_bytes)}",
             "Storage id:        mcap",
             f"Duration:          {duration:.9f}s",
@@ -44,14 +45,23 @@ def bag_info(bag: str | Path) -> str:
         return "\n".join(lines)
 
 
-def bag_info_main(argv: list[str] | None = None) -> int:
-    """Command line: ``bag_info BAG``; exit 0, or 2 with a one-line error."""
-    parser = argparse.ArgumentParser(prog="monopod bag info", description=__doc__)
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The options of ``monopod bag info``."""
     parser.add_argument("bag", help="bag directory or .mcap file")
-    args = parser.parse_args(argv)
+
+
+def run_args(args: argparse.Namespace) -> int:
+    """Print the info of ``args.bag``; exit 0, or 2 with a one-line error."""
     try:
         print(bag_info(args.bag))
     except BagError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     return 0
+
+
+def bag_info_main(argv: list[str] | None = None) -> int:
+    """Command line: ``bag_info BAG``; exit 0, or 2 with a one-line error."""
+    parser = argparse.ArgumentParser(prog="monopod bag info", description=__doc__)
+    add_arguments(parser)
+    return run_args(parser.parse_args(argv))

@@ -1,0 +1,165 @@
+"""Recorder node: subscribes to contract topics and writes a rosbag2 MCAP bag.
+
+Messages are stored as received (raw CDR, no decoding), with ``log_time`` = the message's
+header stamp (sim time on a simulator graph), read straight from the CDR bytes, so that viewers
+(Foxglove's timeline, ``ros2 bag play``) show the signals of one instant together; arrays of
+stamped messages (``MarkerArray``, ``TFMessage``) use their first element's stamp, messages
+without any stamp (``/robot_description``) the newest stamp recorded so far. ``publish_time`` =
+the recorder's wall-clock receive time (:mod:`monopod_bag.log_time`). The EventsExecutor cannot
+deliver rmw message info, hence no source timestamps.
+
+SIGINT / SIGTERM close the bag properly. After a SIGKILL the file on disk is a valid MCAP file
+without summary holding every completed chunk; the chunk open at the kill is lost, at most
+``chunk_size`` bytes and, as a stale chunk is written every 20 ms once its first message is
+``chunk_duration_s`` (80 ms) old, at most about 100 ms of receive time (the age is measured on
+the log-time clock carried on by the wall clock since the newest stamp,
+:class:`monopod_bag.log_time.LogClock`).
+:func:`monopod_bag.recover` turns the file into a closed bag.
+"""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import sys
+import time
+
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
+from monopod_msgs_py import topics as contract
+from monopod_bag import BagError, BagWriter
+from monopod_bag.writer import DEFAULT_CHUNK_DURATION_S, DEFAULT_CHUNK_SIZE
+from monopod_msgs_py.node_main import run_node
+from monopod_msgs_py.node_params import ParamError, console_main, declare
+from monopod_bag import log_time as bag_time
+
+
+# Ten seconds of ticks: a recorder starved of CPU on a loaded machine fell more than a second
+# behind a lockstep simulator and lost the samples its queue could not hold.
+_RECORD_DEPTH = 10_000
+# Wall-clock period of the stale-chunk check; the timer runs on the system clock also when
+# the graph uses sim time (LogClock carries the log-time clock on by the wall clock).
+_FLUSH_PERIOD_S = 0.02
+
+
+class BagRecorder(Node):
+    """Records a list of contract topics into one bag directory.
+
+    Parameters (ROS)
+    ----------------
+    output : str
+        Bag directory to create ("" = ``monopod_<UTC date-time>`` in the working directory).
+    topics : list of str
+        Topics to record (default: every topic of the contract, each with its contract QoS).
+    chunk_size : int
+        MCAP chunk size [bytes]; bounds what a SIGKILL can lose.
+    chunk_duration_s : float
+        A chunk is written once its messages span this long or its first one is this old
+        (checked every 20 ms) [s]; bounds what a SIGKILL can lose in time.
+    """
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__("monopod_recorder", **kwargs)
+        output = declare(self, "output", "", "bag directory to create", str)
+        names = declare(self, "topics", [t.name for t in contract.ALL_TOPICS],
+                        "topics to record (contract topics only)", list,
+                        lambda v: len(v) > 0, "(non-empty)")
+        chunk_size = declare(self, "chunk_size", DEFAULT_CHUNK_SIZE,
+                             "MCAP chunk size in bytes", int, lambda v: v >= 1, ">= 1")
+        chunk_duration = declare(self, "chunk_duration_s", DEFAULT_CHUNK_DURATION_S,
+                                 "log-time span after which a chunk is written [s]", float,
+                                 lambda v: 0 < v <= 3600, "in (0, 3600] s")
+        unknown = [n for n in names if n not in contract.BY_NAME]
+        if unknown:
+            raise BagError(f"cannot record {', '.join(unknown)}: not a contract topic "
+                           f"(known: {', '.join(contract.BY_NAME)})")
+        output = output or time.strftime("monopod_%Y%m%d-%H%M%S", time.gmtime())
+        self.bag = BagWriter(output, chunk_size=chunk_size, chunk_duration_s=chunk_duration)
+        self._log_clock = bag_time.LogClock()
+        # Sensor topics last: the simulator starts once the recorder is on them, and the
+        # earlier subscriptions (stride commands above all) have then had time to match.
+        for name in sorted(names, key=lambda n: contract.BY_NAME[n].direction
+                           is contract.Direction.SENSOR):
+            topic = contract.BY_NAME[name]
+            self.bag.add_topic(topic.name, topic.ros_type, topic.qos)
+            # Same policies as the contract (so they match), but a deeper queue: the recorder
+            # must not lose a burst that the controller would have consumed in time.
+            qos = dataclasses.replace(topic.qos, depth=max(topic.qos.depth, _RECORD_DEPTH))
+            self.create_subscription(topic.msg_class(), topic.name, self._writer_for(topic.name),
+                                     qos.profile(), raw=True)
+        # The open chunk goes to disk once its first message is chunk_duration_s old, even if
+        # nothing else arrives: a SIGKILL then loses at most that much (plus one period).
+        self._flush_timer = self.create_timer(_FLUSH_PERIOD_S, self._flush_stale)
+        self.get_logger().info(f"recording {len(names)} topics to {self.bag.path}")
+
+    def _flush_stale(self) -> None:
+        self.bag.flush_stale(self._log_clock.now())
+
+    def _writer_for(self, name: str):
+        write = self.bag.write
+        clock = time.time_ns
+        stamp_of = bag_time.stamp_reader(contract.BY_NAME[name].msg_class())
+        log_clock = self._log_clock
+
+        def on_message(data: bytes) -> None:
+            wall = clock()
+            write(name, data, log_clock.log_time(stamp_of(data), wall), wall)
+        return on_message
+
+    def close(self) -> None:
+        """Finish the bag (summary, metadata record, metadata.yaml)."""
+        self.bag.close()
+        self.get_logger().info(f"wrote {self.bag.message_count} messages to {self.bag.path}")
+
+
+def _run(args: list[str] | None, overrides: list[Parameter]) -> int:
+    return run_node(lambda: BagRecorder(parameter_overrides=overrides), label="error", args=args,
+                    executor="events", bad_input=(BagError, ParamError),
+                    close=BagRecorder.close)
+
+
+DESCRIPTION = "Record contract topics into a rosbag2 bag (Ctrl-C or SIGTERM ends it)."
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The options of ``monopod record`` (shared by the ``monopod`` CLI and
+    :func:`record_main`)."""
+    parser.add_argument("topics", nargs="*", help="topics (default: all contract topics)")
+    parser.add_argument("-o", "--output", default="", help="bag directory to create")
+    parser.add_argument("--chunk-size", type=int, default=DEFAULT_CHUNK_SIZE,
+                        help="MCAP chunk size in bytes (default %(default)s)")
+    parser.add_argument("--chunk-duration", type=float, default=DEFAULT_CHUNK_DURATION_S,
+                        metavar="S", help="close a chunk after this much log time [s] "
+                                          "(default %(default)s): what a SIGKILL can lose")
+
+
+def run_args(args: argparse.Namespace) -> int:
+    """Record with parsed :func:`add_arguments` options; exit 0, or 2 on bad input."""
+    if args.chunk_size < 1:
+        print("error: --chunk-size must be >= 1", file=sys.stderr)
+        return 2
+    if not 0 < args.chunk_duration <= 3600:
+        print("error: --chunk-duration must be in (0, 3600] s", file=sys.stderr)
+        return 2
+    overrides = [Parameter("output", value=args.output),
+                 Parameter("chunk_size", value=args.chunk_size),
+                 Parameter("chunk_duration_s", value=float(args.chunk_duration))]
+    if args.topics:
+        overrides.append(Parameter("topics", value=list(args.topics)))
+    return _run(None, overrides)
+
+
+def record_main(argv: list[str] | None = None) -> int:
+    """Command line ``monopod record [-o BAG] [TOPIC ...]``; exit 0, or 2 on bad input."""
+    parser = argparse.ArgumentParser(prog="monopod record", description=DESCRIPTION)
+    add_arguments(parser)
+    return run_args(parser.parse_args(argv))
+
+
+def main(args: list[str] | None = None) -> int:
+    """Console script ``monopod_record``: ROS arguments only (``--ros-args -p output:=...``)."""
+    return console_main(args, "monopod_record", BagRecorder.__doc__ or "", lambda argv: _run(argv, []))
+
+
+if __name__ == "__main__":
+    sys.exit(main())
