@@ -196,9 +196,10 @@ def test_sigkill_of_recorder_node_loses_at_most_the_open_chunk(tmp_path):
     assert not result.closed_source and not result.lost_chunks
     with BagReader(result.path) as reader:
         imu = list(reader.raw_messages([topics.IMU.name]))
-    stamps = [m.publish_time_ns for m in imu]
+    # log time = header stamp (here the publisher's wall clock), publish time = receipt
+    stamps = [m.log_time_ns for m in imu]
     assert stamps == sorted(stamps) and set(stamps) <= set(published)
-    window_s = (kill_ns - imu[-1].log_time_ns) / 1e9
+    window_s = (kill_ns - imu[-1].publish_time_ns) / 1e9
     share = len(imu) / len(before_kill)
     print(f"SIGKILL: recovered {len(imu)} of {len(before_kill)} IMU ticks published before the "
           f"kill ({100 * share:.1f} %), last recovered received {window_s * 1e3:.0f} ms "
