@@ -19,6 +19,7 @@ import os
 import random
 import signal
 import subprocess
+import time
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -38,6 +39,7 @@ VIZ_NODE = "monopod_viz"
 # Domains launch picks from; 0 (the default everyone shares) is avoided on purpose.
 DOMAIN_RANGE = (100, 199)
 STOP_TIMEOUT_S = 15.0
+STOP_GRACE_S = 1.0
 
 
 @dataclass
@@ -142,6 +144,11 @@ class Graph:
     def stop(self) -> dict[str, int]:
         """SIGINT each process still running (simulator, controller, recorder); exit codes."""
         codes = {}
+        if self.processes.get("simulator") is not None and \
+                self.processes["simulator"].poll() is not None:
+            # The run is over: give readers that lag (recorder, viz node) a moment to take
+            # what the controller's writers still hold before it exits.
+            time.sleep(STOP_GRACE_S)
         for name in ("simulator", "controller", "viz", "foxglove", "recorder"):
             proc = self.processes.get(name)
             if proc is None:

@@ -116,8 +116,11 @@ class ControllerNode(Node):
 
         self._command_pub = self.create_publisher(
             JointState, topics.STRIDE_COMMAND.name, topics.STRIDE_COMMAND.qos.profile())
+        # Deeper writer history than the contract's (not part of QoS matching): a recorder or
+        # viz node starved of CPU must not lose estimates (topics.DIAGNOSTIC_WRITER_DEPTH).
         self._estimate_pub = self.create_publisher(
-            Odometry, topics.STATE_ESTIMATE.name, topics.STATE_ESTIMATE.qos.profile())
+            Odometry, topics.STATE_ESTIMATE.name, dataclasses.replace(
+                topics.STATE_ESTIMATE.qos, depth=topics.DIAGNOSTIC_WRITER_DEPTH).profile())
         self._prediction_pub = self.create_publisher(
             PointStamped, topics.PREDICTED_TOUCHDOWN.name,
             topics.PREDICTED_TOUCHDOWN.qos.profile())

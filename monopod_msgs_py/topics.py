@@ -102,6 +102,9 @@ COMMAND_QOS = QosSpec(reliability="reliable", durability="transient_local", dept
 # (a recorder on a loaded machine) catches up instead of losing the samples a KEEP_LAST writer
 # drops first.
 SENSOR_WRITER_DEPTH = 1000
+# Writer history of the ~100 Hz estimate and truth topics: ten seconds, for the same reason
+# (their contract depth of 100 is one second, and a recorder and a viz node now read them).
+DIAGNOSTIC_WRITER_DEPTH = 1000
 DIAGNOSTIC_QOS = QosSpec(reliability="reliable", durability="volatile", depth=100)
 VIZ_QOS = QosSpec(reliability="reliable", durability="volatile", depth=10)
 # Reliable so that a recorder gets every tick; a reliable writer also matches the

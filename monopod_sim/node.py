@@ -54,7 +54,10 @@ MODES = ("lockstep", "realtime")
 NOT_OVERRIDABLE = ("name", "description", "controller", "commands")
 # Lockstep publishes at most this many ticks between two looks at incoming messages.
 LOCKSTEP_CHUNK_TICKS = 20
-ACK_TIMEOUT_S = 2.0
+# At the end of a run the simulator waits this long per topic for its readers' acks: a
+# recorder or viz node starved of CPU can be seconds behind, and what the exiting writer still
+# holds would be lost (acks come at once when nobody lags).
+ACK_TIMEOUT_S = 10.0
 VIZ_WRITER_DEPTH = 300     # ten seconds of markers
 TR = engine.TRUTH_COL
 EXIT_RUN_FAILED = 1
@@ -164,11 +167,11 @@ class SimulatorNode(Node):
         # Reliable with a deep history, so that a recorder gets every tick (docs/bags.md).
         self._clock_pub = self.create_publisher(Clock, topics.CLOCK.name, dataclasses.replace(
             topics.CLOCK.qos, depth=topics.SENSOR_WRITER_DEPTH).profile())
-        self._truth_pub = self.create_publisher(Odometry, topics.GROUND_TRUTH.name,
-                                                topics.GROUND_TRUTH.qos.profile())
+        self._truth_pub = self.create_publisher(Odometry, topics.GROUND_TRUTH.name, dataclasses.replace(
+            topics.GROUND_TRUTH.qos, depth=topics.DIAGNOSTIC_WRITER_DEPTH).profile())
         self._terrain_pub = self.create_publisher(
-            Vector3Stamped, topics.GROUND_TRUTH_TERRAIN.name,
-            topics.GROUND_TRUTH_TERRAIN.qos.profile())
+            Vector3Stamped, topics.GROUND_TRUTH_TERRAIN.name, dataclasses.replace(
+                topics.GROUND_TRUTH_TERRAIN.qos, depth=topics.DIAGNOSTIC_WRITER_DEPTH).profile())
         # Deep writer history: a recorder that falls behind must not lose markers either.
         self._marker_pub = self.create_publisher(MarkerArray, topics.MARKERS.name, dataclasses.replace(
             topics.MARKERS.qos, depth=VIZ_WRITER_DEPTH).profile())
