@@ -19,8 +19,8 @@ import os
 import random
 import signal
 import subprocess
-import time
 import sys
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Sequence
