@@ -4,9 +4,9 @@ WebSocket protocol (``monopod launch ... --foxglove``).
 Subscribes to each topic of :data:`monopod_msgs_py.topics.ALL_TOPICS` with raw (CDR)
 delivery and forwards the bytes unchanged with log time = header stamp
 (:mod:`monopod_bag.log_time`), so Foxglove's timeline runs on sim time. Sensor topics are
-read best effort: a viewer needs no back-pressure on the driver, and a slow WebSocket client
-loses frames, not ticks of the graph. Latched topics (transient local) are re-sent to every
-new client.
+read best effort (all but the latched, transient-local ones): a viewer must put no load of
+acknowledgements on the graph, and a slow WebSocket client loses frames, not ticks of the
+graph. Latched topics are re-sent to every new client.
 
 Run: ``python -m monopod_viz.bridge_node --ros-args -p port:=8765`` (console script
 ``monopod_foxglove``).
@@ -59,7 +59,7 @@ class FoxgloveBridge(Node):
         for name in names:
             topic = topics.BY_NAME[name]
             qos = topic.qos
-            if topic.direction is topics.Direction.SENSOR:
+            if qos.durability != "transient_local":   # latched topics need reliable readers
                 qos = dataclasses.replace(qos, reliability="best_effort")
             self.server.add_topic(name, topic.ros_type,
                                   latched=qos.durability == "transient_local")

@@ -66,8 +66,12 @@ def _chunk_at(chunks, offset: int) -> int:
 def test_flipped_bytes_mid_file_info_names_chunk_and_recover_salvages(tmp_path, capsys):
     chunks = _golden_chunks()
     size = (GOLDEN / "fig4-mars-rough_0.mcap").stat().st_size
-    flip = size // 2
-    hit = _chunk_at(chunks, flip)  # the golden is a chunk every ~9 kB: mid-file is a chunk
+    # The chunk nearest mid-file, hit in the middle of its data (between two chunks lie their
+    # message indexes, which a flip there would hit instead).
+    nearest = min(range(len(chunks)), key=lambda i: abs(chunks[i][0] - size // 2))
+    flip = chunks[nearest][0] + chunks[nearest][1] // 2
+    hit = _chunk_at(chunks, flip)
+    assert hit == nearest
     bag = _damaged_copy(tmp_path, [flip])
 
     assert bag_info_main([str(bag)]) == 2

@@ -80,11 +80,19 @@ def test_golden_bag_is_stored_with_its_scenario(name):
     assert sum(f.stat().st_size for f in bag.iterdir()) <= MAX_BAG_BYTES
     with BagReader(bag) as reader:
         info = reader.topics
-        assert topics.MARKERS.name not in info
         n_ticks = round(sc.duration_s * sc.sensors.rate_hz) + 1
         for name_ in SENSOR_NAMES:
             assert info[name_].message_count == n_ticks   # lockstep recording lost nothing
         assert info[topics.STRIDE_COMMAND.name].message_count >= 25   # Moon: ~2.6 hops/s
+        # What a viewer needs (issue 12): the URDF, one /tf per estimate, both marker sets,
+        # a predicted touchdown per stride and every /clock tick (reliable).
+        counts = {t: i.message_count for t, i in info.items()}
+        assert counts[topics.ROBOT_DESCRIPTION.name] == 1
+        assert counts[topics.TF.name] == counts[topics.STATE_ESTIMATE.name] > 0
+        assert counts[topics.CLOCK.name] == n_ticks
+        assert info[topics.CLOCK.name].qos[0]["reliability"] == "reliable"
+        assert counts[topics.MARKERS.name] > 0 and counts[topics.ROBOT_MARKERS.name] > 0
+        assert counts[topics.PREDICTED_TOUCHDOWN.name] == counts[topics.STRIDE_COMMAND.name]
 
 
 def test_crater_bags_cross_the_crater():
