@@ -40,6 +40,10 @@ VIZ_NODE = "monopod_viz"
 DOMAIN_RANGE = (100, 199)
 STOP_TIMEOUT_S = 15.0
 STOP_GRACE_S = 1.0
+# The recorder writes a chunk within ~0.1 s of its newest message (stale-chunk flush), so a
+# file unchanged for 0.5 s means nothing is arriving any more.
+SETTLE_QUIET_S = 0.5
+SETTLE_LIMIT_S = 30.0
 
 
 @dataclass
@@ -141,14 +145,32 @@ class Graph:
         """Wait for the simulator to exit; its exit code."""
         return self.processes["simulator"].wait(timeout_s)
 
+    def settle(self) -> None:
+        """After the run: wait until the recorder's file stops growing, i.e. until a recorder
+        (and the viz node whose output it records) that lags on a loaded machine has taken
+        what the controller's and viz node's writers still hold; they lose it when they exit.
+        Without a recorder, a fixed grace period for the viz node."""
+        proc = self.processes.get("recorder")
+        if proc is None:
+            time.sleep(STOP_GRACE_S)
+            return
+        mcap = self.files.bag / f"{self.files.bag.name}_0.mcap"
+        deadline = time.monotonic() + SETTLE_LIMIT_S
+        size, quiet_since = -1, time.monotonic()
+        while time.monotonic() < deadline and proc.poll() is None:
+            now_size = mcap.stat().st_size if mcap.is_file() else -1
+            if now_size != size:
+                size, quiet_since = now_size, time.monotonic()
+            elif time.monotonic() - quiet_since >= SETTLE_QUIET_S:
+                return
+            time.sleep(0.05)
+
     def stop(self) -> dict[str, int]:
         """SIGINT each process still running (simulator, controller, recorder); exit codes."""
         codes = {}
         if self.processes.get("simulator") is not None and \
                 self.processes["simulator"].poll() is not None:
-            # The run is over: give readers that lag (recorder, viz node) a moment to take
-            # what the controller's writers still hold before it exits.
-            time.sleep(STOP_GRACE_S)
+            self.settle()
         for name in ("simulator", "controller", "viz", "foxglove", "recorder"):
             proc = self.processes.get(name)
             if proc is None:

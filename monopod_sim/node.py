@@ -57,7 +57,7 @@ LOCKSTEP_CHUNK_TICKS = 20
 # At the end of a run the simulator waits this long per topic for its readers' acks: a
 # recorder or viz node starved of CPU can be seconds behind, and what the exiting writer still
 # holds would be lost (acks come at once when nobody lags).
-ACK_TIMEOUT_S = 10.0
+ACK_TIMEOUT_S = 5.0
 VIZ_WRITER_DEPTH = 300     # ten seconds of markers
 TR = engine.TRUTH_COL
 EXIT_RUN_FAILED = 1

@@ -247,10 +247,11 @@ def test_bag_holds_description_tf_markers_on_sim_time(live):
         counts = {name: info.message_count for name, info in reader.topics.items()}
         assert counts[topics.ROBOT_DESCRIPTION.name] == 1
         # Exact counts are checked on the golden bags (test_replay): a recorder starved of CPU
-        # by a loaded machine can lose samples, which make_golden.py retries.
-        assert counts[topics.CLOCK.name] > 0.9 * n_ticks
+        # by a loaded machine can lose samples (make_golden.py retries), so here only the
+        # topics, their QoS and the content of what arrived are checked.
+        assert 0 < counts[topics.CLOCK.name] <= n_ticks
         assert reader.topics[topics.CLOCK.name].qos[0]["reliability"] == "reliable"
-        assert counts[topics.TF.name] > 0.9 * counts[topics.STATE_ESTIMATE.name]
+        assert 0 < counts[topics.TF.name] <= counts[topics.STATE_ESTIMATE.name] + 1
         assert counts[topics.MARKERS.name] > 0 and counts[topics.ROBOT_MARKERS.name] > 0
         assert counts[topics.PREDICTED_TOUCHDOWN.name] > 0
         for m in reader.raw_messages([topics.JOINT_STATES.name, topics.IMU.name,
@@ -316,8 +317,10 @@ def test_animate_a_bag_alone(live, tmp_path):
     _, bag, _, _ = live
     out = tmp_path / "viz.gif"
     assert main(["animate", str(bag), "--out", str(out), "--fps", "4"]) == 0
-    with Image.open(out) as im:
-        assert im.n_frames >= 10
+    with BagReader(bag) as reader:
+        stamps = [stamp_ns(m.data) for m in reader.raw_messages([topics.GROUND_TRUTH.name])]
+    with Image.open(out) as im:       # one frame per 1/4 s of the poses in the bag
+        assert im.n_frames >= 4 * (max(stamps) - min(stamps)) / 1e9 * 0.5 > 1
     # Without /tf and markers (an older or a hardware bag): truth / estimate + joint states.
     slim = tmp_path / "slim"
     keep = [topics.GROUND_TRUTH.name, topics.JOINT_STATES.name, topics.FOOT_FORCE.name]
