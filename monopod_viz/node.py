@@ -47,6 +47,7 @@ from monopod_viz.tf_stream import TfPairer, tf_message
 NODE_NAME = "monopod_viz"
 BODY_TOPICS = (topics.STATE_ESTIMATE.name, topics.GROUND_TRUTH.name)
 WRITER_DEPTH = 1000
+STARTUP_TIMEOUT_S = 60.0     # the simulator's own wait for its subscribers
 MAX_TOUCHDOWNS = 12          # touchdown points drawn (the latest ones)
 EXIT_OK, EXIT_BAD_PARAMETERS = 0, 2
 
@@ -113,7 +114,6 @@ class RobotVizNode(Node):
             "wait_for_tf_subscribers", 0, "matched /tf subscriptions (a recorder) to wait for "
             "before subscribing to the sensors, which a driver waits for before its first tick")
         self._sensor_qos = dataclasses.replace(topics.SENSOR_QOS, depth=1000).profile()
-        self._subscribed = False
         body = topics.BY_NAME[self.body_topic]
         self.create_subscription(Odometry, body.name, self._on_body, body.qos.profile())
         self.create_subscription(PointStamped, topics.PREDICTED_TOUCHDOWN.name,
@@ -127,17 +127,30 @@ class RobotVizNode(Node):
         self._marker_slot = -1
         self.tf_count = 0
         self.callbacks = 0
-        self.subscribe_sensors()
         self.get_logger().info(f"publishing {topics.ROBOT_DESCRIPTION.name} "
                                f"({len(self.urdf)} chars), {topics.TF.name} from "
                                f"{topics.JOINT_STATES.name} + {self.body_topic}")
 
-    def subscribe_sensors(self) -> bool:
-        """Subscribe to the sensor topics once ``wait_for_tf_subscribers`` are matched on
-        ``/tf`` (a driver starts when its sensor topics have their subscribers, so a recorder
-        then gets the transforms from the first tick); whether subscribed."""
-        if self._subscribed or self._tf_pub.get_subscription_count() < self._tf_subscribers:
-            return self._subscribed
+    def wait_for_tf_subscribers(self, timeout_s: float = STARTUP_TIMEOUT_S,
+                                stopped=lambda: False) -> bool:
+        """Block until ``wait_for_tf_subscribers`` subscriptions are matched on ``/tf`` (DDS
+        discovery runs without spinning), or ``stopped()``; whether they are."""
+        deadline = time.monotonic() + timeout_s
+        while self._tf_pub.get_subscription_count() < self._tf_subscribers:
+            if stopped():
+                return False
+            if time.monotonic() > deadline:
+                self.get_logger().warning(f"fewer than {self._tf_subscribers} /tf subscribers "
+                                          f"after {timeout_s:g} s; starting anyway")
+                return False
+            time.sleep(0.02)
+        return True
+
+    def subscribe_sensors(self) -> None:
+        """Subscribe to the sensor topics. Called after :meth:`wait_for_tf_subscribers` and
+        before the node joins its executor (the EventsExecutor takes the entities a node has
+        then): a driver starts once its sensor topics have their subscribers, so a recorder
+        then gets the transforms from the first tick."""
         qos = self._sensor_qos
         # Raw CDR and struct decoding: two 1 kHz topics cost ~5 us a message this way
         # instead of ~60 us through rclpy's deserializer.
@@ -148,8 +161,6 @@ class RobotVizNode(Node):
         # Not needed for the view, but a driver waits for a number of subscribers on each
         # sensor topic before its first tick, and this node must count on all three.
         self.create_subscription(Imu, topics.IMU.name, lambda data: None, qos, raw=True)
-        self._subscribed = True
-        return True
 
     def drain(self, executor, idle_s: float = 0.5, limit_s: float = 10.0) -> None:
         """Process what is still queued (a node behind a finished lockstep run), then wait
@@ -227,10 +238,11 @@ def main(args: list[str] | None = None) -> int:
         except (ValueError, OSError, rclpy.exceptions.ParameterException) as exc:
             print(f"{NODE_NAME}: {exc}", file=sys.stderr)
             return EXIT_BAD_PARAMETERS
+        node.wait_for_tf_subscribers(stopped=lambda: bool(stop))
+        node.subscribe_sensors()
         executor.add_node(node)
         while not stop and rclpy.ok():
             executor.spin_once(timeout_sec=0.1)
-            node.subscribe_sensors()
         node.drain(executor)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
