@@ -27,13 +27,14 @@ from typing import Sequence
 
 import yaml
 
-from monopod_bringup.setups import controller_setup, open_loop_command
-from monopod_control.params import to_parameters
+from monopod_bringup.params_files import CONTROL_NODE, DRIVER_NODE, SIM_NODE, node_parameters
 from monopod_sim import scenario as scenario_mod
 
-SIM_MODULE, CONTROL_MODULE, RECORD_MODULE = (
-    "monopod_sim.node", "monopod_control.node", "monopod_bag.record_node")
-SIM_NODE, CONTROL_NODE = "monopod_sim", "monopod_control"
+SIM_MODULE, CONTROL_MODULE, RECORD_MODULE, DRIVER_MODULE = (
+    "monopod_sim.node", "monopod_control.node", "monopod_bag.record_node",
+    "monopod_hardware.driver_node")
+HARDWARE = ("sim", "mock")
+"""``--hardware``: the simulator plays the robot, or the template driver on mock hardware."""
 VIZ_MODULE, FOXGLOVE_MODULE = "monopod_viz.node", "monopod_viz.bridge_node"
 VIZ_NODE = "monopod_viz"
 # Domains launch picks from; 0 (the default everyone shares) is avoided on purpose.
@@ -56,6 +57,7 @@ class GraphFiles:
     control_params: Path
     bag: Path
     log_dir: Path
+    driver_params: Path
     viz_params: Path | None = None
 
 
@@ -65,26 +67,35 @@ def write_params(sc: scenario_mod.Scenario, out: str | Path, mode: str = "lockst
     """Write the scenario and both nodes' params files into ``out``.
 
     ``sim_parameters`` adds or overrides simulator parameters (``command_timeout_s``, ...).
+    The parameters are :func:`monopod_bringup.params_files.node_parameters` (the generator
+    of the checked-in ``config/<body>.yaml`` files), one file per node.
     """
-    if open_loop_command(sc) is not None:
-        raise scenario_mod.ScenarioError(
-            "open-loop scenarios have no controller node; use monopod simulate")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     files = GraphFiles(out, out / "scenario.yaml", out / f"{SIM_NODE}.params.yaml",
-                       out / f"{CONTROL_NODE}.params.yaml", out / "bag", out / "log")
+                       out / f"{CONTROL_NODE}.params.yaml", out / "bag", out / "log",
+                       out / f"{DRIVER_NODE}.params.yaml")
+    params = node_parameters(sc, str((out / "scenario.yaml").resolve()), mode, record,
+                             **sim_parameters)
     files.scenario.write_text(sc.to_yaml())
-    control = to_parameters(controller_setup(sc))
-    # Sensor subscribers the simulator waits for: controller, viz node, recorder, bridge.
-    sim = {"scenario": str(files.scenario.resolve()), "mode": mode,
-           "wait_for_subscribers": 2 + int(record) + int(foxglove), **sim_parameters}
+    if "wait_for_subscribers" not in sim_parameters:
+        # node_parameters counts the controller and the recorder; launch also starts the viz
+        # node and, with --foxglove, the bridge, which subscribe to the sensors too.
+        params[SIM_NODE]["ros__parameters"]["wait_for_subscribers"] = \
+            sensor_subscribers(record, foxglove)
+    for path, node in ((files.sim_params, SIM_NODE), (files.control_params, CONTROL_NODE),
+                       (files.driver_params, DRIVER_NODE)):
+        path.write_text(yaml.safe_dump({node: params[node]}, sort_keys=False))
     files.viz_params = out / f"{VIZ_NODE}.params.yaml"
-    for path, node, values in ((files.sim_params, SIM_NODE, sim),
-                               (files.control_params, CONTROL_NODE, control),
-                               (files.viz_params, VIZ_NODE,
-                                {**viz_parameters(sc), "wait_for_tf_subscribers": int(record)})):
-        path.write_text(yaml.safe_dump({node: {"ros__parameters": values}}, sort_keys=False))
+    files.viz_params.write_text(yaml.safe_dump({VIZ_NODE: {"ros__parameters": {
+        **viz_parameters(sc), "wait_for_tf_subscribers": int(record)}}}, sort_keys=False))
     return files
+
+
+def sensor_subscribers(record: bool, foxglove: bool) -> int:
+    """Subscribers of each sensor topic in a launched graph: controller, viz node, recorder,
+    Foxglove bridge."""
+    return 2 + int(record) + int(foxglove)
 
 
 def viz_parameters(sc: scenario_mod.Scenario) -> dict:
@@ -114,6 +125,7 @@ class Graph:
     files: GraphFiles
     env: dict[str, str]
     processes: dict[str, subprocess.Popen] = field(default_factory=dict)
+    hardware: str = "sim"
 
     def start(self, record: bool, record_topics: Sequence[str] = (),
               foxglove_port: int | None = None, **popen: object) -> None:
@@ -135,7 +147,13 @@ class Graph:
             commands["foxglove"] = node_command(FOXGLOVE_MODULE, "-p", f"port:={foxglove_port}")
         commands["controller"] = node_command(CONTROL_MODULE, "--params-file",
                                               str(f.control_params))
-        commands["simulator"] = node_command(SIM_MODULE, "--params-file", str(f.sim_params))
+        # The robot's side: the simulator, or the template driver on mock hardware (it runs
+        # in real time; "simulator" names that process either way).
+        commands["simulator"] = (
+            node_command(SIM_MODULE, "--params-file", str(f.sim_params)) if self.hardware == "sim"
+            else node_command(DRIVER_MODULE, "--params-file", str(f.driver_params), "-p",
+                              f"wait_for_subscribers:="
+                              f"{sensor_subscribers(record, foxglove_port is not None)}"))
         for name, cmd in commands.items():
             # Own session: a terminal's Ctrl-C reaches only us, and we stop the nodes in order.
             self.processes[name] = subprocess.Popen(cmd, env=self.env, start_new_session=True,
@@ -188,18 +206,23 @@ class Graph:
 
 def launch(sc: scenario_mod.Scenario, out: str | Path, mode: str = "lockstep",
            record: bool = True, domain_id: int | None = None,
-           record_topics: Sequence[str] = (),
+           record_topics: Sequence[str] = (), hardware: str = "sim",
            foxglove_port: int | None = None) -> tuple[Graph, dict[str, int]]:
-    """Run a whole graph until the simulator exits (or Ctrl-C); the graph and exit codes.
+    """Run a whole graph until the simulator (or the driver) exits (or Ctrl-C); the graph
+    and exit codes.
 
-    ``record_topics`` limits the recording (default: every contract topic);
-    ``foxglove_port`` also serves every topic to Foxglove on that port.
+    ``record_topics`` limits the recording (default: every contract topic); ``hardware``
+    is one of :data:`HARDWARE` (``mock`` always runs in real time); ``foxglove_port`` also
+    serves every topic to Foxglove on that port.
     """
+    if hardware not in HARDWARE:
+        raise ValueError(f"hardware must be one of {HARDWARE}, got {hardware!r}")
     files = write_params(sc, out, mode, record, foxglove_port is not None)
     domain = domain_id if domain_id is not None else random.randint(*DOMAIN_RANGE)
-    graph = Graph(files, graph_env(domain, files.log_dir))
+    graph = Graph(files, graph_env(domain, files.log_dir), hardware=hardware)
     files.log_dir.mkdir(exist_ok=True)
-    print(f"monopod launch: {sc.name} ({mode}, {sc.duration_s:g} s) in ROS_DOMAIN_ID={domain}, "
+    print(f"monopod launch: {sc.name} ({mode if hardware == 'sim' else 'mock hardware'}, "
+          f"{sc.duration_s:g} s) in ROS_DOMAIN_ID={domain}, "
           f"files in {files.out}", flush=True)
     try:
         graph.start(record, record_topics, foxglove_port)

@@ -16,6 +16,8 @@ import importlib
 from dataclasses import dataclass
 from typing import Any
 
+CONTRACT_VERSION = "2.0"
+"""Version of the contract (docs/contract.md, "Changelog"); a driver states the one it meets."""
 SENSOR_RATE_HZ = 1000.0
 """Default sensor tick rate [Hz]; one message per sensor topic per tick."""
 TRUTH_RATE_HZ = 100.0
@@ -46,6 +48,7 @@ class Direction(enum.Enum):
     TRUTH = "truth"        # simulator -> logging only; never read by the controller
     VIZ = "viz"            # simulator -> RViz / Foxglove
     CLOCK = "clock"        # simulator -> everyone running on sim time
+    DIAGNOSTICS = "diagnostics"  # every node -> operators (1 Hz health)
 
 
 @dataclass(frozen=True)
@@ -181,6 +184,8 @@ MARKERS = Topic("/monopod/markers", "visualization_msgs/msg/MarkerArray", VIZ_QO
                 MARKER_RATE_HZ, FRAME_ODOM, Direction.VIZ)
 CLOCK = Topic("/clock", "rosgraph_msgs/msg/Clock", CLOCK_QOS, SENSOR_RATE_HZ, "",
               Direction.CLOCK)
+DIAGNOSTICS = Topic("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray", DIAGNOSTIC_QOS, 1.0,
+                    "", Direction.DIAGNOSTICS)
 # Robot-side visualization (monopod_viz.node, any driver): the URDF, the transforms from the
 # measured joint states and the estimated body state, and overlays from the measurements.
 ROBOT_DESCRIPTION = Topic("/robot_description", "std_msgs/msg/String", DESCRIPTION_QOS, None,
@@ -198,7 +203,7 @@ SENSOR_TOPICS: tuple[Topic, ...] = (FOOT_FORCE, JOINT_STATES, IMU)
 COMMAND_TOPICS: tuple[Topic, ...] = (STRIDE_COMMAND,)
 """What a hardware driver must subscribe to."""
 ALL_TOPICS: tuple[Topic, ...] = (FOOT_FORCE, JOINT_STATES, IMU, STRIDE_COMMAND, STATE_ESTIMATE,
-                                 GROUND_TRUTH, GROUND_TRUTH_TERRAIN, MARKERS, CLOCK,
+                                 GROUND_TRUTH, GROUND_TRUTH_TERRAIN, MARKERS, CLOCK, DIAGNOSTICS,
                                  ROBOT_DESCRIPTION, TF, ROBOT_MARKERS, PREDICTED_TOUCHDOWN)
 BY_NAME: dict[str, Topic] = {t.name: t for t in ALL_TOPICS}
 """Topic lookup by name."""
