@@ -51,14 +51,16 @@ def node_parameters(sc: scenario_mod.Scenario, scenario_ref: str, mode: str = "l
     mode : str
         Simulator mode.
     record : bool
-        Whether a recorder runs (the simulator then waits for two sensor subscribers).
+        Whether a recorder runs (the simulator then waits for three sensor subscribers:
+        controller, viz node, recorder).
     **sim_parameters
         More simulator parameters (``command_timeout_s``, ...).
     """
     if open_loop_command(sc) is not None:
         raise scenario_mod.ScenarioError(
             "open-loop scenarios have no controller node; use monopod simulate")
-    sim = {"scenario": scenario_ref, "mode": mode, "wait_for_subscribers": 2 if record else 1,
+    # Sensor subscribers the simulator waits for: controller and viz node (+ recorder).
+    sim = {"scenario": scenario_ref, "mode": mode, "wait_for_subscribers": 3 if record else 2,
            **sim_parameters}
     return {SIM_NODE: {"ros__parameters": sim},
             CONTROL_NODE: {"ros__parameters": to_parameters(controller_setup(sc))},

@@ -18,22 +18,22 @@ from monopod_bringup.params_files import BODIES
 
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("monopod_msgs_py", "monopod_sim", "monopod_control", "monopod_bringup",
-            "monopod_bag", "monopod_tools", "monopod_hardware")
+            "monopod_bag", "monopod_tools", "monopod_hardware", "monopod_viz")
 LAUNCH_FILE = ROOT / "launch" / "monopod.launch.py"
 # Import name -> rosdep key. ROS packages are their own keys; Python libraries follow the
 # python3-<debian name> convention. A new third-party import fails the test until it is here
 # and in package.xml.
 ROS_PACKAGES = {"rclpy", "rcl_interfaces", "builtin_interfaces", "std_msgs", "sensor_msgs",
                 "geometry_msgs", "nav_msgs", "rosgraph_msgs", "visualization_msgs",
-                "diagnostic_msgs", "ament_index_python", "launch", "launch_ros"}
+                "diagnostic_msgs", "ament_index_python", "launch", "launch_ros", "tf2_msgs"}
 PYTHON_KEYS = {"numpy": "python3-numpy", "scipy": "python3-scipy", "numba": "python3-numba",
                "yaml": "python3-yaml", "zstandard": "python3-zstandard", "mcap": "python3-mcap",
                "matplotlib": "python3-matplotlib", "pandas": "python3-pandas",
                "distributed": "python3-distributed", "dask": "python3-dask",
                "tqdm": "python3-tqdm", "imageio": "python3-imageio", "PIL": "python3-pil",
-               "pyarrow": "python3-pyarrow"}
+               "pyarrow": "python3-pyarrow", "foxglove": "python3-foxglove-sdk-pip"}
 EXECUTABLES = {"monopod", "monopod_sim", "monopod_control", "monopod_driver", "monopod_record",
-               "monopod_play"}
+               "monopod_play", "monopod_viz", "monopod_foxglove"}
 
 
 def _installed_sources() -> list[Path]:

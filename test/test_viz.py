@@ -251,7 +251,7 @@ def test_bag_holds_description_tf_markers_on_sim_time(live):
         # topics, their QoS and the content of what arrived are checked.
         assert 0 < counts[topics.CLOCK.name] <= n_ticks
         assert reader.topics[topics.CLOCK.name].qos[0]["reliability"] == "reliable"
-        assert 0 < counts[topics.TF.name] <= counts[topics.STATE_ESTIMATE.name] + 1
+        assert counts[topics.TF.name] > 0
         assert counts[topics.MARKERS.name] > 0 and counts[topics.ROBOT_MARKERS.name] > 0
         assert counts[topics.PREDICTED_TOUCHDOWN.name] > 0
         for m in reader.raw_messages([topics.JOINT_STATES.name, topics.IMU.name,

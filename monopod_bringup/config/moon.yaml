@@ -4,7 +4,7 @@ monopod_sim:
   ros__parameters:
     scenario: crater-moon
     mode: lockstep
-    wait_for_subscribers: 1
+    wait_for_subscribers: 2
 monopod_control:
   ros__parameters:
     controller.algorithm: xmp
