@@ -10,7 +10,7 @@ setup(
     version="0.1.0",
     packages=find_packages(include=["monopod_msgs_py*", "monopod_sim*", "monopod_control*",
                                     "monopod_bringup*", "monopod_bag*", "monopod_tools*",
-                                    "monopod_hardware*"]),
+                                    "monopod_hardware*", "monopod_viz*"]),
     package_data={"monopod_sim": ["scenarios/*.yaml"]},
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
@@ -33,6 +33,8 @@ setup(
             "monopod_sim = monopod_sim.node:main",
             "monopod_control = monopod_control.node:main",
             "monopod_driver = monopod_hardware.driver_node:main",
+            "monopod_viz = monopod_viz.node:main",
+            "monopod_foxglove = monopod_viz.bridge_node:main",
         ],
     },
 )

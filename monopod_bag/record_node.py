@@ -1,14 +1,19 @@
 """Recorder node: subscribes to contract topics and writes a rosbag2 MCAP bag.
 
-Messages are stored as received (raw CDR, no decoding), with ``log_time`` = receive time (system
-clock, as rmw stamps it) and ``publish_time`` = the message's header stamp, read straight from
-the CDR bytes (messages without a leading stamp, e.g. ``MarkerArray``, use the receive time).
-The EventsExecutor cannot deliver rmw message info, hence no source timestamps.
+Messages are stored as received (raw CDR, no decoding), with ``log_time`` = the message's
+header stamp (sim time on a simulator graph), read straight from the CDR bytes, so that viewers
+(Foxglove's timeline, ``ros2 bag play``) show the signals of one instant together; arrays of
+stamped messages (``MarkerArray``, ``TFMessage``) use their first element's stamp, messages
+without any stamp (``/robot_description``) the newest stamp recorded so far. ``publish_time`` =
+the recorder's wall-clock receive time (:mod:`monopod_bag.log_time`). The EventsExecutor cannot
+deliver rmw message info, hence no source timestamps.
 
 SIGINT / SIGTERM close the bag properly. After a SIGKILL the file on disk is a valid MCAP file
 without summary holding every completed chunk; the chunk open at the kill is lost, at most
 ``chunk_size`` bytes and, as a stale chunk is written every 20 ms once its first message is
-``chunk_duration_s`` (80 ms) old, at most about 100 ms of receive time.
+``chunk_duration_s`` (80 ms) old, at most about 100 ms of receive time (the age is measured on
+the log-time clock carried on by the wall clock since the newest stamp,
+:class:`monopod_bag.log_time.LogClock`).
 :func:`monopod_bag.recover` turns the file into a closed bag.
 """
 from __future__ import annotations
@@ -29,29 +34,22 @@ from rclpy.parameter import Parameter
 
 from monopod_msgs_py import topics as contract
 from monopod_bag import BagError, BagWriter
-from monopod_bag.cdr import stamp_ns
 from monopod_bag.completeness import StampSequence
 from monopod_bag.writer import DEFAULT_CHUNK_DURATION_S, DEFAULT_CHUNK_SIZE
 from monopod_msgs_py.node_main import run_node
 from monopod_msgs_py.node_params import ParamError, console_main, declare
+from monopod_bag import log_time as bag_time
 
 
 # Ten seconds of ticks: a recorder starved of CPU on a loaded machine fell more than a second
 # behind a lockstep simulator and lost the samples its queue could not hold.
 _RECORD_DEPTH = 10_000
-_STAMP_TYPES = ("std_msgs/Header", "builtin_interfaces/Time")
-# Wall-clock period of the stale-chunk check; the timer runs on the system clock, as the
-# log times (receive times) do, also when the graph uses sim time.
+# Wall-clock period of the stale-chunk check; the timer runs on the system clock also when
+# the graph uses sim time (LogClock carries the log-time clock on by the wall clock).
 _FLUSH_PERIOD_S = 0.02
 PROGRESS_EVERY_TICKS = 50
 """Recorder progress is published every this many ticks (well inside the simulator's
 allowed lead over the recorder, ``max_recorder_lead_ticks``)."""
-
-
-def _starts_with_stamp(msg_class: type) -> bool:
-    """Whether the CDR of a type starts with a ``builtin_interfaces/Time`` (own or header's)."""
-    first = next(iter(msg_class.get_fields_and_field_types().values()))
-    return first in _STAMP_TYPES
 
 
 class BagRecorder(Node):
@@ -104,6 +102,7 @@ class BagRecorder(Node):
         self._progress_pub = self.create_publisher(
             Time, contract.RECORDER_PROGRESS.name, contract.RECORDER_PROGRESS.qos.profile())
         self._progress_ns = -1
+        self._log_clock = bag_time.LogClock()
         # Sensor topics last: the simulator starts once the recorder is on them, and the
         # earlier subscriptions (stride commands above all) have then had time to match.
         for name in sorted(names, key=lambda n: contract.BY_NAME[n].direction
@@ -121,23 +120,25 @@ class BagRecorder(Node):
         self.get_logger().info(f"recording {len(names)} topics to {self.bag.path}")
 
     def _flush_stale(self) -> None:
-        self.bag.flush_stale(time.time_ns())
+        self.bag.flush_stale(self._log_clock.now())
         self._report_progress(every_ticks=1)    # the last ticks of a run, too
 
     def _writer_for(self, name: str):
         write = self.bag.write
         clock = time.time_ns
-        if not _starts_with_stamp(contract.BY_NAME[name].msg_class()):
-            return lambda data: write(name, data, clock())
+        stamp_of = bag_time.stamp_reader(contract.BY_NAME[name].msg_class())
+        log_clock = self._log_clock
         sequence = self.sequences.get(name)
         if sequence is None:
             def on_message(data: bytes) -> None:
-                write(name, data, clock(), stamp_ns(data))
+                wall = clock()
+                write(name, data, log_clock.log_time(stamp_of(data), wall), wall)
             return on_message
 
         def on_sensor(data: bytes) -> None:
-            ns = stamp_ns(data)
-            write(name, data, clock(), ns)
+            wall = clock()
+            ns = stamp_of(data)
+            write(name, data, log_clock.log_time(ns, wall), wall)
             gap = sequence.add(ns)
             if gap:
                 self.get_logger().error(f"{name}: {gap} ticks lost before t={ns / 1e9:.3f} s "

@@ -44,7 +44,8 @@ def default_params_file(share_dir: str | Path) -> str:
 
 
 def graph_nodes(hardware: str, record: bool, bag: str = "") -> list[NodeSpec]:
-    """The nodes to start, recorder first and the robot's side last (it waits for the rest).
+    """The nodes to start, recorder first and the robot's side last (it waits for the rest);
+    the viz node (``monopod_viz``) runs in every graph.
 
     Raises
     ------
@@ -53,9 +54,14 @@ def graph_nodes(hardware: str, record: bool, bag: str = "") -> list[NodeSpec]:
     """
     if hardware not in HARDWARE_CHOICES:
         raise ValueError(f"hardware:={hardware}: one of {', '.join(HARDWARE_CHOICES)}")
-    subscribers = {"wait_for_subscribers": 2 if record else 1}
+    # Sensor subscribers the robot's side waits for: controller, viz node (+ recorder).
+    subscribers = {"wait_for_subscribers": 3 if record else 2}
     nodes = [NodeSpec("monopod_record", "monopod_recorder", False,
                       {"output": bag} if bag else {})] if record else []
+    # URDF, /tf and robot markers (its defaults: the Table 2 robot); it subscribes to the
+    # sensors once the recorder is on /tf, so the bag has the transforms from the first tick.
+    nodes.append(NodeSpec("monopod_viz", "monopod_viz", False,
+                          {"wait_for_tf_subscribers": int(record)}))
     nodes.append(NodeSpec("monopod_control", "monopod_control"))
     if hardware == "sim":
         nodes.append(NodeSpec("monopod_sim", "monopod_sim", True, subscribers, ends_run=True))

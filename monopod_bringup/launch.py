@@ -15,12 +15,14 @@ On a real ROS 2 install ``launch/monopod.launch.py`` (installed as
 """
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import random
 import signal
 import subprocess
 import sys
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Sequence
@@ -36,10 +38,17 @@ SIM_MODULE, CONTROL_MODULE, RECORD_MODULE, DRIVER_MODULE = (
     "monopod_hardware.driver_node")
 HARDWARE = ("sim", "mock")
 """``--hardware``: the simulator plays the robot, or the template driver on mock hardware."""
+VIZ_MODULE, FOXGLOVE_MODULE = "monopod_viz.node", "monopod_viz.bridge_node"
+VIZ_NODE = "monopod_viz"
 # Domains launch picks from; 0 (the default everyone shares) is avoided on purpose.
 DOMAIN_RANGE = (100, 199)
 STOP_TIMEOUT_S = 15.0
 CONTROL_RT_PRIORITY = 45   # below the simulator's (monopod_sim.realtime.DEFAULT_PRIORITY)
+STOP_GRACE_S = 1.0
+# The recorder writes a chunk within ~0.1 s of its newest message (stale-chunk flush), so a
+# file unchanged for 0.5 s means nothing is arriving any more.
+SETTLE_QUIET_S = 0.5
+SETTLE_LIMIT_S = 30.0
 
 
 @dataclass
@@ -55,10 +64,12 @@ class GraphFiles:
     driver_params: Path
     heartbeat_dir: Path
     sim_status: Path
+    viz_params: Path | None = None
 
 
 def write_params(sc: scenario_mod.Scenario, out: str | Path, mode: str = "lockstep",
-                 record: bool = True, **sim_parameters: object) -> GraphFiles:
+                 record: bool = True, foxglove: bool = False,
+                 **sim_parameters: object) -> GraphFiles:
     """Write the scenario and both nodes' params files into ``out``.
 
     ``sim_parameters`` adds or overrides simulator parameters (``command_timeout_s``, ...).
@@ -79,10 +90,31 @@ def write_params(sc: scenario_mod.Scenario, out: str | Path, mode: str = "lockst
                        out / f"{DRIVER_NODE}.params.yaml", out / "log" / "heartbeat",
                        out / "log" / f"{SIM_NODE}.status.json")
     files.scenario.write_text(sc.to_yaml())
+    if "wait_for_subscribers" not in sim_parameters:
+        # node_parameters counts the controller and the recorder; launch also starts the viz
+        # node and, with --foxglove, the bridge, which subscribe to the sensors too.
+        params[SIM_NODE]["ros__parameters"]["wait_for_subscribers"] = \
+            sensor_subscribers(record, foxglove)
     for path, node in ((files.sim_params, SIM_NODE), (files.control_params, CONTROL_NODE),
                        (files.driver_params, DRIVER_NODE)):
         path.write_text(yaml.safe_dump({node: params[node]}, sort_keys=False))
+    files.viz_params = out / f"{VIZ_NODE}.params.yaml"
+    files.viz_params.write_text(yaml.safe_dump({VIZ_NODE: {"ros__parameters": {
+        **viz_parameters(sc), "wait_for_tf_subscribers": int(record)}}}, sort_keys=False))
     return files
+
+
+def sensor_subscribers(record: bool, foxglove: bool) -> int:
+    """Subscribers of each sensor topic in a launched graph: controller, viz node, recorder,
+    Foxglove bridge."""
+    return 2 + int(record) + int(foxglove)
+
+
+def viz_parameters(sc: scenario_mod.Scenario) -> dict:
+    """The viz node's parameters: the scenario's robot (its URDF) and contact rule."""
+    rule = sc.contact_thresholds
+    return {"robot": dataclasses.asdict(sc.robot), "touchdown_N": float(rule.touchdown_N),
+            "liftoff_N": float(rule.liftoff_N)}
 
 
 def graph_env(domain_id: int, log_dir: str | Path,
@@ -118,10 +150,13 @@ class Graph:
     outcome: supervisor.Outcome | None = None
     sensor_rate_hz: float = 1000.0
 
-    def start(self, record: bool, record_topics: Sequence[str] = (), **popen: object) -> None:
-        """Start recorder and controller, then the simulator (it waits for subscribers).
+    def start(self, record: bool, record_topics: Sequence[str] = (),
+              foxglove_port: int | None = None, **popen: object) -> None:
+        """Start recorder, viz node, bridge and controller, then the simulator (it waits for
+        subscribers).
 
-        ``record_topics`` limits the recording to these topics (default: all of the contract).
+        ``record_topics`` limits the recording to these topics (default: all of the contract);
+        ``foxglove_port`` starts the Foxglove bridge on that port.
         """
         f = self.files
         commands = {}
@@ -133,6 +168,9 @@ class Graph:
                                                 *topic_args)
         f.heartbeat_dir.mkdir(parents=True, exist_ok=True)
         f.sim_status.unlink(missing_ok=True)
+        commands["viz"] = node_command(VIZ_MODULE, "--params-file", str(f.viz_params))
+        if foxglove_port is not None:
+            commands["foxglove"] = node_command(FOXGLOVE_MODULE, "-p", f"port:={foxglove_port}")
         commands["controller"] = node_command(CONTROL_MODULE, "--params-file",
                                               str(f.control_params))
         # The robot's side: the simulator, or the template driver on mock hardware (it runs
@@ -143,7 +181,8 @@ class Graph:
             node_command(SIM_MODULE, "--params-file", str(f.sim_params), "-p",
                          f"status_file:={f.sim_status.resolve()}") if self.hardware == "sim"
             else node_command(DRIVER_MODULE, "--params-file", str(f.driver_params), "-p",
-                              f"wait_for_subscribers:={2 if record else 1}"))
+                              f"wait_for_subscribers:="
+                              f"{sensor_subscribers(record, foxglove_port is not None)}"))
         for name, cmd in commands.items():
             # Own session: a terminal's Ctrl-C reaches only us, and we stop the nodes in order.
             self.processes[name] = subprocess.Popen(cmd, env=self.env, start_new_session=True,
@@ -153,10 +192,33 @@ class Graph:
         """Wait for the simulator to exit; its exit code."""
         return self.processes["simulator"].wait(timeout_s)
 
+    def settle(self) -> None:
+        """After the run: wait until the recorder's file stops growing, i.e. until a recorder
+        (and the viz node whose output it records) that lags on a loaded machine has taken
+        what the controller's and viz node's writers still hold; they lose it when they exit.
+        Without a recorder, a fixed grace period for the viz node."""
+        proc = self.processes.get("recorder")
+        if proc is None:
+            time.sleep(STOP_GRACE_S)
+            return
+        mcap = self.files.bag / f"{self.files.bag.name}_0.mcap"
+        deadline = time.monotonic() + SETTLE_LIMIT_S
+        size, quiet_since = -1, time.monotonic()
+        while time.monotonic() < deadline and proc.poll() is None:
+            now_size = mcap.stat().st_size if mcap.is_file() else -1
+            if now_size != size:
+                size, quiet_since = now_size, time.monotonic()
+            elif time.monotonic() - quiet_since >= SETTLE_QUIET_S:
+                return
+            time.sleep(0.05)
+
     def stop(self) -> dict[str, int]:
         """SIGINT each process still running (simulator, controller, recorder); exit codes."""
         codes = {}
-        for name in ("simulator", "controller", "recorder"):
+        if self.processes.get("simulator") is not None and \
+                self.processes["simulator"].poll() is not None:
+            self.settle()
+        for name in ("simulator", "controller", "viz", "foxglove", "recorder"):
             proc = self.processes.get(name)
             if proc is None:
                 continue
@@ -197,17 +259,18 @@ def conclude(graph: Graph, problem: str | None, codes: dict[str, int],
 def launch(sc: scenario_mod.Scenario, out: str | Path, mode: str = "lockstep",
            record: bool = True, domain_id: int | None = None,
            record_topics: Sequence[str] = (), hardware: str = "sim",
-           ) -> tuple[Graph, dict[str, int]]:
+           foxglove_port: int | None = None) -> tuple[Graph, dict[str, int]]:
     """Run a whole graph until the simulator (or the driver) exits, a node fails, or Ctrl-C
     / SIGTERM; the graph (its ``outcome``: exit code and one line,
     :mod:`monopod_bringup.supervisor`) and each node's exit code.
 
     ``record_topics`` limits the recording (default: every contract topic); ``hardware``
-    is one of :data:`HARDWARE` (``mock`` always runs in real time).
+    is one of :data:`HARDWARE` (``mock`` always runs in real time); ``foxglove_port`` also
+    serves every topic to Foxglove on that port.
     """
     if hardware not in HARDWARE:
         raise ValueError(f"hardware must be one of {HARDWARE}, got {hardware!r}")
-    files = write_params(sc, out, mode, record)
+    files = write_params(sc, out, mode, record, foxglove_port is not None)
     domain = domain_id if domain_id is not None else random.randint(*DOMAIN_RANGE)
     graph = Graph(files, graph_env(domain, files.log_dir, files.heartbeat_dir),
                   hardware=hardware, sensor_rate_hz=sc.sensors.rate_hz)
@@ -219,7 +282,10 @@ def launch(sc: scenario_mod.Scenario, out: str | Path, mode: str = "lockstep",
     previous = signal.signal(signal.SIGTERM, _terminate)
     try:
         try:
-            graph.start(record, record_topics)
+            graph.start(record, record_topics, foxglove_port)
+            if foxglove_port is not None:
+                print(f"monopod launch: Foxglove: open ws://127.0.0.1:{foxglove_port}",
+                      flush=True)
             problem = supervisor.Supervisor(graph, files.heartbeat_dir).watch()
             if problem is not None:
                 print(f"monopod launch: {problem}; stopping the graph", file=sys.stderr,

@@ -197,7 +197,7 @@ class Recorder:
 
 def run(scenario: Scenario, open_loop: tuple[float, float] | None = None,
         controller: Controller | None = None, truth_every: int = 1,
-        record_sensors: bool = True) -> RunResult:
+        record_sensors: bool = True, on_segment=None) -> RunResult:
     """Simulate a scenario closed-loop (or open-loop with fixed per-stride commands).
 
     Parameters
@@ -220,6 +220,9 @@ def run(scenario: Scenario, open_loop: tuple[float, float] | None = None,
     record_sensors : bool
         Keep the sensor ticks in the result (False: an empty array; the controller still
         sees every tick).
+    on_segment : callable, optional
+        ``on_segment(seg, plant, commands, ctrl)`` after each segment's commands are set
+        (live views: :mod:`monopod_viz.headless_live`); it must not change the plant.
     """
     open_loop = open_loop if open_loop is not None else open_loop_command(scenario)
     plant = build_plant(scenario)
@@ -277,6 +280,8 @@ def run(scenario: Scenario, open_loop: tuple[float, float] | None = None,
             plant.set_command(cmd.touchdown_angle, cmd.stance_torque)
         elif new:
             raise RuntimeError("controller detected a liftoff the motor driver did not")
+        if on_segment is not None:
+            on_segment(seg, plant, commands, ctrl)
     wall, cpu = time.perf_counter() - wall0, time.thread_time() - cpu0
     truth, sensors = recorder.arrays()
     result = RunResult(scenario, status, truth, sensors, np.concatenate(parts_ev), commands,

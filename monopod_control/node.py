@@ -34,7 +34,7 @@ from typing import Any
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import WrenchStamped
+from geometry_msgs.msg import PointStamped, WrenchStamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock, ClockType
@@ -191,8 +191,14 @@ class ControllerNode(Node):
 
         self._command_pub = self.create_publisher(
             JointState, topics.STRIDE_COMMAND.name, topics.STRIDE_COMMAND.qos.profile())
+        # Deeper writer history than the contract's (not part of QoS matching): a recorder or
+        # viz node starved of CPU must not lose estimates (topics.DIAGNOSTIC_WRITER_DEPTH).
         self._estimate_pub = self.create_publisher(
-            Odometry, topics.STATE_ESTIMATE.name, topics.STATE_ESTIMATE.qos.profile())
+            Odometry, topics.STATE_ESTIMATE.name, dataclasses.replace(
+                topics.STATE_ESTIMATE.qos, depth=topics.DIAGNOSTIC_WRITER_DEPTH).profile())
+        self._prediction_pub = self.create_publisher(
+            PointStamped, topics.PREDICTED_TOUCHDOWN.name,
+            topics.PREDICTED_TOUCHDOWN.qos.profile())
         self._diag_pub = self.create_publisher(
             DiagnosticArray, topics.DIAGNOSTICS.name, topics.DIAGNOSTICS.qos.profile())
         sensor_qos = dataclasses.replace(topics.SENSOR_QOS, depth=SENSOR_QUEUE_DEPTH).profile()
@@ -330,9 +336,24 @@ class ControllerNode(Node):
         msg = convert.command_to_msg(stamped.command)
         msg.header.stamp = convert.ns_to_time(stamped.stamp_ns)   # the tick's exact stamp
         self._command_pub.publish(msg)
+        self._publish_prediction(stamped)
         cmd = stamped.command
         self.get_logger().debug(f"stride {cmd.stride} at run time {cmd.t:.3f} s: gamma_td="
                                 f"{cmd.touchdown_angle:.4f} rad, tau_s={cmd.stance_torque:.3f} N m")
+
+    def _publish_prediction(self, stamped: Stamped) -> None:
+        """The stride's predicted touchdown point, for viewers (x-MP only logs one), stamped
+        like its command."""
+        log = self.controller.stride_log
+        if not log or log[-1].get("stride") != stamped.command.stride \
+                or "predicted_td_x" not in log[-1]:
+            return
+        msg = PointStamped()
+        msg.header.stamp = convert.ns_to_time(stamped.stamp_ns)
+        msg.header.frame_id = topics.PREDICTED_TOUCHDOWN.frame_id
+        msg.point.x, msg.point.z = (float(log[-1][k]) for k in ("predicted_td_x",
+                                                                "predicted_td_y"))
+        self._prediction_pub.publish(msg)
 
     @property
     def commands(self):

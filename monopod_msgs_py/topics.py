@@ -30,6 +30,8 @@ MARKER_RATE_HZ = 30.0
 FRAME_ODOM = "odom"
 FRAME_BASE = "base_link"
 FRAME_FOOT_SENSOR = "foot_sensor"
+FRAME_LEG = "leg"
+FRAME_FOOT = "foot"
 
 JOINT_NAMES: tuple[str, str] = ("leg_angle", "leg_length")
 """Order of the joints in ``/monopod/joint_states`` (receivers must still look up by name)."""
@@ -103,10 +105,18 @@ COMMAND_QOS = QosSpec(reliability="reliable", durability="transient_local", dept
 # (a recorder on a loaded machine) catches up instead of losing the samples a KEEP_LAST writer
 # drops first.
 SENSOR_WRITER_DEPTH = 1000
+# Writer history of the ~100 Hz estimate and truth topics: ten seconds, for the same reason
+# (their contract depth of 100 is one second, and a recorder and a viz node now read them).
+DIAGNOSTIC_WRITER_DEPTH = 1000
 DIAGNOSTIC_QOS = QosSpec(reliability="reliable", durability="volatile", depth=100)
 VIZ_QOS = QosSpec(reliability="reliable", durability="volatile", depth=10)
-# Matches rclcpp/rclpy's ClockQoS, which the time source subscribes with.
-CLOCK_QOS = QosSpec(reliability="best_effort", durability="volatile", depth=1)
+# Reliable so that a recorder gets every tick; a reliable writer also matches the
+# best-effort, depth-1 ClockQoS that rclcpp/rclpy time sources subscribe with.
+CLOCK_QOS = QosSpec(reliability="reliable", durability="volatile", depth=1)
+# As robot_state_publisher: the description is latched for late joiners (RViz, Foxglove).
+DESCRIPTION_QOS = QosSpec(reliability="reliable", durability="transient_local", depth=1)
+# As tf2_ros.TransformBroadcaster (reliable, volatile, depth 100).
+TF_QOS = QosSpec(reliability="reliable", durability="volatile", depth=100)
 
 
 @dataclass(frozen=True)
@@ -176,6 +186,17 @@ CLOCK = Topic("/clock", "rosgraph_msgs/msg/Clock", CLOCK_QOS, SENSOR_RATE_HZ, ""
               Direction.CLOCK)
 DIAGNOSTICS = Topic("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray", DIAGNOSTIC_QOS, 1.0,
                     "", Direction.DIAGNOSTICS)
+# Robot-side visualization (monopod_viz.node, any driver): the URDF, the transforms from the
+# measured joint states and the estimated body state, and overlays from the measurements.
+ROBOT_DESCRIPTION = Topic("/robot_description", "std_msgs/msg/String", DESCRIPTION_QOS, None,
+                          "", Direction.VIZ)
+TF = Topic("/tf", "tf2_msgs/msg/TFMessage", TF_QOS, ESTIMATE_RATE_HZ, FRAME_ODOM, Direction.VIZ)
+ROBOT_MARKERS = Topic("/monopod/robot_markers", "visualization_msgs/msg/MarkerArray", VIZ_QOS,
+                      MARKER_RATE_HZ, FRAME_ODOM, Direction.VIZ)
+# The controller's predicted touchdown point of the coming stride (x-MP eqs 18-23), one per
+# stride, stamped with the decision tick; latched like the command it belongs to.
+PREDICTED_TOUCHDOWN = Topic("/monopod/predicted_touchdown", "geometry_msgs/msg/PointStamped",
+                            COMMAND_QOS, None, FRAME_ODOM, Direction.ESTIMATE)
 
 # Not a robot topic (absent from ALL_TOPICS, never recorded): the recorder's progress, the
 # stamp up to which it has written every sensor topic, so that a lockstep simulator also
@@ -189,6 +210,7 @@ SENSOR_TOPICS: tuple[Topic, ...] = (FOOT_FORCE, JOINT_STATES, IMU)
 COMMAND_TOPICS: tuple[Topic, ...] = (STRIDE_COMMAND,)
 """What a hardware driver must subscribe to."""
 ALL_TOPICS: tuple[Topic, ...] = (FOOT_FORCE, JOINT_STATES, IMU, STRIDE_COMMAND, STATE_ESTIMATE,
-                                 GROUND_TRUTH, GROUND_TRUTH_TERRAIN, MARKERS, CLOCK, DIAGNOSTICS)
+                                 GROUND_TRUTH, GROUND_TRUTH_TERRAIN, MARKERS, CLOCK, DIAGNOSTICS,
+                                 ROBOT_DESCRIPTION, TF, ROBOT_MARKERS, PREDICTED_TOUCHDOWN)
 BY_NAME: dict[str, Topic] = {t.name: t for t in ALL_TOPICS}
 """Topic lookup by name."""

@@ -37,7 +37,7 @@ from typing import Any
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import Point, Vector3Stamped, WrenchStamped
+from geometry_msgs.msg import Vector3Stamped, WrenchStamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock as RosClock, ClockType
@@ -47,8 +47,7 @@ from rclpy.node import Node
 from builtin_interfaces.msg import Time
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState
-from std_msgs.msg import ColorRGBA
-from visualization_msgs.msg import Marker, MarkerArray
+from visualization_msgs.msg import MarkerArray
 
 from monopod_msgs_py import convert, topics
 from monopod_msgs_py.diagnostics import DIAGNOSTICS_PERIOD_S, Level, RateMeter, Status
@@ -57,7 +56,7 @@ from monopod_msgs_py.node_main import EXIT_OK, run_node, running
 from monopod_sim import engine, realtime, scenario as scenario_mod
 from monopod_sim.plant import Plant, Segment
 from monopod_sim.scenario import Scenario, ScenarioError
-from monopod_sim.terrain import MEM_I, MEM_YE, T_Y
+from monopod_viz.scene import TerrainScene
 
 MODES = ("lockstep", "realtime")
 # Scenario keys that are not physics: the controller's sections go to the controller node.
@@ -65,8 +64,11 @@ NOT_OVERRIDABLE = ("name", "description", "controller", "commands")
 # Lockstep publishes at most this many ticks between two looks at incoming messages.
 LOCKSTEP_CHUNK_TICKS = 20
 GC_EVERY_TICKS = 100           # realtime: young-generation collection, see realtime.py
-MARKER_HALF_WINDOW_M = 1.5   # terrain and footprints drawn this far around the body
-ACK_TIMEOUT_S = 2.0
+# At the end of a run the simulator waits this long for its readers' acks: a recorder or viz
+# node starved of CPU can be seconds behind, and what the exiting writer still holds would be
+# lost (acks come at once when nobody lags).
+ACK_TIMEOUT_S = 5.0
+VIZ_WRITER_DEPTH = 300     # ten seconds of markers
 TR = engine.TRUTH_COL
 EXIT_RUN_FAILED = 1
 EXIT_PEER_LOST = 3
@@ -95,10 +97,6 @@ def _nest(leaves: dict[str, Any]) -> dict:
             node = node.setdefault(p, {})
         node[last] = value
     return out
-
-
-def _color(r: float, g: float, b: float, a: float = 1.0) -> ColorRGBA:
-    return ColorRGBA(r=r, g=g, b=b, a=a)
 
 
 class SimulatorNode(Node):
@@ -189,9 +187,7 @@ class SimulatorNode(Node):
         self.n_ticks = int(round(sc.duration_s * self.rate_hz)) + 1   # as the headless runner
         self._truth_every = max(1, round(self.rate_hz / truth_rate))
         self._marker_every = max(1, round(self.rate_hz / marker_rate))
-        # Built once: making ~300 Points per marker message would cost ~2 ms each time.
-        self._ground_points = [Point(x=float(x), z=float(y)) for x, y in
-                               zip(self.plant.terrain.x_m, self.plant.terrain.table[:, T_Y])]
+        self._scene = TerrainScene(self.plant.terrain)
         noise = sc.sensors
         self._imu_cov = convert.ImuCovariance(
             accel_variance=(noise.accel_std_mps2 ** 2, 0.0, noise.accel_std_mps2 ** 2),
@@ -202,15 +198,17 @@ class SimulatorNode(Node):
         self._pubs = [self.create_publisher(
             cls, t.name, dataclasses.replace(t.qos, depth=topics.SENSOR_WRITER_DEPTH).profile())
             for cls, t in zip((WrenchStamped, JointState, Imu), topics.SENSOR_TOPICS)]
-        self._clock_pub = self.create_publisher(Clock, topics.CLOCK.name,
-                                                topics.CLOCK.qos.profile())
-        self._truth_pub = self.create_publisher(Odometry, topics.GROUND_TRUTH.name,
-                                                topics.GROUND_TRUTH.qos.profile())
+        # Reliable with a deep history, so that a recorder gets every tick (docs/bags.md).
+        self._clock_pub = self.create_publisher(Clock, topics.CLOCK.name, dataclasses.replace(
+            topics.CLOCK.qos, depth=topics.SENSOR_WRITER_DEPTH).profile())
+        self._truth_pub = self.create_publisher(Odometry, topics.GROUND_TRUTH.name, dataclasses.replace(
+            topics.GROUND_TRUTH.qos, depth=topics.DIAGNOSTIC_WRITER_DEPTH).profile())
         self._terrain_pub = self.create_publisher(
-            Vector3Stamped, topics.GROUND_TRUTH_TERRAIN.name,
-            topics.GROUND_TRUTH_TERRAIN.qos.profile())
-        self._marker_pub = self.create_publisher(MarkerArray, topics.MARKERS.name,
-                                                 topics.MARKERS.qos.profile())
+            Vector3Stamped, topics.GROUND_TRUTH_TERRAIN.name, dataclasses.replace(
+                topics.GROUND_TRUTH_TERRAIN.qos, depth=topics.DIAGNOSTIC_WRITER_DEPTH).profile())
+        # Deep writer history: a recorder that falls behind must not lose markers either.
+        self._marker_pub = self.create_publisher(MarkerArray, topics.MARKERS.name, dataclasses.replace(
+            topics.MARKERS.qos, depth=VIZ_WRITER_DEPTH).profile())
         self.create_subscription(JointState, topics.STRIDE_COMMAND.name, self._on_command,
                                  topics.STRIDE_COMMAND.qos.profile())
         self.create_subscription(Odometry, topics.STATE_ESTIMATE.name, self._on_estimate,
@@ -351,6 +349,7 @@ class SimulatorNode(Node):
         length = np.hypot(tr[:, TR["x_ft"]] - tr[:, TR["x"]], tr[:, TR["y_ft"]] - tr[:, TR["y"]])
         spring = robot.leg_stiffness_N_per_m * (robot.leg_rest_length_m - length)
         tau = tr[:, TR["tau"]]
+        self._scene.add_events(seg.events)
         self._rate.add(len(seg.sensors))
         if len(seg.sensors):
             self._ticks_published += len(seg.sensors)
@@ -370,38 +369,10 @@ class SimulatorNode(Node):
                 self._marker_pub.publish(self._markers(t, tr[i]))
 
     def _markers(self, t: float, truth: np.ndarray) -> MarkerArray:
-        stamp = convert.seconds_to_time(t)
-        body = Point(x=float(truth[TR["x"]]), z=float(truth[TR["y"]]))
-        foot = Point(x=float(truth[TR["x_ft"]]), z=float(truth[TR["y_ft"]]))
-
-        def marker(ident: int, kind: int, scale: float, color: ColorRGBA) -> Marker:
-            m = Marker(id=ident, type=kind, action=Marker.ADD, color=color)
-            m.header.stamp = stamp
-            m.header.frame_id = topics.FRAME_ODOM
-            m.ns = "monopod"
-            m.pose.orientation.w = 1.0
-            m.scale.x = m.scale.y = m.scale.z = scale
-            return m
-
-        body_m = marker(0, Marker.SPHERE, 0.08, _color(0.2, 0.4, 0.9))
-        body_m.pose.position = body
-        leg = marker(1, Marker.LINE_LIST, 0.015, _color(0.3, 0.3, 0.3))
-        leg.points = [body, foot]
-        foot_m = marker(2, Marker.SPHERE, 0.03, _color(0.9, 0.3, 0.1))
-        foot_m.pose.position = foot
-        terrain = self.plant.terrain
-        lo, hi = np.searchsorted(terrain.x_m, [body.x - MARKER_HALF_WINDOW_M,
-                                               body.x + MARKER_HALF_WINDOW_M])
-        xs, ys = terrain.x_m[lo:hi], terrain.table[lo:hi, T_Y]
-        ground = marker(3, Marker.LINE_STRIP, 0.01, _color(0.55, 0.4, 0.25))
-        ground.points = self._ground_points[lo:hi]
-        # Footprints: cells with impacts, drawn at their permanent depth (terrain memory).
-        mem = terrain.memory[lo:hi]
-        hit = mem[:, MEM_I] > 0
-        prints = marker(4, Marker.CUBE_LIST, terrain.dx_m, _color(0.9, 0.8, 0.1))
-        prints.points = [Point(x=float(x), z=float(y - ye))
-                         for x, y, ye in zip(xs[hit], ys[hit], mem[hit, MEM_YE])]
-        return MarkerArray(markers=[body_m, leg, foot_m, ground, prints])
+        """Terrain (soil colours), footprints, true touchdowns and body around the robot."""
+        return self._scene.markers(convert.seconds_to_ns(t),
+                                   (float(truth[TR["x"]]), float(truth[TR["y"]])),
+                                   (float(truth[TR["x_ft"]]), float(truth[TR["y_ft"]])))
 
     # --- the run -----------------------------------------------------------------------
     def run(self, executor: Executor) -> int:
@@ -414,8 +385,10 @@ class SimulatorNode(Node):
                                f"{self.scenario.duration_s:g} s")
         status = (self._run_lockstep if self.mode == "lockstep" else self._run_realtime)(executor)
         wall = time.monotonic() - wall0
-        ack_deadline = time.monotonic() + ACK_TIMEOUT_S    # one bound for all three topics
-        for pub in self._pubs:
+        ack_deadline = time.monotonic() + ACK_TIMEOUT_S    # one bound for every topic
+        # every reliable topic, so that a recorder behind the graph gets the run's last ticks
+        for pub in (*self._pubs, self._clock_pub, self._truth_pub, self._terrain_pub,
+                    self._marker_pub):
             pub.wait_for_all_acked(Duration(seconds=max(0.0, ack_deadline - time.monotonic())))
         # Also on a stop: the recorder gets every tick published (a bag of whole ticks).
         if status != "recorder_lost" and self._recording():

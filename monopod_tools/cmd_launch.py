@@ -39,7 +39,8 @@ def _run(args: argparse.Namespace) -> int:
                          f"{', '.join(missing)}")
     start = time.monotonic()
     graph, codes = launch(sc, args.out, args.mode, record, args.domain_id, args.record_topics,
-                          hardware=args.hardware)
+                          hardware=args.hardware,
+                          foxglove_port=args.foxglove_port if args.foxglove else None)
     print(f"graph ran {time.monotonic() - start:.1f} s wall")
     _report(graph, codes, record)
     # The one line that says how the run ended; its exit code (README, "Exit codes").
@@ -64,6 +65,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="record only these topics (default: every contract topic); the "
                         "sensor topics must be among them, the simulator waits for their "
                         "recorder subscription")
+    p.add_argument("--foxglove", action="store_true",
+                   help="serve every topic over the Foxglove WebSocket protocol (127.0.0.1)")
+    p.add_argument("--foxglove-port", type=int, default=8765, help="port (default %(default)s)")
     p.add_argument("--domain-id", type=int,
                    help=f"ROS_DOMAIN_ID (default: random in {DOMAIN_RANGE[0]}..{DOMAIN_RANGE[1]})")
     p.set_defaults(func=_run)

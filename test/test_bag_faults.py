@@ -66,8 +66,12 @@ def _chunk_at(chunks, offset: int) -> int:
 def test_flipped_bytes_mid_file_info_names_chunk_and_recover_salvages(tmp_path, capsys):
     chunks = _golden_chunks()
     size = (GOLDEN / "fig4-mars-rough_0.mcap").stat().st_size
-    flip = size // 2
-    hit = _chunk_at(chunks, flip)  # the golden is a chunk every ~9 kB: mid-file is a chunk
+    # The chunk nearest mid-file, hit in the middle of its data (between two chunks lie their
+    # message indexes, which a flip there would hit instead).
+    nearest = min(range(len(chunks)), key=lambda i: abs(chunks[i][0] - size // 2))
+    flip = chunks[nearest][0] + chunks[nearest][1] // 2
+    hit = _chunk_at(chunks, flip)
+    assert hit == nearest
     bag = _damaged_copy(tmp_path, [flip])
 
     assert bag_info_main([str(bag)]) == 2
@@ -196,9 +200,10 @@ def test_sigkill_of_recorder_node_loses_at_most_the_open_chunk(tmp_path):
     assert not result.closed_source and not result.lost_chunks
     with BagReader(result.path) as reader:
         imu = list(reader.raw_messages([topics.IMU.name]))
-    stamps = [m.publish_time_ns for m in imu]
+    # log time = header stamp (here the publisher's wall clock), publish time = receipt
+    stamps = [m.log_time_ns for m in imu]
     assert stamps == sorted(stamps) and set(stamps) <= set(published)
-    window_s = (kill_ns - imu[-1].log_time_ns) / 1e9
+    window_s = (kill_ns - imu[-1].publish_time_ns) / 1e9
     share = len(imu) / len(before_kill)
     print(f"SIGKILL: recovered {len(imu)} of {len(before_kill)} IMU ticks published before the "
           f"kill ({100 * share:.1f} %), last recovered received {window_s * 1e3:.0f} ms "
