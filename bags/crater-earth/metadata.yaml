@@ -2,10 +2,10 @@ rosbag2_bagfile_information:
   version: 9
   storage_identifier: mcap
   duration:
-    nanoseconds: 11000000000
+    nanoseconds: 1797424030097385372
   starting_time:
     nanoseconds_since_epoch: 0
-  message_count: 49176
+  message_count: 49204
   topics_with_message_count:
   - topic_metadata:
       name: /monopod/stride_command
@@ -139,6 +139,28 @@ rosbag2_bagfile_information:
         avoid_ros_namespace_conventions: false
       type_description_hash: RIHS01_692f7a66e93a3c83e71765d033b60349ba68023a8c689a79e48078bcb5c58564
     message_count: 11001
+  - topic_metadata:
+      name: /diagnostics
+      type: diagnostic_msgs/msg/DiagnosticArray
+      serialization_format: cdr
+      offered_qos_profiles:
+      - history: keep_last
+        depth: 100
+        reliability: reliable
+        durability: volatile
+        deadline:
+          sec: 0
+          nsec: 0
+        lifespan:
+          sec: 0
+          nsec: 0
+        liveliness: automatic
+        liveliness_lease_duration:
+          sec: 0
+          nsec: 0
+        avoid_ros_namespace_conventions: false
+      type_description_hash: RIHS01_5a8a36efb05fb25070fa0fb3810290c0e6cd4862b54a8fb975a1ee8dc55a333e
+    message_count: 28
   - topic_metadata:
       name: /robot_description
       type: std_msgs/msg/String
@@ -302,8 +324,8 @@ rosbag2_bagfile_information:
     starting_time:
       nanoseconds_since_epoch: 0
     duration:
-      nanoseconds: 11000000000
-    message_count: 49176
+      nanoseconds: 1797424030097385372
+    message_count: 49204
   custom_data:
     compression: zstd
   ros_distro: jazzy
