@@ -89,6 +89,9 @@ def assert_same(ref, other, path="msg"):
             assert_same(getattr(ref, name), getattr(other, name), f"{path}.{name}")
     elif isinstance(ref, (str, bool, int, float)):
         assert ref == other, f"{path}: {ref!r} != {other!r}"
+    elif isinstance(ref, bytes) and isinstance(other, int):
+        # a ROS `byte` field (DiagnosticStatus.level): rclpy gives b'\x01', readers an int
+        assert len(ref) == 1 and ref[0] == other, f"{path}: {ref!r} != {other!r}"
     else:
         ref_items, other_items = list(ref), list(other)
         assert len(ref_items) == len(other_items), f"{path}: lengths differ"
