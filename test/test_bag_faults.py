@@ -188,7 +188,10 @@ def test_sigkill_of_recorder_node_loses_at_most_the_open_chunk(tmp_path):
     assert recorder.returncode == -signal.SIGKILL
     published = [int(s) for s in out.split()]
     before_kill = [s for s in published if s < kill_ns]
-    assert len(before_kill) > 1500
+    # a precondition on the harness, not on the recorder: the Python publisher ran for at
+    # least a second of its 1 kHz stream before the kill (>= 12 chunks of 80 ms); on a loaded
+    # machine it falls behind its 2.5 s x 1 kHz schedule (1425 ticks seen at load 5)
+    assert len(before_kill) >= 1000
 
     raw = tmp_path / "rec" / "rec_0.mcap"
     # the raw killed file is valid MCAP (provisional footer): third-party readers read it
