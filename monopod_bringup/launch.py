@@ -22,6 +22,7 @@ import random
 import signal
 import subprocess
 import sys
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -279,7 +280,9 @@ def launch(sc: scenario_mod.Scenario, out: str | Path, mode: str = "lockstep",
           f"{sc.duration_s:g} s) in ROS_DOMAIN_ID={domain}, "
           f"files in {files.out}", flush=True)
     problem, interrupted = None, False
-    previous = signal.signal(signal.SIGTERM, _terminate)
+    # Signal handlers exist only in the main thread (a test may run launch in another).
+    main_thread = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGTERM, _terminate) if main_thread else None
     try:
         try:
             graph.start(record, record_topics, foxglove_port)
@@ -297,7 +300,8 @@ def launch(sc: scenario_mod.Scenario, out: str | Path, mode: str = "lockstep",
         finally:
             codes = graph.stop()
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        if main_thread:
+            signal.signal(signal.SIGTERM, previous)
     graph.outcome = (supervisor.Outcome(supervisor.EXIT_INTERRUPTED,
                                         "interrupted: the graph was stopped cleanly")
                      if interrupted else conclude(graph, problem, codes, record))

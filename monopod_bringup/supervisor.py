@@ -40,7 +40,8 @@ EXIT_NODE_FAILED, EXIT_BAG_INCOMPLETE, EXIT_INTERRUPTED = 3, 4, 130
 SIM_EXIT_RUN_FAILED, SIM_EXIT_PEER_LOST = 1, 3
 
 NODE_NAMES = {"simulator": "monopod_sim", "controller": "monopod_control",
-              "recorder": "monopod_recorder"}
+              "recorder": "monopod_recorder", "viz": "monopod_viz",
+              "foxglove": "monopod_foxglove"}
 """ROS node name of each process role (the heartbeat file's name)."""
 POLL_S = 0.1
 HANG_TIMEOUT_S = 10.0

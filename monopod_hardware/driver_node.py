@@ -25,6 +25,11 @@ Run: ``python -m monopod_hardware.driver_node --ros-args --params-file mars.yaml
 """
 from __future__ import annotations
 
+if __name__ == "__main__":
+    # Run as a process: note SIGINT / SIGTERM before the heavy imports (start-up stops cleanly).
+    from monopod_msgs_py import stop_signals
+    stop_signals.install()
+
 import dataclasses
 import json
 import random
@@ -50,7 +55,7 @@ from monopod_msgs_py import convert, topics
 from monopod_msgs_py.contact_rule import ContactThresholds
 from monopod_msgs_py.diagnostics import DIAGNOSTICS_PERIOD_S, Level, RateMeter, Status
 from monopod_msgs_py.driver import COMMAND_TIMEOUT_S, DriverLoop, DriverParams
-from monopod_msgs_py.node_main import EXIT_OK, run_node
+from monopod_msgs_py.node_main import EXIT_OK, run_node, running
 from monopod_msgs_py.node_params import ParamError, console_main, declare
 from monopod_msgs_py.robot import RobotParams
 from monopod_msgs_py.samples import COL, N_SENSOR_FIELDS
@@ -234,7 +239,7 @@ class DriverNode(Node):
     def _wait_until(self, executor: Executor, ready: Callable[[], bool], timeout_s: float) -> bool:
         deadline = time.monotonic() + timeout_s
         while not ready():
-            if time.monotonic() > deadline or not rclpy.ok():
+            if time.monotonic() > deadline or not running():
                 return False
             executor.spin_once(timeout_sec=0.01)
         return True
@@ -256,7 +261,7 @@ class DriverNode(Node):
         n_ticks = round(self.duration_s * 1e9 / self.period_ns) + 1 if self.duration_s else None
         k = 0
         failure = None
-        while rclpy.ok() and (n_ticks is None or k < n_ticks):
+        while running() and (n_ticks is None or k < n_ticks):
             due = self._start_mono + k * self.period_ns
             # Commands are taken every tick, also when catching up after a stall (a command
             # that waits behind a burst of ticks would be late in the robot's time).

@@ -13,6 +13,11 @@ Run: ``python -m monopod_viz.bridge_node --ros-args -p port:=8765`` (console scr
 """
 from __future__ import annotations
 
+if __name__ == "__main__":
+    # Run as a process: note SIGINT / SIGTERM before the heavy imports (start-up stops cleanly).
+    from monopod_msgs_py import stop_signals
+    stop_signals.install()
+
 import dataclasses
 import sys
 from typing import Any
@@ -22,7 +27,7 @@ from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 
 from monopod_msgs_py import topics
-from monopod_msgs_py.node_main import EXIT_OK, run_node
+from monopod_msgs_py.node_main import EXIT_OK, run_node, running
 from monopod_bag import log_time as bag_time
 from monopod_viz.foxglove_live import DEFAULT_HOST, DEFAULT_PORT, LiveServer
 
@@ -87,7 +92,7 @@ class FoxgloveBridge(Node):
 
 
 def _serve(node: FoxgloveBridge, executor) -> int:
-    while rclpy.ok():
+    while running():       # rclpy's signal handlers are off (node_main.run_node)
         executor.spin_once(timeout_sec=0.1)
         node.server.poll()
     return EXIT_OK
