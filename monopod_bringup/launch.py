@@ -280,7 +280,8 @@ def launch(sc: scenario_mod.Scenario, out: str | Path, mode: str = "lockstep",
           f"{sc.duration_s:g} s) in ROS_DOMAIN_ID={domain}, "
           f"files in {files.out}", flush=True)
     problem, interrupted = None, False
-    # Signal handlers exist only in the main thread (a test may run launch in another).
+    # SIGTERM (systemd, ros2 launch) stops the graph like Ctrl-C; signal handlers can only be
+    # set from the main thread (a caller may run the graph in a thread of its own).
     main_thread = threading.current_thread() is threading.main_thread()
     previous = signal.signal(signal.SIGTERM, _terminate) if main_thread else None
     try:

@@ -22,7 +22,6 @@ import dataclasses
 import sys
 from typing import Any
 
-import rclpy
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 
@@ -92,7 +91,7 @@ class FoxgloveBridge(Node):
 
 
 def _serve(node: FoxgloveBridge, executor) -> int:
-    while running():       # rclpy's signal handlers are off (node_main.run_node)
+    while running():
         executor.spin_once(timeout_sec=0.1)
         node.server.poll()
     return EXIT_OK
