@@ -352,7 +352,7 @@ def apply_event(kind: int, t: float, s: np.ndarray, h: np.ndarray, p: np.ndarray
     return log_event(EV_STICK, t, s, h, h[H_STICK], 0.0, events, c)
 
 
-@kernel
+@inline_kernel
 def integrate_interval(t: float, t_end: float, s: np.ndarray, h: np.ndarray, p: np.ndarray,
                        table: np.ndarray, x0: float, dx: float, memory: np.ndarray,
                        dt_try: np.ndarray, w: np.ndarray, events: np.ndarray,
@@ -444,7 +444,7 @@ def quantize(value: float, resolution: float) -> float:
     return resolution * math.floor(value / resolution + 0.5)
 
 
-@kernel
+@inline_kernel
 def sample_sensors(t: float, s: np.ndarray, h: np.ndarray, p: np.ndarray, acc: np.ndarray,
                    z: np.ndarray, bias: np.ndarray, row: np.ndarray) -> None:
     """Measurements at one tick into ``row`` (layout monopod_msgs_py.samples.SENSOR_FIELDS).
@@ -466,7 +466,7 @@ def sample_sensors(t: float, s: np.ndarray, h: np.ndarray, p: np.ndarray, acc: n
     row[_S_GY] = bias[B_GY] + p[P_SGYR] * z[Z_GY]
 
 
-@kernel
+@inline_kernel
 def driver_torque(row: np.ndarray, in_contact: bool, cmd: np.ndarray, p: np.ndarray) -> float:
     """Hip torque of the embedded driver for the coming tick: the contract's
     :func:`monopod_msgs_py.driver.hip_torque` on the flat arrays (cmd = [gamma_td, tau_s])."""
@@ -474,7 +474,7 @@ def driver_torque(row: np.ndarray, in_contact: bool, cmd: np.ndarray, p: np.ndar
                       p[P_KD], p[P_TAUMAX])
 
 
-@kernel
+@inline_kernel
 def log_truth(t: float, s: np.ndarray, h: np.ndarray, p: np.ndarray, table: np.ndarray,
               x0: float, dx: float, row: np.ndarray) -> None:
     """Ground-truth row (columns TRUTH_FIELDS)."""
@@ -502,7 +502,7 @@ def log_truth(t: float, s: np.ndarray, h: np.ndarray, p: np.ndarray, table: np.n
     row[_TR_E_MECH] = mechanical_energy(s, p)
 
 
-@kernel
+@inline_kernel
 def health(s: np.ndarray, h: np.ndarray, t: float, p: np.ndarray, table: np.ndarray,
            x0: float, dx: float) -> int:
     """ST_DONE while the run is healthy, else why it is not."""

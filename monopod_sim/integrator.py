@@ -40,22 +40,24 @@ def step(s: np.ndarray, hyb: np.ndarray, p: np.ndarray, dt: float, rtol: float,
     """One trial step of size ``dt`` from ``s``; ``w[0]`` must hold rhs(s).
 
     Writes the 5th-order solution to ``s_new`` and the stages to ``w``; returns the RMS error
-    norm (accept when <= 1) over the mechanical components.
+    norm (accept when <= 1) over the mechanical components. The stage arguments carry only
+    the mechanical components: the right-hand side does not read the energy integrals, which
+    the final combination integrates with the same weights.
     """
     k1, k2, k3, k4, k5, k6, k7, tmp = w[0], w[1], w[2], w[3], w[4], w[5], w[6], w[7]
-    for i in range(N_S):
+    for i in range(N_MECH):
         tmp[i] = s[i] + dt * A21 * k1[i]
     rhs(tmp, hyb, p, k2)
-    for i in range(N_S):
+    for i in range(N_MECH):
         tmp[i] = s[i] + dt * (A31 * k1[i] + A32 * k2[i])
     rhs(tmp, hyb, p, k3)
-    for i in range(N_S):
+    for i in range(N_MECH):
         tmp[i] = s[i] + dt * (A41 * k1[i] + A42 * k2[i] + A43 * k3[i])
     rhs(tmp, hyb, p, k4)
-    for i in range(N_S):
+    for i in range(N_MECH):
         tmp[i] = s[i] + dt * (A51 * k1[i] + A52 * k2[i] + A53 * k3[i] + A54 * k4[i])
     rhs(tmp, hyb, p, k5)
-    for i in range(N_S):
+    for i in range(N_MECH):
         tmp[i] = s[i] + dt * (A61 * k1[i] + A62 * k2[i] + A63 * k3[i] + A64 * k4[i]
                               + A65 * k5[i])
     rhs(tmp, hyb, p, k6)
