@@ -105,15 +105,18 @@ def write_csv(path: Path, rows: list[dict]) -> None:
     path.write_text("\n".join(lines) + "\n")
 
 
-def as_received(sensors: np.ndarray) -> np.ndarray:
+def as_received(sensors: np.ndarray, copy: bool = True) -> np.ndarray:
     """Sensor ticks as a controller receives them over ROS: times rounded to the nanosecond
-    stamp (``monopod_msgs_py.convert.seconds_to_ns``, ties to even, then ``ns / 1e9``).
+    stamp (``monopod_msgs_py.convert.seconds_to_ns``, ties to even, then ``ns / 1e9``);
+    ``copy=False`` rounds the time column of ``sensors`` in place (the headless runner's
+    logs then hold the stamped times; at any rate whose period is a whole number of
+    nanoseconds, 1 kHz included, they are the sampled times bit for bit).
 
     The plant dates tick k as ``k / rate``; when the period is not a whole number of
     nanoseconds that is not the double the stamp decodes to, so feeding the controller the
     decoded times keeps headless and ROS lockstep bit-identical at any rate.
     """
-    out = sensors.copy()
+    out = sensors.copy() if copy else sensors
     out[:, 0] = np.round(sensors[:, 0] * 1e9) / 1e9
     return out
 
@@ -147,7 +150,8 @@ class Recorder:
     last tick, and the sensor ticks alike unless ``sensors`` is False. One allocation per log
     instead of a list of segments concatenated at the end: the peak memory of a long run is
     one copy of what is kept, and with decimation it grows by 1/``truth_every`` of the full
-    logs per simulated second.
+    logs per simulated second. :meth:`slots` lends the plant the place of the next ticks, so a
+    kept tick is written once, where it stays.
     """
 
     def __init__(self, n_ticks: int, truth_every: int = 1, sensors: bool = True) -> None:
@@ -158,13 +162,37 @@ class Recorder:
         self._truth = np.empty((n_keep, engine.N_TRUTH))
         self._sensors = np.empty((n_keep if sensors else 0, len(SENSOR_FIELDS)))
         self._keep_sensors = sensors
+        self._scratch_truth = np.empty((0, engine.N_TRUTH))
+        self._scratch_sensors = np.empty((0, len(SENSOR_FIELDS)))
+        self._in_place = (False, False)   # the last slots were the logs themselves
         self._n = 0            # rows kept
         self._ticks = 0        # ticks seen
         self._last_kept = True
         self._last_truth = self._last_sensors = None
 
+    def slots(self, n: int) -> tuple[np.ndarray, np.ndarray]:
+        """(truth, sensors) buffers of ``n`` rows for the next ticks: the kept logs
+        themselves when every tick is kept, else scratch reused from segment to segment."""
+        in_place = (self.every == 1 and self._n + n <= self._truth.shape[0],
+                    self.every == 1 and self._keep_sensors
+                    and self._n + n <= self._sensors.shape[0])
+        if in_place[0]:
+            truth = self._truth[self._n:self._n + n]
+        else:
+            self._scratch_truth = _at_least(self._scratch_truth, n)
+            truth = self._scratch_truth[:n]
+        if in_place[1]:
+            sensors = self._sensors[self._n:self._n + n]
+        else:
+            self._scratch_sensors = _at_least(self._scratch_sensors, n)
+            sensors = self._scratch_sensors[:n]
+        self._in_place = in_place
+        return truth, sensors
+
     def add(self, truth: np.ndarray, sensors: np.ndarray) -> None:
-        """Append one segment (its rows are ticks ``self._ticks ...``)."""
+        """Append one segment (its rows are ticks ``self._ticks ...``), written into the
+        buffers of the last :meth:`slots` or anywhere else."""
+        in_place, self._in_place = self._in_place, (False, False)
         n = truth.shape[0]
         if n == 0:
             return
@@ -175,13 +203,15 @@ class Recorder:
             rows = slice(first, n, self.every)
         kept_truth = truth[rows]
         k = kept_truth.shape[0]
-        self._truth[self._n:self._n + k] = kept_truth
-        if self._keep_sensors:
+        if not (in_place[0] and truth.base is self._truth):
+            self._truth[self._n:self._n + k] = kept_truth
+        if self._keep_sensors and not (in_place[1] and sensors.base is self._sensors):
             self._sensors[self._n:self._n + k] = sensors[rows]
         self._n += k
         self._ticks += n
         self._last_kept = (self._ticks - 1) % self.every == 0
-        self._last_truth, self._last_sensors = truth[-1], sensors[-1]
+        # copies: a scratch row is overwritten by the next segment
+        self._last_truth, self._last_sensors = truth[-1].copy(), sensors[-1].copy()
 
     def arrays(self) -> tuple[np.ndarray, np.ndarray]:
         """(truth, sensors) as kept, the run's last tick included."""
@@ -193,6 +223,11 @@ class Recorder:
             n += 1
         sensors = self._sensors[:n] if self._keep_sensors else self._sensors
         return self._truth[:n], sensors
+
+
+def _at_least(buffer: np.ndarray, n: int) -> np.ndarray:
+    """``buffer``, or a larger one of the same columns when it has fewer than ``n`` rows."""
+    return buffer if buffer.shape[0] >= n else np.empty((n, buffer.shape[1]))
 
 
 def run(scenario: Scenario, open_loop: tuple[float, float] | None = None,
@@ -253,11 +288,12 @@ def run(scenario: Scenario, open_loop: tuple[float, float] | None = None,
             pending = next((tick for tick in schedule.ticks if tick > done), None)
             if pending is not None:
                 horizon = min(horizon, pending - done)
-        seg = plant.advance(horizon)
+        truth_slot, sensors_slot = recorder.slots(horizon)
+        seg = plant.advance(horizon, sensors_out=sensors_slot, truth_out=truth_slot)
         done += seg.sensors.shape[0]
         recorder.add(seg.truth, seg.sensors)
         parts_ev.append(seg.events)
-        new = ctrl.process(as_received(seg.sensors)) if ctrl is not None else []
+        new = ctrl.process(as_received(seg.sensors, copy=False)) if ctrl is not None else []
         if seg.status not in ("decision", "done"):
             # the run ended (fall, stuck, ...) on this tick, possibly a liftoff tick too
             status = seg.status

@@ -192,13 +192,21 @@ class Plant:
             self._noise_cache = {block: draws}
         return self._noise_cache[block]
 
-    def advance(self, n_ticks: int, stop_on_decision: bool = True) -> Segment:
-        """Simulate up to ``n_ticks`` new sensor ticks (see :class:`Segment`)."""
+    def advance(self, n_ticks: int, stop_on_decision: bool = True,
+                sensors_out: np.ndarray | None = None,
+                truth_out: np.ndarray | None = None) -> Segment:
+        """Simulate up to ``n_ticks`` new sensor ticks (see :class:`Segment`).
+
+        ``sensors_out`` and ``truth_out``, C-contiguous float64 arrays of at least
+        ``n_ticks`` rows, receive the ticks in place (the segment's arrays are views of them):
+        a caller that keeps the logs in buffers of its own spares a copy and fresh pages per
+        call. By default each call allocates its own.
+        """
         n_ticks = int(n_ticks)
         if n_ticks < 0:
             raise ValueError(f"n_ticks must be >= 0, got {n_ticks}")
-        sensors = np.empty((n_ticks, N_SENSOR_FIELDS))
-        truth = np.empty((n_ticks, engine.N_TRUTH))
+        sensors = _output(sensors_out, n_ticks, N_SENSOR_FIELDS, "sensors_out")
+        truth = _output(truth_out, n_ticks, engine.N_TRUTH, "truth_out")
         event_parts = []
         done, status = 0, engine.ST_DONE
         while done < n_ticks and status == engine.ST_DONE:
@@ -220,3 +228,14 @@ class Plant:
         return Segment(STATUS_NAMES[status], sensors[:done], truth[:done],
                        np.concatenate(event_parts) if event_parts
                        else np.empty((0, engine.N_EV_COLS)))
+
+
+def _output(buffer: np.ndarray | None, n_rows: int, n_cols: int, name: str) -> np.ndarray:
+    """``buffer`` checked as an output of ``n_rows`` x ``n_cols`` float64, or a new one."""
+    if buffer is None:
+        return np.empty((n_rows, n_cols))
+    if (buffer.dtype != np.float64 or buffer.ndim != 2 or buffer.shape[0] < n_rows
+            or buffer.shape[1] != n_cols or not buffer.flags.c_contiguous):
+        raise ValueError(f"{name} must be a C-contiguous float64 array of >= {n_rows} rows "
+                         f"and {n_cols} columns, got {buffer.dtype} {buffer.shape}")
+    return buffer

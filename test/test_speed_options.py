@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 from monopod_bringup.runner import Recorder, run
+from monopod_bringup.setups import build_plant
 from monopod_sim import engine, scenario
 
 
@@ -47,3 +48,34 @@ def test_recorder_keeps_the_grid_and_the_last_tick(every):
     idx = sorted(set(range(0, 50, every)) | {49})
     assert np.array_equal(kept_truth, truth[idx])
     assert np.array_equal(kept_sensors, sensors[idx])
+
+
+@pytest.mark.parametrize("every, keep_sensors", [(1, True), (1, False), (4, True)])
+def test_plant_writing_into_the_recorder_slots_keeps_the_same_logs(every, keep_sensors):
+    sc = scenario.load("crater-mars").replace(duration_s=1.0)
+    n = 1001
+    lent, copied = Recorder(n, every, keep_sensors), Recorder(n, every, keep_sensors)
+    plant_a, plant_b = (build_plant(sc) for _ in range(2))
+    for plant in (plant_a, plant_b):
+        plant.set_command(0.08, -1.0)
+    done = 0
+    while done < n:
+        horizon = min(n - done, 97)
+        truth, sensors = lent.slots(horizon)
+        seg_a = plant_a.advance(horizon, stop_on_decision=False, sensors_out=sensors,
+                                truth_out=truth)
+        lent.add(seg_a.truth, seg_a.sensors)
+        seg_b = plant_b.advance(horizon, stop_on_decision=False)
+        copied.add(seg_b.truth, seg_b.sensors)
+        done += horizon
+    for a, b in zip(lent.arrays(), copied.arrays()):
+        assert a.shape == b.shape and np.array_equal(a, b)
+    assert lent.arrays()[0].shape[0] == len(range(0, n, every)) + ((n - 1) % every != 0)
+
+
+def test_plant_refuses_an_output_buffer_of_the_wrong_shape():
+    plant = build_plant(scenario.load("crater-mars"))
+    with pytest.raises(ValueError, match="truth_out must be a C-contiguous float64 array"):
+        plant.advance(10, truth_out=np.empty((5, engine.N_TRUTH)))
+    with pytest.raises(ValueError, match="sensors_out"):
+        plant.advance(10, sensors_out=np.empty((10, 3)))
