@@ -51,6 +51,14 @@ def _events(result: "RunResult", code: int) -> np.ndarray:
     return result.events[result.events[:, EV["code"]] == code]
 
 
+def _padded(values: np.ndarray, n: int, fill: float = np.nan) -> np.ndarray:
+    """The first ``n`` of ``values``, ``fill`` where there are fewer."""
+    out = np.full(n, fill)
+    m = min(n, values.shape[0])
+    out[:m] = values[:m]
+    return out
+
+
 def stride_table(result: "RunResult", terrain: Terrain) -> list[dict]:
     """One row per touchdown (see module docstring)."""
     truth = result.truth
@@ -59,22 +67,30 @@ def stride_table(result: "RunResult", terrain: Terrain) -> list[dict]:
     lo = _events(result, engine.EV_IMPACT_END)
     ctrl = {row["stride"]: row for row in result.controller_log}
     m_body, m_foot = result.scenario.robot.body_mass_kg, result.scenario.robot.foot_mass_kg
+    # stride j+1: the flight before touchdown j starts at impact end j-1 (t = 0 for the
+    # first, or when that impact never ended) and its stance ends at impact end j (NaN: none)
+    n = len(td)
+    t_td = td[:, EV["t"]]
+    t_prev = np.zeros(n)
+    t_prev[1:] = _padded(lo[:, EV["t"]], n - 1, fill=0.0)
+    t_lo = _padded(lo[:, EV["t"]], n)
+    a = np.searchsorted(t, t_prev)
+    b = np.searchsorted(t, t_td, side="right")
+    e = np.searchsorted(t, np.where(np.isfinite(t_lo), t_lo, t[-1]), side="right")
+    flights = [j for j in range(n) if b[j] > a[j]]
+    apex = np.array([a[j] + int(np.argmax(truth[a[j]:b[j], TR["y"]])) for j in flights],
+                    dtype=np.int64)
+    apex_ground = terrain.height(truth[apex, TR["x"]]) if flights else np.empty(0)
     rows = []
-    for j, ev in enumerate(td, start=1):
-        t_td = ev[EV["t"]]
-        t_prev = lo[j - 2, EV["t"]] if j >= 2 and j - 2 < len(lo) else 0.0
-        t_lo = lo[j - 1, EV["t"]] if j - 1 < len(lo) else np.nan
-        a, b = np.searchsorted(t, t_prev), np.searchsorted(t, t_td, side="right")
-        if b <= a:
-            continue
-        k = a + int(np.argmax(truth[a:b, TR["y"]]))
-        body_x, body_y = truth[k, TR["x"]], truth[k, TR["y"]]
+    for j, k, ground in zip(flights, apex, apex_ground):
+        ev = td[j]
+        body_y = truth[k, TR["y"]]
         rel_x, rel_y = ev[EV["x_ft"]] - ev[EV["x"]], ev[EV["y_ft"]] - ev[EV["y"]]
-        cmd = result.commands[j - 1] if j - 1 < len(result.commands) else None
-        w = truth[a:np.searchsorted(t, t_lo if np.isfinite(t_lo) else t[-1], side="right")]
+        cmd = result.commands[j] if j < len(result.commands) else None
+        w0, w1 = truth[a[j]], truth[e[j] - 1]
         row = {
-            "stride": j,
-            "t_touchdown": t_td,
+            "stride": j + 1,
+            "t_touchdown": t_td[j],
             "touchdown_x_actual": ev[EV["x_g"]],
             "touchdown_y_actual": ev[EV["y_g"]],
             "slope_true_rad": ev[EV["slope"]],
@@ -83,19 +99,19 @@ def stride_table(result: "RunResult", terrain: Terrain) -> list[dict]:
             "tau_s": cmd.stance_torque if cmd else np.nan,
             "apex_t": truth[k, TR["t"]],
             "apex_height": body_y,
-            "apex_clearance": body_y - float(terrain.height(body_x)),
+            "apex_clearance": body_y - float(ground),
             "apex_forward_speed": (m_body * truth[k, TR["vx"]] + m_foot * truth[k, TR["vx_ft"]])
             / (m_body + m_foot),
             "apex_body_speed": truth[k, TR["vx"]],
-            "stance_duration": t_lo - t_td,
-            "work_abs": w[-1, TR["W_abs"]] - w[0, TR["W_abs"]],
-            "work_pos": w[-1, TR["W_pos"]] - w[0, TR["W_pos"]],
-            "work_net": w[-1, TR["W_net"]] - w[0, TR["W_net"]],
-            "leg_damping_loss": w[-1, TR["E_leg_damping"]] - w[0, TR["E_leg_damping"]],
-            "ground_loss": -(w[-1, TR["W_ground_normal"]] - w[0, TR["W_ground_normal"]]),
-            "friction_loss": -(w[-1, TR["W_ground_friction"]] - w[0, TR["W_ground_friction"]]),
+            "stance_duration": t_lo[j] - t_td[j],
+            "work_abs": w1[TR["W_abs"]] - w0[TR["W_abs"]],
+            "work_pos": w1[TR["W_pos"]] - w0[TR["W_pos"]],
+            "work_net": w1[TR["W_net"]] - w0[TR["W_net"]],
+            "leg_damping_loss": w1[TR["E_leg_damping"]] - w0[TR["E_leg_damping"]],
+            "ground_loss": -(w1[TR["W_ground_normal"]] - w0[TR["W_ground_normal"]]),
+            "friction_loss": -(w1[TR["W_ground_friction"]] - w0[TR["W_ground_friction"]]),
         }
-        log = ctrl.get(j, {})
+        log = ctrl.get(j + 1, {})
         for key in CONTROLLER_COLUMNS:
             row[key] = float(log[key]) if key in log else np.nan
         rows.append(row)
