@@ -14,7 +14,8 @@ Runs are keyed by a hash of their full scenario (and window) and of the installe
 are appended to the table as runs finish, and a rerun skips every key already in it, so an
 interrupted sweep resumes where it stopped (and a code change reruns everything). Runs go to a Dask cluster: a LocalCluster on loopback with one single-threaded worker
 process per core by default, or an existing scheduler (``--scheduler``); ``--workers 1`` runs
-in this process.
+in this process. Runs are sent in batches (``TASKS_PER_WORKER``, ``MAX_BATCH_RUNS``); an
+interrupted sweep loses the batches in flight.
 """
 from __future__ import annotations
 
@@ -50,6 +51,11 @@ RESULT_COLUMNS = (
 WINDOW_COLUMNS = ("crossed", "window_d_m", "window_t_s", "window_work_abs_J",
                   "window_work_pos_J", "window_cot_abs", "window_cot_pos")
 PARTIAL_SUFFIX = ".partial.csv"  # journal of a Parquet table until the sweep completes
+# Runs go to the workers in batches: a Dask task costs milliseconds of scheduler time (on the
+# machine's own cores for a local cluster), a run ~0.1 s. Enough batches per worker keep the
+# end of a sweep balanced; rows still stream to the table batch by batch.
+TASKS_PER_WORKER = 8
+MAX_BATCH_RUNS = 16
 
 
 @dataclass(frozen=True)
@@ -259,7 +265,7 @@ class ResultTable:
         if new:
             self.journal.parent.mkdir(parents=True, exist_ok=True)
             writer.writerow(self.columns)
-        elif not self.journal.read_bytes().endswith(b"\n"):
+        elif not _ends_with_newline(self.journal):
             buf.write("\n")  # close a row cut short by a kill, so it stays a separate bad row
         writer.writerow(["" if row.get(c) is None else row[c] for c in self.columns])
         with self.journal.open("a", newline="") as f:
@@ -289,6 +295,12 @@ class ResultTable:
         return frames[0] if frames else pd.DataFrame(columns=self.columns)
 
 
+def _ends_with_newline(path: Path) -> bool:
+    with path.open("rb") as f:
+        f.seek(-1, os.SEEK_END)
+        return f.read(1) == b"\n"
+
+
 def local_cluster(workers: int | None = None) -> Any:
     """A Dask LocalCluster on loopback only: one single-threaded worker process per core
     (the kernels hold the GIL) and no dashboard; its health endpoint takes a free port."""
@@ -304,6 +316,21 @@ def _serial(jobs: list[tuple[str, dict]], window: Any) -> Iterator[tuple[str, di
         yield key, globals()["run_point"](data, window)
 
 
+def run_points(batch: list[tuple[str, dict]],
+               window_m: tuple[float, float] | None) -> list[tuple[str, dict[str, Any]]]:
+    """:func:`run_point` over a batch of ``(key, scenario data)``: one Dask task."""
+    return [(key, run_point(data, window_m)) for key, data in batch]
+
+
+def batches(jobs: list, workers: int) -> list[list]:
+    """``jobs`` cut in order into ``TASKS_PER_WORKER`` tasks per worker (so the last ones
+    still balance) of nearly equal size, more when a task would exceed ``MAX_BATCH_RUNS``."""
+    n = len(jobs)
+    n_tasks = max(math.ceil(n / MAX_BATCH_RUNS), min(n, TASKS_PER_WORKER * workers))
+    bounds = [round(i * n / n_tasks) for i in range(n_tasks + 1)] if n else [0]
+    return [jobs[a:b] for a, b in zip(bounds, bounds[1:])]
+
+
 def _dask(jobs: list[tuple[str, dict]], window: Any, workers: int | None,
           scheduler: str | None) -> Iterator[tuple[str, dict]]:
     from distributed import Client, as_completed
@@ -313,10 +340,12 @@ def _dask(jobs: list[tuple[str, dict]], window: Any, workers: int | None,
         cluster = local_cluster(workers)
         client = Client(cluster)
     try:
-        futures = {client.submit(run_point, data, window, key=f"monopod-run-{key}",
-                                 pure=False): key for key, data in jobs}
+        n_workers = max(1, len(client.scheduler_info().get("workers", {})))
+        futures = [client.submit(run_points, batch, window,
+                                 key=f"monopod-runs-{batch[0][0]}-{len(batch)}", pure=False)
+                   for batch in batches(jobs, n_workers)]
         for future in as_completed(futures):
-            yield futures[future], future.result()
+            yield from future.result()
     finally:
         client.close()
         if cluster is not None:

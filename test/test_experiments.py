@@ -224,3 +224,15 @@ def test_animate_gif_and_mp4_error(tmp_path):
     if animate.importlib.util.find_spec("imageio_ffmpeg") is None:
         with pytest.raises(animate.AnimateError, match="imageio-ffmpeg"):
             animate.animate(tmp_path / "run", tmp_path / "a.mp4")
+
+
+@pytest.mark.parametrize("n_jobs, workers", [(1, 2), (7, 2), (35, 2), (900, 2), (900, 16)])
+def test_sweep_batches_cover_every_run_once_in_order(n_jobs, workers):
+    jobs = list(range(n_jobs))
+    tasks = sweep.batches(jobs, workers)
+    assert [j for batch in tasks for j in batch] == jobs
+    assert max(len(b) for b in tasks) <= sweep.MAX_BATCH_RUNS
+    # enough tasks to balance the workers, of nearly equal size
+    assert len(tasks) == max(math.ceil(n_jobs / sweep.MAX_BATCH_RUNS),
+                             min(n_jobs, sweep.TASKS_PER_WORKER * workers))
+    assert max(len(b) for b in tasks) - min(len(b) for b in tasks) <= 1
