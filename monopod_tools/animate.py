@@ -15,10 +15,10 @@ import numpy as np
 from monopod_sim import engine
 from monopod_sim import scenario as scenario_mod
 from monopod_tools.errors import UsageError
+from monopod_viz.movie import VIEW_M, follow_frame, write_movie
 
 TR = engine.TRUTH_COL
 EV = engine.EVENT_COL
-VIEW_M = 1.6  # width of the window that follows the body
 
 
 class AnimateError(ValueError):
@@ -78,7 +78,6 @@ def animate(source: str | Path, out: str | Path, fps: float = 25.0, dpi: int = 8
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from PIL import Image
 
     terrain = sc.build_terrain()
     xs = terrain.x_m
@@ -103,20 +102,9 @@ def animate(source: str | Path, out: str | Path, fps: float = 25.0, dpi: int = 8
         leg.set_data([x, truth[k, TR["x_ft"]]], [y, truth[k, TR["y_ft"]]])
         body.set_data([x], [y])
         label.set_text(f"{sc.name}  t = {t[k]:5.2f} s  vx = {truth[k, TR['vx']]:.2f} m/s")
-        ax.set_xlim(x - VIEW_M / 2, x + VIEW_M / 2)
-        ax.set_ylim(y_mid - 0.45, y_mid + 0.2)
-        fig.canvas.draw()
-        frames.append(np.asarray(fig.canvas.buffer_rgba())[..., :3].copy())
+        frames.append(follow_frame(fig, ax, x, y_mid))
     plt.close(fig)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    if out.suffix == ".gif":
-        images = [Image.fromarray(f).quantize(colors=64) for f in frames]
-        images[0].save(out, save_all=True, append_images=images[1:],
-                       duration=int(round(1000 / fps)), loop=0, optimize=True)
-    else:
-        import imageio.v2 as imageio
-        imageio.mimwrite(out, frames, fps=fps)
-    return out
+    return write_movie(frames, out, fps)
 
 
 def _cli(args: argparse.Namespace) -> int:

@@ -28,9 +28,9 @@ from monopod_bag import BagReader
 from monopod_bag.cdr import joint_states, stamp_ns, wrench
 from monopod_viz import kinematics
 from monopod_bag.log_time import stamped_sequence_first as stamp_of_tf
+from monopod_viz.movie import VIEW_M, follow_frame, write_movie
 from monopod_viz.tf_stream import transforms_of
 
-VIEW_M = 1.6
 FORCE_SCALE_M_PER_N = 0.002
 
 
@@ -190,22 +190,9 @@ def animate_bag(path: str | Path, out: str | Path, fps: float = 25.0, dpi: int =
         seen = [(px, pz) for tp, px, pz in scene.predicted if tp <= t]
         predicted.set_data([p[0] for p in seen], [p[1] for p in seen])
         label.set_text(f"{scene.name}  t = {t:5.2f} s")
-        ax.set_xlim(x - VIEW_M / 2, x + VIEW_M / 2)
-        ax.set_ylim(y_mid - 0.45, y_mid + 0.2)
-        fig.canvas.draw()
-        frames.append(np.asarray(fig.canvas.buffer_rgba())[..., :3].copy())
+        frames.append(follow_frame(fig, ax, x, y_mid))
     plt.close(fig)
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    if out.suffix == ".gif":
-        from PIL import Image
-        images = [Image.fromarray(f).quantize(colors=64) for f in frames]
-        images[0].save(out, save_all=True, append_images=images[1:],
-                       duration=int(round(1000 / fps)), loop=0, optimize=True)
-    else:
-        import imageio.v2 as imageio
-        imageio.mimwrite(out, frames, fps=fps)
-    return out
+    return write_movie(frames, out, fps)
 
 
 def is_bag(source: str | Path) -> bool:
