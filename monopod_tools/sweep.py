@@ -200,15 +200,18 @@ def crossing(result: Any, x_from: float, x_to: float) -> dict[str, Any]:
             "window_cot_pos": cost_of_transport(w_pos, robot, g, d)}
 
 
-def run_point(scenario_data: dict, window_m: tuple[float, float] | None) -> dict[str, Any]:
-    """Run one scenario (given as :meth:`Scenario.to_dict`) and return its result figures.
+def run_point(scenario: Scenario | dict,
+              window_m: tuple[float, float] | None) -> dict[str, Any]:
+    """Run one scenario (or its :meth:`Scenario.to_dict`) and return its result figures.
 
-    Module-level so that Dask can ship it to worker processes.
+    Module-level so that Dask can ship it to worker processes. A sweep ships the checked
+    Scenario itself (it pickles), so a worker does not parse and check it again.
     """
     from monopod_bringup.runner import run
+    sc = scenario if isinstance(scenario, Scenario) else scenario_mod.from_dict(scenario)
     # A row needs the ground truth, not the sensor ticks: leaving them out of the result
     # changes no figure and keeps a worker's memory down.
-    result = run(scenario_mod.from_dict(scenario_data), record_sensors=False)
+    result = run(sc, record_sensors=False)
     s = result.summary
     tracking = s.get("tracking", {}).get("vs_commanded", {})
     row = {
@@ -310,15 +313,15 @@ def local_cluster(workers: int | None = None) -> Any:
                         scheduler_kwargs={"dashboard": False})
 
 
-def _serial(jobs: list[tuple[str, dict]], window: Any) -> Iterator[tuple[str, dict]]:
+def _serial(jobs: list[tuple[str, Scenario]], window: Any) -> Iterator[tuple[str, dict]]:
     for key, data in jobs:
         # Looked up at call time so tests can interpose on run_point.
         yield key, globals()["run_point"](data, window)
 
 
-def run_points(batch: list[tuple[str, dict]],
+def run_points(batch: list[tuple[str, Scenario]],
                window_m: tuple[float, float] | None) -> list[tuple[str, dict[str, Any]]]:
-    """:func:`run_point` over a batch of ``(key, scenario data)``: one Dask task."""
+    """:func:`run_point` over a batch of ``(key, scenario)``: one Dask task."""
     return [(key, run_point(data, window_m)) for key, data in batch]
 
 
@@ -331,7 +334,7 @@ def batches(jobs: list, workers: int) -> list[list]:
     return [jobs[a:b] for a, b in zip(bounds, bounds[1:])]
 
 
-def _dask(jobs: list[tuple[str, dict]], window: Any, workers: int | None,
+def _dask(jobs: list[tuple[str, Scenario]], window: Any, workers: int | None,
           scheduler: str | None) -> Iterator[tuple[str, dict]]:
     from distributed import Client, as_completed
     if scheduler:
@@ -386,7 +389,7 @@ def run_sweep(spec: SweepSpec, out: str | Path | None = None, workers: int | Non
         if key not in done:
             todo.setdefault(key, (values, sc))
     n_all = len(done) + len(todo)
-    jobs = [(key, sc.to_dict()) for key, (_, sc) in todo.items()]
+    jobs = [(key, sc) for key, (_, sc) in todo.items()]
     results: Iterable[tuple[str, dict]]
     if scheduler is None and workers == 1:
         results = _serial(jobs, spec.window_m)

@@ -153,11 +153,11 @@ def test_sweep_resumes_without_redoing_runs(tmp_path, monkeypatch):
     real = sweep.run_point
     calls = []
 
-    def interrupted(data, window):
+    def interrupted(sc, window):
         if len(calls) == 2:
             raise KeyboardInterrupt
-        calls.append(data["gravity"])
-        return real(data, window)
+        calls.append(sc.gravity_mps2)
+        return real(sc, window)
 
     monkeypatch.setattr(sweep, "run_point", interrupted)
     with pytest.raises(KeyboardInterrupt):
@@ -167,9 +167,9 @@ def test_sweep_resumes_without_redoing_runs(tmp_path, monkeypatch):
         f.write("deadbeef,3.0,compl")
     redone = []
 
-    def counting(data, window):
-        redone.append(data["gravity"])
-        return real(data, window)
+    def counting(sc, window):
+        redone.append(sc.gravity_mps2)
+        return real(sc, window)
 
     monkeypatch.setattr(sweep, "run_point", counting)
     table = sweep.run_sweep(spec, out, workers=1, progress=False)
@@ -236,3 +236,10 @@ def test_sweep_batches_cover_every_run_once_in_order(n_jobs, workers):
     assert len(tasks) == max(math.ceil(n_jobs / sweep.MAX_BATCH_RUNS),
                              min(n_jobs, sweep.TASKS_PER_WORKER * workers))
     assert max(len(b) for b in tasks) - min(len(b) for b in tasks) <= 1
+
+
+def test_run_point_takes_a_scenario_or_its_dict():
+    sc = scenario_mod.load("crater-mars").replace(duration_s=2.0)
+    a, b = sweep.run_point(sc, None), sweep.run_point(sc.to_dict(), None)
+    a.pop("wall_s"), b.pop("wall_s")
+    assert a == b and a["strides"] > 0
