@@ -26,8 +26,9 @@ demo: $(STAMP)
 	$(VENV)/bin/monopod experiment fig4 --out $(OUT)
 
 # pytest exits 5 when it collects nothing: a suite that runs no test is a failure here.
+# Zombie FastDDS shared memory of killed processes goes first; live graphs keep theirs.
 test: $(STAMP)
-	@rm -f /dev/shm/fastrtps_* 2>/dev/null; \
+	@$(PY) -m monopod_bringup.shm; \
 	$(PY) -m pytest -q test; rc=$$?; \
 	if [ $$rc -eq 5 ]; then echo "pytest collected no tests"; exit 1; fi; exit $$rc
 
