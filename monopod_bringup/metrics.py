@@ -70,6 +70,8 @@ def stride_table(result: "RunResult", terrain: Terrain) -> list[dict]:
     # stride j+1: the flight before touchdown j starts at impact end j-1 (t = 0 for the
     # first, or when that impact never ended) and its stance ends at impact end j (NaN: none)
     n = len(td)
+    if n == 0:
+        return []
     t_td = td[:, EV["t"]]
     t_prev = np.zeros(n)
     t_prev[1:] = _padded(lo[:, EV["t"]], n - 1, fill=0.0)

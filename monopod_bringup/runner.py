@@ -105,20 +105,31 @@ def write_csv(path: Path, rows: list[dict]) -> None:
     path.write_text("\n".join(lines) + "\n")
 
 
-def as_received(sensors: np.ndarray, copy: bool = True) -> np.ndarray:
+def as_received(sensors: np.ndarray) -> np.ndarray:
     """Sensor ticks as a controller receives them over ROS: times rounded to the nanosecond
-    stamp (``monopod_msgs_py.convert.seconds_to_ns``, ties to even, then ``ns / 1e9``);
-    ``copy=False`` rounds the time column of ``sensors`` in place (the headless runner's
-    logs then hold the stamped times; at any rate whose period is a whole number of
-    nanoseconds, 1 kHz included, they are the sampled times bit for bit).
+    stamp (``monopod_msgs_py.convert.seconds_to_ns``, ties to even, then ``ns / 1e9``).
 
     The plant dates tick k as ``k / rate``; when the period is not a whole number of
     nanoseconds that is not the double the stamp decodes to, so feeding the controller the
     decoded times keeps headless and ROS lockstep bit-identical at any rate.
     """
-    out = sensors.copy() if copy else sensors
+    out = sensors.copy()
     out[:, 0] = np.round(sensors[:, 0] * 1e9) / 1e9
     return out
+
+
+def stamps_are_exact(rate_hz: float, n_ticks: int) -> bool:
+    """Whether :func:`as_received` leaves the times ``k / rate_hz`` of ticks ``k < n_ticks``
+    unchanged, so the runner can hand the controller the plant's ticks without a copy.
+
+    True when the period is a whole number P of nanoseconds (1 kHz: 10^6) and k P < 2^51:
+    then ``k / rate * 1e9`` is within far less than 0.5 of the integer k P, which rounds
+    back to it exactly, and ``k P / 1e9`` and ``k / rate`` are the same real number,
+    correctly rounded to the same double.
+    """
+    period_ns = round(1e9 / rate_hz)
+    return (period_ns > 0 and period_ns * rate_hz == 1e9 and 1e9 / period_ns == rate_hz
+            and n_ticks * period_ns < 2 ** 51)
 
 
 TRUTH_T, TRUTH_X = engine.TRUTH_COL["t"], engine.TRUTH_COL["x"]
@@ -273,6 +284,7 @@ def run(scenario: Scenario, open_loop: tuple[float, float] | None = None,
     plant.set_command(first.touchdown_angle, first.stance_torque)
     n_total = int(round(scenario.duration_s * scenario.sensors.rate_hz)) + 1
     recorder = Recorder(n_total, truth_every, record_sensors)
+    exact_stamps = stamps_are_exact(scenario.sensors.rate_hz, n_total)
     parts_ev = []
     status = "completed"
     done = 0
@@ -293,7 +305,10 @@ def run(scenario: Scenario, open_loop: tuple[float, float] | None = None,
         done += seg.sensors.shape[0]
         recorder.add(seg.truth, seg.sensors)
         parts_ev.append(seg.events)
-        new = ctrl.process(as_received(seg.sensors, copy=False)) if ctrl is not None else []
+        if ctrl is not None:
+            new = ctrl.process(seg.sensors if exact_stamps else as_received(seg.sensors))
+        else:
+            new = []
         if seg.status not in ("decision", "done"):
             # the run ended (fall, stuck, ...) on this tick, possibly a liftoff tick too
             status = seg.status

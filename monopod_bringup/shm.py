@@ -24,10 +24,12 @@ LOCK_FILE = re.compile(r"^fastrtps_(port\d{1,5}|[0-9a-z]{16})_(el|sl)$")
 
 @dataclass
 class CleanReport:
-    """What :func:`clean_zombies` found: the files it removed and the locks in use."""
+    """What :func:`clean_zombies` found: the files it removed, the locks in use, and the
+    zombie files it may not remove (another user's)."""
 
     removed: list[Path] = field(default_factory=list)
     in_use: int = 0
+    skipped: list[Path] = field(default_factory=list)
 
 
 def is_locked(path: Path) -> bool:
@@ -38,7 +40,7 @@ def is_locked(path: Path) -> bool:
         return False
     except BlockingIOError:
         return True
-    except FileNotFoundError:   # its owner closed it meanwhile
+    except OSError:   # closed by its owner meanwhile, or not ours to open (another user's)
         return True
 
 
@@ -67,6 +69,8 @@ def clean_zombies(shm_dir: Path = SHM_DIR) -> CleanReport:
                 report.removed.append(path)
             except FileNotFoundError:
                 pass
+            except PermissionError:   # another user's, in a sticky /dev/shm: theirs to clean
+                report.skipped.append(path)
     return report
 
 
@@ -77,8 +81,9 @@ def main(argv: list[str] | None = None) -> int:
         print("usage: python -m monopod_bringup.shm [DIR]", file=sys.stderr)
         return 2
     report = clean_zombies(Path(args[0]) if args else SHM_DIR)
+    skipped = f", {len(report.skipped)} of other users left" if report.skipped else ""
     print(f"FastDDS shared memory: removed {len(report.removed)} zombie files, "
-          f"{report.in_use} locks in use")
+          f"{report.in_use} locks in use{skipped}")
     return 0
 
 

@@ -343,7 +343,8 @@ def _dask(jobs: list[tuple[str, Scenario]], window: Any, workers: int | None,
         cluster = local_cluster(workers)
         client = Client(cluster)
     try:
-        n_workers = max(1, len(client.scheduler_info().get("workers", {})))
+        # all workers (the default lists 5); none yet (a remote cluster still starting): 1
+        n_workers = max(1, len(client.scheduler_info(n_workers=-1).get("workers", {})))
         futures = [client.submit(run_points, batch, window,
                                  key=f"monopod-runs-{batch[0][0]}-{len(batch)}", pure=False)
                    for batch in batches(jobs, n_workers)]

@@ -45,3 +45,18 @@ def test_cli_reports_in_one_line(tmp_path, capsys):
                                        "0 locks in use\n")
     assert shm.main(["a", "b"]) == 2
     assert shm.clean_zombies(tmp_path / "missing").removed == []
+
+
+def test_zombie_files_of_another_user_are_left_and_reported(tmp_path, monkeypatch, capsys):
+    _files(tmp_path, "fastrtps_port7411", "fastrtps_port7411_el")
+    real_unlink = shm.Path.unlink
+
+    def unlink(self, *args, **kwargs):
+        if self.name == "fastrtps_port7411":
+            raise PermissionError(13, "Operation not permitted")
+        return real_unlink(self, *args, **kwargs)
+
+    monkeypatch.setattr(shm.Path, "unlink", unlink)
+    assert shm.main([str(tmp_path)]) == 0
+    assert capsys.readouterr().out == ("FastDDS shared memory: removed 1 zombie files, "
+                                       "0 locks in use, 1 of other users left\n")

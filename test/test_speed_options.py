@@ -79,3 +79,28 @@ def test_plant_refuses_an_output_buffer_of_the_wrong_shape():
         plant.advance(10, truth_out=np.empty((5, engine.N_TRUTH)))
     with pytest.raises(ValueError, match="sensors_out"):
         plant.advance(10, sensors_out=np.empty((10, 3)))
+
+
+@pytest.mark.parametrize("rate_hz", [10.0, 250.0, 1000.0, 1024.0, 3000.0, 100000.0])
+def test_stamps_are_exact_when_rounding_to_the_stamp_changes_no_tick_time(rate_hz):
+    from monopod_bringup.runner import as_received, stamps_are_exact
+    k = np.arange(0, 2_000_000, 7, dtype=float)
+    ticks = np.zeros((k.size, 10))
+    ticks[:, 0] = k / rate_hz
+    unchanged = np.array_equal(as_received(ticks)[:, 0], ticks[:, 0])
+    assert stamps_are_exact(rate_hz, 2_000_000) == unchanged
+    assert unchanged == (rate_hz in (10.0, 250.0, 1000.0, 100000.0))
+
+
+def test_logs_keep_the_sampled_tick_times_at_any_rate():
+    sc = scenario.load("crater-mars").replace(duration_s=1.0)
+    sc = sc.replace(sensors=type(sc.sensors)(**{**sc.sensors.__dict__, "rate_hz": 3000.0}))
+    result = run(sc)
+    assert np.array_equal(result.sensors[:, 0], result.truth[:, 0])
+    assert np.array_equal(result.truth[:, 0], np.arange(result.truth.shape[0]) / 3000.0)
+
+
+def test_a_run_without_touchdowns_has_an_empty_stride_table():
+    result = run(scenario.load("crater-mars").replace(duration_s=0.05))
+    assert result.status == "completed" and result.strides == []
+    assert result.summary["strides"] == 0
