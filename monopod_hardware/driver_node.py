@@ -55,7 +55,7 @@ from monopod_msgs_py import convert, topics
 from monopod_msgs_py.contact_rule import ContactThresholds
 from monopod_msgs_py.diagnostics import DIAGNOSTICS_PERIOD_S, Level, RateMeter, Status
 from monopod_msgs_py.driver import COMMAND_TIMEOUT_S, DriverLoop, DriverParams
-from monopod_msgs_py.node_main import EXIT_OK, run_node, running
+from monopod_msgs_py.node_main import EXIT_OK, run_node, running, spin_until
 from monopod_msgs_py.node_params import ParamError, console_main, declare
 from monopod_msgs_py.robot import RobotParams
 from monopod_msgs_py.samples import COL, N_SENSOR_FIELDS
@@ -236,21 +236,13 @@ class DriverNode(Node):
         return self._origin_ns + self._tick * self.period_ns
 
     # --- the run -----------------------------------------------------------------------
-    def _wait_until(self, executor: Executor, ready: Callable[[], bool], timeout_s: float) -> bool:
-        deadline = time.monotonic() + timeout_s
-        while not ready():
-            if time.monotonic() > deadline or not running():
-                return False
-            executor.spin_once(timeout_sec=0.01)
-        return True
-
     def run(self, executor: Executor) -> int:
         """Handshake, then the tick loop until ``duration_s`` or Ctrl-C; exit code."""
-        if not self._wait_until(executor, lambda: min(
+        if not spin_until(executor, lambda: min(
                 p.get_subscription_count() for p in self._pubs) >= self.wait_for_subscribers,
                 self.startup_timeout_s):
             self.get_logger().warning("starting with too few sensor subscribers")
-        if not self._wait_until(executor, lambda: self.law.selector.stride is not None,
+        if not spin_until(executor, lambda: self.law.selector.stride is not None,
                                 self.startup_timeout_s):
             self.get_logger().warning(f"no stride-1 command within {self.startup_timeout_s:g} "
                                       f"s; starting on the safe command")

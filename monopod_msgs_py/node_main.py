@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import os
 import sys
+import time
 from pathlib import Path
 from typing import Callable, TypeVar
 
@@ -53,6 +54,19 @@ def running() -> bool:
 
 def _stopping() -> bool:
     return not running()
+
+
+def spin_until(executor: Executor, ready: Callable[[], bool], timeout_s: float,
+               when_stopping: bool = False) -> bool:
+    """Spin ``executor`` until ``ready()``; False on timeout after ``timeout_s`` [s, wall
+    clock] or, unless ``when_stopping`` (a node finishing its work after a stop signal), on a
+    stop signal."""
+    deadline = time.monotonic() + timeout_s
+    while not ready():
+        if time.monotonic() > deadline or not (running() or when_stopping):
+            return False
+        executor.spin_once(timeout_sec=0.01)
+    return True
 
 
 def attach_heartbeat(node: Node) -> None:

@@ -52,7 +52,7 @@ from visualization_msgs.msg import MarkerArray
 from monopod_msgs_py import convert, topics
 from monopod_msgs_py.diagnostics import DIAGNOSTICS_PERIOD_S, Level, RateMeter, Status
 from monopod_msgs_py.driver import SAFE_COMMAND, SAFE_STRIDE
-from monopod_msgs_py.node_main import EXIT_OK, run_node, running
+from monopod_msgs_py.node_main import EXIT_OK, run_node, running, spin_until
 from monopod_sim import engine, realtime, scenario as scenario_mod
 from monopod_sim.plant import Plant, Segment
 from monopod_sim.scenario import Scenario, ScenarioError
@@ -302,24 +302,14 @@ class SimulatorNode(Node):
         self.get_logger().warning(f"{why}; holding the safe command (gamma_td=0, tau_s=0) "
                                   f"from t={self.plant.t:.3f} s")
 
-    def _wait_until(self, executor: Executor, ready, timeout_s: float,
-                    when_stopping: bool = False) -> bool:
-        """Spin until ``ready()``; False on timeout or (unless ``when_stopping``) a stop."""
-        deadline = time.monotonic() + timeout_s
-        while not ready():
-            if time.monotonic() > deadline or not (running() or when_stopping):
-                return False
-            executor.spin_once(timeout_sec=0.01)
-        return True
-
     def _start(self, executor: Executor) -> None:
         """Wait for the subscribers and the stride-1 command, then set it."""
-        if not self._wait_until(executor, lambda: min(
+        if not spin_until(executor, lambda: min(
                 p.get_subscription_count() for p in self._pubs) >= self.wait_for_subscribers,
                 self.startup_timeout_s):
             self.get_logger().warning(f"starting with fewer than {self.wait_for_subscribers} "
                                       f"subscribers on the sensor topics")
-        if self._wait_until(executor, lambda: self._stride1 is not None, self.startup_timeout_s):
+        if spin_until(executor, lambda: self._stride1 is not None, self.startup_timeout_s):
             self.plant.set_command(*self._stride1)
             self._applied_ns = 0
         else:
@@ -393,7 +383,7 @@ class SimulatorNode(Node):
         # Also on a stop: the recorder gets every tick published (a bag of whole ticks).
         if status != "recorder_lost" and self._recording():
             last_ns = self._last_published_ns
-            if not self._wait_until(executor, lambda: self._recorder_ns >= last_ns,
+            if not spin_until(executor, lambda: self._recorder_ns >= last_ns,
                                     ACK_TIMEOUT_S, when_stopping=True):
                 self.get_logger().error(f"the recorder has not recorded up to the last tick "
                                         f"t={last_ns / 1e9:.3f} s: the bag may be incomplete")
@@ -448,7 +438,7 @@ class SimulatorNode(Node):
             # Flow control: a receiver starved of CPU loses what falls out of the writers'
             # history, so the lead over the controller (its state estimate stamps show its
             # progress) and over the recorder (its progress topic) stays below it.
-            if not self._wait_until(executor, lambda: self._lagging(done) is None,
+            if not spin_until(executor, lambda: self._lagging(done) is None,
                                     self.lockstep_timeout_s):
                 if not running():
                     return "interrupted"
@@ -466,7 +456,7 @@ class SimulatorNode(Node):
             executor.spin_once(timeout_sec=0)
             if status == "decision":
                 ns = convert.seconds_to_ns(float(seg.sensors[-1, 0]))
-                if self._wait_until(executor, lambda: ns in self._commands,
+                if spin_until(executor, lambda: ns in self._commands,
                                     self.lockstep_timeout_s):
                     self.plant.set_command(*self._commands.pop(ns))
                 elif not running():
