@@ -9,7 +9,6 @@ from __future__ import annotations
 import itertools
 import json
 import os
-import signal
 import subprocess
 import time
 from pathlib import Path
@@ -21,22 +20,12 @@ from monopod_bag import BagReader
 from monopod_bringup import launch
 from monopod_bringup.params_files import CONFIG_DIR
 from monopod_msgs_py import topics
+from processes import stop
 
 _BASE = int(os.environ.get("MONOPOD_GRAPH_DOMAIN_BASE", "40"))
 _DOMAINS = itertools.cycle(range(_BASE + 10, _BASE + 20))
 DURATION_S = 10.0
 SPEED_MPS = 0.6
-
-
-def _stop(proc: subprocess.Popen) -> int:
-    if proc.poll() is None:
-        proc.send_signal(signal.SIGINT)
-        try:
-            proc.wait(20)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
-    return proc.returncode
 
 
 @pytest.fixture(scope="module")
@@ -68,7 +57,7 @@ def mock_run(tmp_path_factory):
     try:
         driver_code = procs["driver"].wait(180)
     finally:
-        codes = {name: _stop(p) for name, p in procs.items()}
+        codes = {name: stop(p, 20) for name, p in procs.items()}
         for f in logs.values():
             f.close()
     text = {name: (tmp / f"{name}.log").read_text() for name in logs}

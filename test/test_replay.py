@@ -16,7 +16,6 @@ import itertools
 import json
 import os
 import re
-import signal
 import subprocess
 import sys
 import time
@@ -35,6 +34,7 @@ from monopod_control.params import from_parameters
 from monopod_msgs_py import convert, topics
 from monopod_sim import scenario as scenario_mod
 from monopod_tools import cli
+from processes import stop
 from test_bag import assert_same
 
 REPO = Path(__file__).resolve().parents[1]
@@ -187,17 +187,6 @@ def _wait_for_line(proc_log: Path, text: str, proc: subprocess.Popen, timeout_s:
         time.sleep(0.1)
 
 
-def _stop(proc: subprocess.Popen) -> int:
-    if proc.poll() is None:
-        proc.send_signal(signal.SIGINT)
-        try:
-            proc.wait(30)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
-    return proc.returncode
-
-
 @pytest.fixture(scope="module")
 def lockstep_replay(tmp_path_factory):
     """The Fig 4 bag's first seconds played to a live controller node: (prefix bag, bag the
@@ -227,7 +216,7 @@ def lockstep_replay(tmp_path_factory):
              "--wait-for-subscribers", "1"], env=env, capture_output=True, text=True,
             timeout=300)
     finally:
-        codes = {name: _stop(proc) for name, proc in reversed(list(procs.items()))}
+        codes = {name: stop(proc, 30) for name, proc in reversed(list(procs.items()))}
     assert player.returncode == 0, player.stdout + player.stderr
     assert codes == {"controller": 0, "recorder": 0}, codes
     return prefix, live, player.stdout + player.stderr
