@@ -384,7 +384,7 @@ class SimulatorNode(Node):
         if status != "recorder_lost" and self._recording():
             last_ns = self._last_published_ns
             if not spin_until(executor, lambda: self._recorder_ns >= last_ns,
-                                    ACK_TIMEOUT_S, when_stopping=True):
+                              ACK_TIMEOUT_S, when_stopping=True):
                 self.get_logger().error(f"the recorder has not recorded up to the last tick "
                                         f"t={last_ns / 1e9:.3f} s: the bag may be incomplete")
         self._write_status(status)
@@ -439,7 +439,7 @@ class SimulatorNode(Node):
             # history, so the lead over the controller (its state estimate stamps show its
             # progress) and over the recorder (its progress topic) stays below it.
             if not spin_until(executor, lambda: self._lagging(done) is None,
-                                    self.lockstep_timeout_s):
+                              self.lockstep_timeout_s):
                 if not running():
                     return "interrupted"
                 peer = self._lagging(done)
@@ -457,7 +457,7 @@ class SimulatorNode(Node):
             if status == "decision":
                 ns = convert.seconds_to_ns(float(seg.sensors[-1, 0]))
                 if spin_until(executor, lambda: ns in self._commands,
-                                    self.lockstep_timeout_s):
+                              self.lockstep_timeout_s):
                     self.plant.set_command(*self._commands.pop(ns))
                 elif not running():
                     return "interrupted"

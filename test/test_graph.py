@@ -25,6 +25,7 @@ from monopod_msgs_py import convert, topics
 from monopod_msgs_py.contact_rule import next_in_contact
 from monopod_msgs_py.samples import TargetChange
 from monopod_sim import scenario as scenario_mod
+from processes import SIMULATOR_RUNNING, wait_for_log
 
 SCENARIO = "fig4-mars-rough"
 LOCKSTEP_DURATION_S = 4.0      # ~13 strides
@@ -47,11 +48,8 @@ def _start_graph(graph: launch.Graph, log: Path, record: bool) -> None:
     """Start the graph, logging to ``log``; return once the simulator runs its scenario."""
     with log.open("w") as out:
         graph.start(record=record, stdout=out, stderr=subprocess.STDOUT)
-    deadline = time.monotonic() + 120.0
-    while "running" not in log.read_text():
-        assert time.monotonic() < deadline and graph.processes["simulator"].poll() is None, \
-            log.read_text()
-        time.sleep(0.1)
+    wait_for_log(log, SIMULATOR_RUNNING, 120.0,
+                 alive=lambda: graph.processes["simulator"].poll() is None)
 
 
 def _sensor_ticks(bag: Path) -> tuple[np.ndarray, np.ndarray]:

@@ -29,6 +29,7 @@ from monopod_bringup.setups import controller_setup
 from monopod_control.params import to_parameters
 from monopod_msgs_py import topics
 from monopod_sim import scenario as scenario_mod
+from processes import SIMULATOR_RUNNING, wait_for_log
 
 SCENARIO = "fig4-mars-rough"
 _BASE = int(os.environ.get("MONOPOD_GRAPH_DOMAIN_BASE", "40"))
@@ -93,10 +94,7 @@ def _start_launch(tmp_path: Path, duration_s: float) -> tuple[subprocess.Popen, 
             [sys.executable, "-m", "monopod_tools.cli", "launch", SCENARIO, "--duration",
              str(duration_s), "--out", str(tmp_path / "out"), "--domain-id",
              str(next(_DOMAINS))], stdout=f, stderr=subprocess.STDOUT, env=env)
-    deadline = time.monotonic() + 120.0
-    while "running" not in log.read_text():
-        assert proc.poll() is None and time.monotonic() < deadline, log.read_text()
-        time.sleep(0.1)
+    wait_for_log(log, SIMULATOR_RUNNING, 120.0, alive=lambda: proc.poll() is None)
     time.sleep(1.0)                        # a few strides into the run
     return proc, log
 
@@ -157,10 +155,7 @@ def test_lockstep_simulator_ends_the_run_after_one_controller_timeout(tmp_path):
     try:
         with log.open("w") as out:
             graph.start(record=False, stdout=out, stderr=subprocess.STDOUT)
-        deadline = time.monotonic() + 120.0
-        while "running" not in log.read_text():
-            assert time.monotonic() < deadline, log.read_text()
-            time.sleep(0.1)
+        wait_for_log(log, SIMULATOR_RUNNING, 120.0)
         time.sleep(1.0)
         graph.processes["controller"].kill()
         killed = time.monotonic()
