@@ -21,7 +21,7 @@ from rclpy.serialization import serialize_message  # noqa: E402
 
 from monopod_msgs_py import convert, topics  # noqa: E402
 from monopod_bag import BagReader, BagWriter  # noqa: E402
-from monopod_bag.cdr import stamp_ns  # noqa: E402
+from monopod_msgs_py.cdr import stamp_ns  # noqa: E402
 
 N_TICKS = 20_000
 

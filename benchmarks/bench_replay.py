@@ -1,8 +1,8 @@
 """Replay and recording throughput, in sensor messages per second (a tick = 3 messages).
 
 * Replay through the controller core: a golden bag's sensor ticks decoded from CDR
-  (:func:`monopod_bag.replay.sensor_ticks`) and fed to a controller built from its scenario
-  (:func:`monopod_bag.replay.replay`), end to end and each stage alone; also the core fed
+  (:func:`monopod_bringup.replay.sensor_ticks`) and fed to a controller built from its scenario
+  (:func:`monopod_bringup.replay.replay`), end to end and each stage alone; also the core fed
   one tick at a time, as the controller node does. Target: >= 20k msg/s end to end.
 * Recording to disk: ``benchmarks/bench_bag.py``'s figures (target >= 50k msg/s).
 """
@@ -20,7 +20,7 @@ from bench_bag import recording_rates  # noqa: E402
 
 from monopod_sim import scenario as scenario_mod  # noqa: E402
 from monopod_bag import BagReader  # noqa: E402
-from monopod_bag.replay import replay, scenario_path, sensor_ticks  # noqa: E402
+from monopod_bringup.replay import replay, scenario_path, sensor_ticks  # noqa: E402
 from monopod_bringup.setups import controller_setup  # noqa: E402
 
 BAG = Path(__file__).resolve().parents[1] / "bags" / "fig4-mars-rough"

@@ -10,7 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from monopod_bag.cdr import stamp_ns
+from monopod_msgs_py.cdr import stamp_ns
 from monopod_bag.reader import BagReader
 from monopod_msgs_py import topics
 

@@ -1,8 +1,6 @@
 """``monopod bag info``: a bag's files, size, time span and topics, like ``ros2 bag info``."""
 from __future__ import annotations
 
-import argparse
-import sys
 import time
 from pathlib import Path
 
@@ -43,25 +41,3 @@ def bag_info(bag: str | Path) -> str:
             lines.append(f"{label}Topic: {t.name:<{width}} | Type: {t.ros_type} | "
                          f"Count: {t.message_count} | Serialization Format: cdr")
         return "\n".join(lines)
-
-
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """The options of ``monopod bag info``."""
-    parser.add_argument("bag", help="bag directory or .mcap file")
-
-
-def run_args(args: argparse.Namespace) -> int:
-    """Print the info of ``args.bag``; exit 0, or 2 with a one-line error."""
-    try:
-        print(bag_info(args.bag))
-    except BagError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    return 0
-
-
-def bag_info_main(argv: list[str] | None = None) -> int:
-    """Command line: ``bag_info BAG``; exit 0, or 2 with a one-line error."""
-    parser = argparse.ArgumentParser(prog="monopod bag info", description=__doc__)
-    add_arguments(parser)
-    return run_args(parser.parse_args(argv))

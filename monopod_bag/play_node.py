@@ -19,7 +19,6 @@ if __name__ == "__main__":
     from monopod_msgs_py import stop_signals
     stop_signals.install()
 
-import argparse
 import dataclasses
 import math
 import sys
@@ -34,7 +33,7 @@ from rclpy.qos import QoSProfile
 from monopod_msgs_py import topics as contract
 from monopod_msgs_py.convert import ns_to_time, time_to_ns
 from monopod_bag import BagError, BagReader
-from monopod_bag.cdr import stamp_ns
+from monopod_msgs_py.cdr import stamp_ns
 from monopod_bag.reader import message_class
 from monopod_bag.rosbag2_meta import playback_qos
 from monopod_msgs_py.node_main import run_node, running
@@ -266,61 +265,17 @@ def _close(node: BagPlayer) -> None:
         node.reader.close()
 
 
-def _run(args: list[str] | None, overrides: list[Parameter]) -> int:
+def run(args: list[str] | None, overrides: list[Parameter]) -> int:
+    """Run the player with ROS arguments ``args`` and parameter ``overrides``; the exit code."""
     # No executor here: lockstep play spins its own while it waits for commands.
     return run_node(lambda: BagPlayer(parameter_overrides=overrides), label="error", args=args,
                     body=_play, executor=None, bad_input=(BagError, ParamError),
                     close=_close)
 
 
-DESCRIPTION = "Play a rosbag2 bag: republish its messages with their recorded timing."
-
-
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """The options of ``monopod play`` (shared by the ``monopod`` CLI and :func:`play_main`)."""
-    parser.add_argument("bag", help="bag directory or .mcap file")
-    parser.add_argument("--rate", type=float, default=1.0, help="speed factor (default 1)")
-    parser.add_argument("--clock", action="store_true", help="publish /clock from the bag")
-    parser.add_argument("--loop", action="store_true", help="repeat forever")
-    parser.add_argument("--topics", nargs="+", default=[], help="topics to play")
-    parser.add_argument("--wait-for-subscribers", type=int, default=0, metavar="N",
-                        help="wait for N matched subscriptions per topic before starting")
-    parser.add_argument("--wait-for-topics", nargs="+", default=[],
-                        help="topics to wait on (default: all played)")
-    parser.add_argument("--lockstep", action="store_true",
-                        help="play the sensor topics to a live controller, waiting for its "
-                             "command at each recorded decision tick")
-
-
-def run_args(args: argparse.Namespace) -> int:
-    """Play with parsed :func:`add_arguments` options; exit 0, or 2 on bad input."""
-    if not (args.rate > 0 and math.isfinite(args.rate)):
-        print(f"error: --rate must be a finite number > 0, got {args.rate}", file=sys.stderr)
-        return 2
-    if args.wait_for_subscribers < 0:
-        print("error: --wait-for-subscribers must be >= 0", file=sys.stderr)
-        return 2
-    overrides = [Parameter("bag", value=args.bag), Parameter("rate", value=args.rate),
-                 Parameter("clock", value=args.clock), Parameter("loop", value=args.loop),
-                 Parameter("wait_for_subscribers", value=args.wait_for_subscribers),
-                 Parameter("lockstep", value=args.lockstep)]
-    if args.topics:
-        overrides.append(Parameter("topics", value=args.topics))
-    if args.wait_for_topics:
-        overrides.append(Parameter("wait_for_topics", value=args.wait_for_topics))
-    return _run(None, overrides)
-
-
-def play_main(argv: list[str] | None = None) -> int:
-    """Command line ``monopod play BAG [--rate R] [--clock] [--loop] ...``; exit 2 on bad input."""
-    parser = argparse.ArgumentParser(prog="monopod play", description=DESCRIPTION)
-    add_arguments(parser)
-    return run_args(parser.parse_args(argv))
-
-
 def main(args: list[str] | None = None) -> int:
     """Console script ``monopod_play``: ROS arguments only (``--ros-args -p bag:=...``)."""
-    return console_main(args, "monopod_play", BagPlayer.__doc__ or "", lambda argv: _run(argv, []))
+    return console_main(args, "monopod_play", BagPlayer.__doc__ or "", lambda argv: run(argv, []))
 
 
 if __name__ == "__main__":

@@ -23,7 +23,6 @@ if __name__ == "__main__":
     from monopod_msgs_py import stop_signals
     stop_signals.install()
 
-import argparse
 import dataclasses
 import sys
 import time
@@ -170,53 +169,16 @@ class BagRecorder(Node):
                                   "; no sensor tick lost"))
 
 
-def _run(args: list[str] | None, overrides: list[Parameter]) -> int:
+def run(args: list[str] | None, overrides: list[Parameter]) -> int:
+    """Run the recorder with ROS arguments ``args`` and parameter ``overrides``; the exit code."""
     return run_node(lambda: BagRecorder(parameter_overrides=overrides), label="error", args=args,
                     executor="events", bad_input=(BagError, ParamError),
                     close=BagRecorder.close)
 
 
-DESCRIPTION = "Record contract topics into a rosbag2 bag (Ctrl-C or SIGTERM ends it)."
-
-
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """The options of ``monopod record`` (shared by the ``monopod`` CLI and
-    :func:`record_main`)."""
-    parser.add_argument("topics", nargs="*", help="topics (default: all contract topics)")
-    parser.add_argument("-o", "--output", default="", help="bag directory to create")
-    parser.add_argument("--chunk-size", type=int, default=DEFAULT_CHUNK_SIZE,
-                        help="MCAP chunk size in bytes (default %(default)s)")
-    parser.add_argument("--chunk-duration", type=float, default=DEFAULT_CHUNK_DURATION_S,
-                        metavar="S", help="close a chunk after this much log time [s] "
-                                          "(default %(default)s): what a SIGKILL can lose")
-
-
-def run_args(args: argparse.Namespace) -> int:
-    """Record with parsed :func:`add_arguments` options; exit 0, or 2 on bad input."""
-    if args.chunk_size < 1:
-        print("error: --chunk-size must be >= 1", file=sys.stderr)
-        return 2
-    if not 0 < args.chunk_duration <= 3600:
-        print("error: --chunk-duration must be in (0, 3600] s", file=sys.stderr)
-        return 2
-    overrides = [Parameter("output", value=args.output),
-                 Parameter("chunk_size", value=args.chunk_size),
-                 Parameter("chunk_duration_s", value=float(args.chunk_duration))]
-    if args.topics:
-        overrides.append(Parameter("topics", value=list(args.topics)))
-    return _run(None, overrides)
-
-
-def record_main(argv: list[str] | None = None) -> int:
-    """Command line ``monopod record [-o BAG] [TOPIC ...]``; exit 0, or 2 on bad input."""
-    parser = argparse.ArgumentParser(prog="monopod record", description=DESCRIPTION)
-    add_arguments(parser)
-    return run_args(parser.parse_args(argv))
-
-
 def main(args: list[str] | None = None) -> int:
     """Console script ``monopod_record``: ROS arguments only (``--ros-args -p output:=...``)."""
-    return console_main(args, "monopod_record", BagRecorder.__doc__ or "", lambda argv: _run(argv, []))
+    return console_main(args, "monopod_record", BagRecorder.__doc__ or "", lambda argv: run(argv, []))
 
 
 if __name__ == "__main__":

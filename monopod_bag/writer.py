@@ -4,7 +4,7 @@ A bag is a directory ``<bag>/`` holding ``<bag>_0.mcap`` and, once closed, ``met
 (``rosbag2_bagfile_information``, version 9), the layout ``ros2 bag record -s mcap`` produces:
 
 * MCAP header profile ``ros2``; one schema per type (encoding ``ros2msg``, data = the full
-  concatenated ``.msg`` text, :func:`monopod_bag.msgdef.full_text`); one channel per topic
+  concatenated ``.msg`` text, :func:`monopod_msgs_py.msgdef.full_text`); one channel per topic
   (message encoding ``cdr``, metadata ``offered_qos_profiles`` as a YAML string and
   ``topic_type_hash``); message ``log_time`` = receive time, ``publish_time`` = send time.
 * Before the footer, a metadata record ``rosbag2`` whose ``serialized_metadata`` is the same
@@ -35,7 +35,7 @@ from mcap.records import DataEnd, Footer
 from mcap.writer import CompressionType, Writer
 
 from monopod_msgs_py.topics import QosSpec
-from monopod_bag import msgdef
+from monopod_msgs_py import msgdef
 
 DEFAULT_CHUNK_SIZE = 32 * 1024
 DEFAULT_CHUNK_DURATION_S = 0.08

@@ -30,6 +30,7 @@ from typing import Sequence
 
 import yaml
 
+from monopod_bag.completeness import sensor_gaps
 from monopod_bringup import fastdds, supervisor
 from monopod_bringup.params_files import CONTROL_NODE, DRIVER_NODE, SIM_NODE, node_parameters
 from monopod_sim import scenario as scenario_mod
@@ -250,7 +251,6 @@ def conclude(graph: Graph, problem: str | None, codes: dict[str, int],
         status = {"status": "driver finished" if codes["simulator"] == 0 else "driver failed"}
     gaps = None
     if record and problem is None and codes.get("recorder") == 0 and status:
-        from monopod_bag.completeness import sensor_gaps
         period = round(1e9 / graph.sensor_rate_hz)
         last = status.get("last_stamp_ns", -1)
         gaps = sensor_gaps(graph.files.bag, period, 0, last if last >= 0 else None)

@@ -4,7 +4,7 @@ Forward velocity and body height come from ``/monopod/ground_truth`` (simulated 
 a hardware bag, from ``/monopod/state_estimate``; the leg angle from ``/monopod/joint_states``;
 the commanded touchdown angle and stance torque from ``/monopod/stride_command``. The ground
 under the body is not on any topic: it comes from the scenario file stored with the bag
-(:func:`monopod_bag.replay.scenario_path`, or ``--scenario``), without one the height panel
+(:func:`monopod_bringup.replay.scenario_path`, or ``--scenario``), without one the height panel
 shows the absolute body height.
 """
 from __future__ import annotations
@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from monopod_bag.reader import BagError, BagReader
-from monopod_bag.replay import recorded_commands, scenario_path, sensor_ticks
+from monopod_bringup.replay import recorded_commands, scenario_path, sensor_ticks
 from monopod_msgs_py import convert, topics
 from monopod_msgs_py.samples import COL
 from monopod_sim import scenario as scenario_mod

@@ -25,7 +25,7 @@ import numpy as np
 
 from monopod_msgs_py import topics
 from monopod_bag import BagReader
-from monopod_bag.cdr import joint_states, stamp_ns, wrench
+from monopod_msgs_py.cdr import joint_states, stamp_ns, wrench
 from monopod_viz import kinematics
 from monopod_bag.log_time import stamped_sequence_first as stamp_of_tf
 from monopod_viz.movie import VIEW_M, follow_frame, write_movie

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import foxglove
 from foxglove.websocket import Capability, ChannelView, Client
 
-from monopod_bag import msgdef
+from monopod_msgs_py import msgdef
 
 DEFAULT_PORT = 8765
 DEFAULT_HOST = "127.0.0.1"

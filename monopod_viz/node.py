@@ -40,7 +40,7 @@ from visualization_msgs.msg import MarkerArray
 
 from monopod_msgs_py import contact_rule, convert, topics
 from monopod_msgs_py.robot import RobotParams
-from monopod_bag import cdr
+from monopod_msgs_py import cdr
 from monopod_viz import description, kinematics, markers
 from monopod_viz.tf_stream import TfPairer, tf_message
 

@@ -17,8 +17,9 @@ from visualization_msgs.msg import Marker, MarkerArray
 from monopod_msgs_py import convert, topics
 from monopod_msgs_py.samples import StateEstimate, StrideCommand
 from monopod_bag import BagError, BagReader, BagWriter, recover
-from monopod_bag import msgdef
-from monopod_bag.info import bag_info, bag_info_main
+from monopod_msgs_py import msgdef
+from monopod_bag.info import bag_info
+from monopod_tools.cmd_bag import bag_info_main
 from monopod_bag.writer import DEFAULT_CHUNK_DURATION_S
 
 REPO = Path(__file__).resolve().parents[1]
@@ -400,7 +401,7 @@ def test_player_publishes_bag(bag, tmp_path):
         text=True)
     try:
         player = subprocess.run(
-            [sys.executable, "-c", "import sys; from monopod_bag.play_node import play_main; "
+            [sys.executable, "-c", "import sys; from monopod_tools.cmd_bag import play_main; "
              "sys.exit(play_main(sys.argv[1:]))", str(short), "--rate", "4",
              "--wait-for-subscribers", "1", "--wait-for-topics", *names],
             env=_ros_env(), capture_output=True, text=True, timeout=120)
@@ -418,7 +419,7 @@ def test_player_publishes_bag(bag, tmp_path):
 
 
 def test_play_main_bad_input(tmp_path, capsys):
-    from monopod_bag.play_node import play_main
+    from monopod_tools.cmd_bag import play_main
     assert play_main([str(tmp_path / "none")]) == 2
     assert "no such bag" in capsys.readouterr().err
     assert play_main([str(tmp_path), "--rate", "0"]) == 2

@@ -19,8 +19,8 @@ from mcap.stream_reader import breakup_chunk
 from monopod_msgs_py import topics
 from monopod_tools import cli
 from monopod_bag import BagError, BagReader, recover
-from monopod_bag.info import bag_info_main
 from monopod_bag.scan import scan
+from monopod_tools.cmd_bag import bag_info_main
 
 REPO = Path(__file__).resolve().parents[1]
 GOLDEN = REPO / "bags" / "fig4-mars-rough"

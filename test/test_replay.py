@@ -25,8 +25,9 @@ import numpy as np
 import pytest
 import yaml
 
-from monopod_bag import BagError, BagReader, BagWriter, cdr, recover
-from monopod_bag.replay import (SENSOR_NAMES, compare_commands, recorded_commands, replay,
+from monopod_bag import BagError, BagReader, BagWriter, recover
+from monopod_msgs_py import cdr
+from monopod_bringup.replay import (SENSOR_NAMES, compare_commands, recorded_commands, replay,
                                 replay_bag, scenario_path, sensor_ticks)
 from monopod_bringup import launch
 from monopod_bringup.setups import controller_setup

@@ -11,7 +11,8 @@ import pytest
 import yaml
 
 from monopod_bag import BagError, BagReader, recover
-from monopod_bag.info import bag_info, bag_info_main
+from monopod_bag.info import bag_info
+from monopod_tools.cmd_bag import bag_info_main
 from monopod_bag.rosbag2_meta import playback_qos, topic_qos_from_metadata
 from monopod_msgs_py.topics import DIAGNOSTIC_QOS
 
@@ -207,7 +208,7 @@ def test_play_rosbag2_bag(name, topic, rate):
 
 
 def test_play_uninstalled_type_is_one_line(capsys):
-    from monopod_bag.play_node import play_main
+    from monopod_tools.cmd_bag import play_main
     assert play_main([str(FIXTURES / "cdr_test_v7")]) == 2
     err = capsys.readouterr().err
     assert "test_msgs/msg/" in err and "not installed" in err and "--topics" in err

@@ -17,8 +17,9 @@ from monopod_msgs_py import topics
 from monopod_msgs_py.robot import RobotParams
 from monopod_sim import engine, scenario as scenario_mod
 from monopod_bringup import launch, runner
-from monopod_bag import BagReader, msgdef
-from monopod_bag.cdr import joint_states, stamp_ns
+from monopod_bag import BagReader
+from monopod_msgs_py import msgdef
+from monopod_msgs_py.cdr import joint_states, stamp_ns
 from monopod_bag import log_time as bag_time
 from monopod_viz import description, kinematics
 from monopod_viz.tf_stream import Pose, TfPairer, tf_message, transforms_of

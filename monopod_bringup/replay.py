@@ -13,10 +13,10 @@ from pathlib import Path
 
 import numpy as np
 
-from monopod_bag import BagError, BagReader, cdr
+from monopod_bag import BagError, BagReader
 from monopod_bringup.setups import controller_setup
 from monopod_control.params import ControllerSetup, TargetSchedule
-from monopod_msgs_py import convert, topics
+from monopod_msgs_py import cdr, convert, topics
 from monopod_msgs_py.samples import COL, N_SENSOR_FIELDS, StrideCommand
 from monopod_sim import scenario as scenario_mod
 
