@@ -1,18 +1,27 @@
 """rosbag2-compatible MCAP bags without rosbag2: write, read, inspect, salvage.
 
 Bags written here open with ``ros2 bag`` (Jazzy), ``rosbags`` and ``mcap``/``mcap_ros2``.
+
+The names below are loaded on first use (PEP 562): importing the package is cheap and has no
+side effects, so ``python -m monopod_bag.record_node`` reaches the node module's first line
+(its stop handler, :mod:`monopod_msgs_py.stop_signals`) before mcap and numpy are loaded.
 """
-import sys
+from __future__ import annotations
 
-# `python -m monopod_bag.record_node` imports this package (mcap, numpy: a second or more on a
-# loaded machine) before the node module's own first line: note stop signals from here, so a
-# SIGINT / SIGTERM during that import also ends the node cleanly (monopod_msgs_py.stop_signals).
-if sys.orig_argv[1:3] in (["-m", "monopod_bag.record_node"], ["-m", "monopod_bag.play_node"]):
-    from monopod_msgs_py import stop_signals
-    stop_signals.install()
+import importlib
+from typing import Any
 
-from monopod_bag.reader import BagError, BagMessage, BagReader, RecoverResult, recover  # noqa: E402
-from monopod_bag.writer import BagWriteError, BagWriter, TopicInfo  # noqa: E402
+_EXPORTS = {"BagError": "writer", "BagWriteError": "writer", "BagWriter": "writer",
+            "TopicInfo": "writer", "BagMessage": "reader", "BagReader": "reader",
+            "RecoverResult": "reader", "recover": "reader"}
+__all__ = sorted(_EXPORTS)
 
-__all__ = ["BagError", "BagMessage", "BagReader", "BagWriteError", "BagWriter", "RecoverResult",
-           "TopicInfo", "recover"]
+
+def __getattr__(name: str) -> Any:
+    if name not in _EXPORTS:
+        raise AttributeError(f"module 'monopod_bag' has no attribute {name!r}")
+    return getattr(importlib.import_module(f"monopod_bag.{_EXPORTS[name]}"), name)
+
+
+def __dir__() -> list[str]:
+    return __all__

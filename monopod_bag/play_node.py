@@ -40,6 +40,13 @@ from monopod_msgs_py.node_main import run_node, running
 from monopod_msgs_py.node_params import ParamError, console_main, declare
 
 _ACK_TIMEOUT_S = 5.0
+# Sleeps toward a message's time are cut into slices this long, each followed by a check for
+# a stop signal: the player ends within about this of SIGINT / SIGTERM whatever it waits for.
+_SLEEP_SLICE_S = 0.05
+MAX_GAP_S = 86_400.0
+"""A pause in log time longer than this (a day) is refused unless ``skip_gaps``: a bag whose
+stamps jump by years (a wall-clock topic among sim-time ones) would otherwise be played as a
+sleep of years."""
 _SENSOR_NAMES = [t.name for t in contract.SENSOR_TOPICS]
 
 
@@ -89,6 +96,9 @@ class BagPlayer(Node):
         decision tick (module docstring); ``rate`` and ``clock`` do not apply.
     lockstep_timeout_s : float
         Wall time to wait for one command before going on without it (with an error).
+    skip_gaps : bool
+        Play pauses in log time longer than :data:`MAX_GAP_S` as no pause at all (default:
+        such a bag is refused).
     """
 
     def __init__(self, **kwargs) -> None:
@@ -115,6 +125,8 @@ class BagPlayer(Node):
         self.lockstep_timeout_s = declare(self, "lockstep_timeout_s", 10.0,
                                           "lockstep: wall time to wait for a command [s]",
                                           float, lambda v: 0 < v < 1e6, "in (0, 1e6) s")
+        self.skip_gaps = declare(self, "skip_gaps", False,
+                                 f"play log-time pauses over {MAX_GAP_S:g} s as none", bool)
         bag = declare(self, "bag", "", "bag directory or .mcap file", str,
                       lambda v: bool(v.strip()), "(a bag directory or .mcap file)")
         # Opened last: every parameter is checked before any file is touched.
@@ -139,6 +151,8 @@ class BagPlayer(Node):
         unknown = [t for t in self.wait_topics if t not in self.pubs]
         if unknown:
             raise BagError(f"wait_for_topics {', '.join(unknown)} are not played")
+        if not self.lockstep and not self.skip_gaps:
+            self._refuse_gaps()
         self.commands_received: set[int] = set()   # stamps of live commands (lockstep)
         self.missed_commands = 0
         if self.lockstep:
@@ -159,6 +173,23 @@ class BagPlayer(Node):
         extra = sorted(set(wanted) - set(_SENSOR_NAMES))
         if extra:
             raise BagError(f"lockstep plays only the sensor topics, not {', '.join(extra)}")
+
+    def _refuse_gaps(self) -> None:
+        """BagError naming the first pause in log time over :data:`MAX_GAP_S`."""
+        last = None
+        for i, m in enumerate(self.reader.raw_messages(self.topics)):
+            if i % 1000 == 0 and not running():
+                return
+            if last is not None and m.log_time_ns - last.log_time_ns > MAX_GAP_S * 1e9:
+                gap_s = (m.log_time_ns - last.log_time_ns) / 1e9
+                span = f"{gap_s / 31_557_600:.1f} years" if gap_s > 31_557_600 \
+                    else f"{gap_s / 86_400:.1f} days"
+                raise BagError(
+                    f"{self.reader.path}: log time jumps by {span} from {last.topic} at "
+                    f"+{(last.log_time_ns - self.reader.start_ns) / 1e9:.3f} s to {m.topic}; "
+                    f"play with --skip-gaps (skip_gaps:=true) or leave {m.topic} out with "
+                    f"--topics")
+            last = m
 
     def _on_command(self, msg) -> None:
         self.commands_received.add(time_to_ns(msg.header.stamp))
@@ -183,20 +214,25 @@ class BagPlayer(Node):
             sent += self._play_lockstep() if self.lockstep else self._play_once()
             if not self.loop:
                 break
-        for pub in self.pubs.values():
-            pub.wait_for_all_acked(Duration(seconds=_ACK_TIMEOUT_S))
+        if running():       # stopped: no waiting for late subscribers
+            for pub in self.pubs.values():
+                pub.wait_for_all_acked(Duration(seconds=_ACK_TIMEOUT_S))
         return sent
 
     def _play_once(self) -> int:
         start_log = self.reader.start_ns
         start_wall = time.monotonic_ns()
         next_clock = start_log
+        skipped = 0            # log time of the gaps skipped so far [ns]
+        previous = start_log
         sent = 0
         for m in self.reader.raw_messages(self.topics):
-            due = start_wall + (m.log_time_ns - start_log) / self.rate
-            delay = (due - time.monotonic_ns()) / 1e9
-            if delay > 0:
-                time.sleep(delay)
+            if m.log_time_ns - previous > MAX_GAP_S * 1e9:     # only with skip_gaps
+                skipped += m.log_time_ns - previous
+            previous = m.log_time_ns
+            due = start_wall + (m.log_time_ns - skipped - start_log) / self.rate
+            while running() and (delay := (due - time.monotonic_ns()) / 1e9) > 0:
+                time.sleep(min(delay, _SLEEP_SLICE_S))
             if not running():
                 break
             if self.clock and m.log_time_ns >= next_clock:
@@ -253,6 +289,7 @@ class BagPlayer(Node):
 
 def _play(node: BagPlayer, _executor: None) -> int:
     if node.wait_for_subscribers():
+        node.get_logger().info(f"playing {len(node.topics)} topics of {node.reader.path}")
         sent = node.play()
         node.get_logger().info(f"played {sent} messages"
                                + (f", {node.missed_commands} commands missed"

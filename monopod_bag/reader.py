@@ -9,6 +9,7 @@ from __future__ import annotations
 import heapq
 import importlib
 import itertools
+import re
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Iterable, Iterator
@@ -23,6 +24,8 @@ from monopod_bag.rosbag2_meta import (bag_files, parse_profiles, read_metadata,
 from monopod_bag.scan import DAMAGE as _DAMAGE
 from monopod_bag.scan import MCAP_MAGIC, ChunkReport, describe, intact_records, scan
 from monopod_bag.writer import BagError, BagWriter, TopicInfo
+
+_TYPE_NAME = re.compile(r"^[A-Za-z][A-Za-z0-9_]*/(msg/)?[A-Za-z][A-Za-z0-9_]*$")
 
 
 @dataclass(frozen=True)
@@ -292,10 +295,16 @@ class RecoverResult:
     start_ns: int | None                # first recovered log time, for relative times
     end_ns: int | None                  # last recovered log time
     notes: tuple[str, ...] = ()
+    chunks_kept: int = 0                # intact chunks copied
+    indexed_messages: int | None = None  # messages by the chunk index (the chunks' own
+    #                                      records, or the message indexes of damaged ones)
 
     def report(self) -> str:
         """One line for the user: what was recovered, what was lost, never "complete" if not."""
-        head = f"recovered {self.message_count} messages into {self.path}"
+        head = (f"recovered {self.message_count} messages into {self.path}: kept "
+                f"{self.chunks_kept} of {self.chunks_total} chunks"
+                + (f", {self.message_count} of {self.indexed_messages} messages by the chunk "
+                   f"index" if self.indexed_messages is not None else ""))
         if self.complete_source:
             return f"{head}; source was complete and undamaged: nothing lost"
         parts = []
@@ -342,7 +351,7 @@ def recover(bag: str | Path, out: str | Path | None = None) -> RecoverResult:
     reports = []
     for src in srcs:
         try:
-            reports.append(scan(src))
+            reports.append(scan(src, lenient=True))
         except ValueError as exc:
             raise BagError(f"{src}: {exc}, nothing to recover") from None
         except OSError as exc:
@@ -356,46 +365,96 @@ def recover(bag: str | Path, out: str | Path | None = None) -> RecoverResult:
         except BagError:
             pass  # a damaged metadata.yaml is one of the things recover repairs
     start = end = None
+    notes: list[str] = []
+    undefined = 0
     with BagWriter(dest) as writer:
         for src, report in zip(srcs, reports):
-            schemas: dict[int, Schema] = dict(report.summary_schemas)
+            # The chunks' own schema and channel records first; the summary's copies only
+            # for topics no intact chunk defines (their first chunk was the damaged one),
+            # and only if they are sane: a damaged summary must not cost intact chunks.
+            fallback_schemas = {i: s for i, s in report.summary_schemas.items() if _sane(s)}
+            fallback_channels = {i: c for i, c in report.summary_channels.items()
+                                 if c.topic.startswith("/") and c.topic.isprintable()}
+            schemas: dict[int, Schema] = {}
+            defined: dict[int, Channel] = {}
             channels: dict[int, Channel] = {}
-            for ch in report.summary_channels.values():
-                _add_channel(writer, ch, schemas, meta_qos, channels)
+            refused: set[int] = set()
             for record in intact_records(src, report):
                 if isinstance(record, Schema):
                     schemas[record.id] = record
                 elif isinstance(record, Channel):
-                    _add_channel(writer, record, schemas, meta_qos, channels)
-                elif record.channel_id in channels:
-                    writer.write(channels[record.channel_id].topic, record.data,
+                    defined[record.id] = record
+                else:
+                    cid = record.channel_id
+                    if cid not in channels and cid not in refused and not _add_channel(
+                            writer, defined.get(cid) or fallback_channels.get(cid),
+                            schemas, fallback_schemas, meta_qos, channels):
+                        refused.add(cid)
+                    if cid not in channels:
+                        undefined += 1
+                        continue
+                    writer.write(channels[cid].topic, record.data,
                                  record.log_time, record.publish_time)
                     start = record.log_time if start is None else min(start, record.log_time)
                     end = record.log_time if end is None else max(end, record.log_time)
+            # Topics without a recovered message keep their place in the bag.
+            for cid, ch in {**fallback_channels, **defined}.items():
+                if cid not in channels and cid not in refused:
+                    _add_channel(writer, ch, schemas, fallback_schemas, meta_qos, channels)
         count = writer.message_count
+    if undefined:
+        notes.append(f"{undefined} messages of intact chunks dropped: their topic's definition "
+                     f"(schema or channel) survives nowhere")
     lost = tuple(c for r in reports for c in r.damaged)
-    closed = all(r.closed for r in reports)
-    expected = sum(r.statistics.message_count for r in reports) if closed else None
+    # Closed = finished by its writer (a summary was written), damaged or not.
+    closed = all(r.footer is not None and r.footer.summary_start != 0 for r in reports)
+    chunks = [c for r in reports for c in r.chunks]
+    indexed = sum(c.message_count for c in chunks) \
+        if all(c.message_count is not None for c in chunks) else None
+    # The writer's own count where its summary checks out, else the chunk index's.
+    trusted = all(r.closed and r.summary_crc_ok is not False for r in reports)
+    expected = sum(r.statistics.message_count for r in reports) if trusted else indexed
     if expected is not None:
         lost_messages: int | None = expected - count
     elif all(c.message_count is not None for c in lost):
-        lost_messages = sum(c.message_count for c in lost)
+        lost_messages = sum(c.message_count for c in lost) + undefined
     else:
         lost_messages = None
-    notes = tuple(f"{r.path.name}: {r.problem(start)}" for r in reports
-                  if not r.damaged and r.closed and r.problem(start) is not None)
+    notes.extend(f"{r.path.name}: {r.problem(start)}" for r in reports
+                 if (not r.magic_ok or not r.damaged and r.footer is not None)
+                 and r.problem(start) is not None)
     complete = closed and not lost and not notes and lost_messages == 0
-    return RecoverResult(dest, count, complete, closed, sum(len(r.chunks) for r in reports),
-                         lost, lost_messages, expected, start, end, notes)
+    return RecoverResult(dest, count, complete, closed, len(chunks), lost, lost_messages,
+                         expected, start, end, tuple(notes), len(chunks) - len(lost), indexed)
 
 
-def _add_channel(writer: BagWriter, record: Channel, schemas: dict[int, Schema],
-                 meta_qos: dict[str, list[dict[str, Any]]], channels: dict[int, Channel]) -> None:
-    schema = schemas.get(record.schema_id)
-    if schema is None or record.id in channels:
-        return  # schemaless channels cannot be decoded by ROS tools
-    qos = parse_profiles(record.metadata.get("offered_qos_profiles")) \
-        or meta_qos.get(record.topic, [])
-    writer.add_topic(record.topic, schema.name, definition=schema.data.decode(),
-                     offered_qos=qos, type_hash=record.metadata.get("topic_type_hash", ""))
+def _sane(schema: Schema) -> bool:
+    """Whether a schema record (from a summary whose CRC may have failed) is usable."""
+    try:
+        schema.data.decode("utf-8")
+    except UnicodeDecodeError:
+        return False
+    return _TYPE_NAME.match(schema.name) is not None
+
+
+def _add_channel(writer: BagWriter, record: Channel | None, schemas: dict[int, Schema],
+                 fallback_schemas: dict[int, Schema], meta_qos: dict[str, list[dict[str, Any]]],
+                 channels: dict[int, Channel]) -> bool:
+    """Add ``record``'s topic to the new bag; False if it cannot be (no usable definition)."""
+    if record is None:
+        return False
+    if record.id in channels:
+        return True
+    schema = schemas.get(record.schema_id) or fallback_schemas.get(record.schema_id)
+    if schema is None:
+        return False  # schemaless channels cannot be decoded by ROS tools
+    try:
+        definition = schema.data.decode("utf-8")
+        qos = parse_profiles(record.metadata.get("offered_qos_profiles")) \
+            or meta_qos.get(record.topic, [])
+        writer.add_topic(record.topic, schema.name, definition=definition, offered_qos=qos,
+                         type_hash=record.metadata.get("topic_type_hash", ""))
+    except (BagError, *_DAMAGE):
+        return False
     channels[record.id] = record
+    return True

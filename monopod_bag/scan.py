@@ -79,6 +79,7 @@ class ScanReport:
     # first chunk (where the writer put them) is the damaged one.
     summary_schemas: dict[int, Schema] = field(default_factory=dict)
     summary_channels: dict[int, Channel] = field(default_factory=dict)
+    magic_ok: bool = True              # False: the header magic is damaged (lenient scan)
 
     @property
     def damaged(self) -> list[ChunkReport]:
@@ -94,6 +95,8 @@ class ScanReport:
     def problem(self, start_ns: int | None = None) -> str | None:
         """One line naming the first damage (times relative to ``start_ns``), or None."""
         bad = self.damaged
+        if not self.magic_ok:
+            return "header magic damaged; `monopod bag recover` rebuilds the file"
         if bad:
             first = bad[0]
             more = f" (and {len(bad) - 1} more damaged chunks)" if len(bad) > 1 else ""
@@ -205,10 +208,12 @@ def _read_footer(buf: memoryview) -> Footer | None:
     return footer if isinstance(footer, Footer) else None
 
 
-def scan(path: str | Path) -> ScanReport:
+def scan(path: str | Path, lenient: bool = False) -> ScanReport:
     """Walk every record of an MCAP file and check every CRC (module docstring).
 
-    Raises ``ValueError`` if the file does not start with the MCAP magic.
+    Raises ``ValueError`` if the file does not start with the MCAP magic, unless
+    ``lenient`` (salvage): then a damaged magic is noted (``magic_ok``) and the file is
+    walked all the same; ValueError only if not one intact chunk is found in it.
     """
     path = Path(path)
     size = path.stat().st_size
@@ -219,15 +224,17 @@ def scan(path: str | Path) -> ScanReport:
         with mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ) as mm:
             buf = memoryview(mm)
             try:
-                _scan(buf, report)
+                _scan(buf, report, lenient)
             finally:
                 buf.release()
     return report
 
 
-def _scan(buf: memoryview, report: ScanReport) -> None:
+def _scan(buf: memoryview, report: ScanReport, lenient: bool = False) -> None:
     if bytes(buf[:8]) != MCAP_MAGIC:
-        raise ValueError("not an MCAP file")
+        if not lenient:
+            raise ValueError("not an MCAP file")
+        report.magic_ok = False
     footer = _read_footer(buf)
     report.footer = footer
     # The data section ends where the summary (or, without one, the footer) begins; a
@@ -313,6 +320,8 @@ def _scan(buf: memoryview, report: ScanReport) -> None:
         report.chunks.append(pending)
     if footer is not None and footer.summary_start:
         _check_summary(buf, footer, report)
+    if not report.magic_ok and not any(c.ok for c in report.chunks):
+        raise ValueError("not an MCAP file (no MCAP magic and no intact chunk)")
 
 
 def _looks_cut(buf: memoryview, pos: int) -> bool:

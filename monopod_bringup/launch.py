@@ -26,13 +26,14 @@ import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Sequence
+from typing import Callable, Sequence
 
 import yaml
 
 from monopod_bag.completeness import sensor_gaps
 from monopod_bringup import fastdds, supervisor
 from monopod_bringup.params_files import CONTROL_NODE, DRIVER_NODE, SIM_NODE, node_parameters
+from monopod_msgs_py import stop_signals
 from monopod_sim import scenario as scenario_mod
 
 SIM_MODULE, CONTROL_MODULE, RECORD_MODULE, DRIVER_MODULE = (
@@ -137,8 +138,10 @@ def graph_env(domain_id: int, log_dir: str | Path,
 
 
 def node_command(module: str, *ros_args: str) -> list[str]:
-    """Command line starting a node module with this interpreter."""
-    return [sys.executable, "-m", module, "--ros-args", *ros_args]
+    """Command line starting a node module with this interpreter: ``python -m module`` with
+    the stop handler installed before the module's package is imported
+    (:data:`monopod_msgs_py.stop_signals.BOOTSTRAP`)."""
+    return [sys.executable, "-c", stop_signals.BOOTSTRAP, module, "--ros-args", *ros_args]
 
 
 @dataclass
@@ -153,12 +156,14 @@ class Graph:
     sensor_rate_hz: float = 1000.0
 
     def start(self, record: bool, record_topics: Sequence[str] = (),
-              foxglove_port: int | None = None, **popen: object) -> None:
+              foxglove_port: int | None = None, stop: Callable[[], bool] = lambda: False,
+              **popen: object) -> None:
         """Start recorder, viz node, bridge and controller, then the simulator (it waits for
         subscribers).
 
         ``record_topics`` limits the recording to these topics (default: all of the contract);
-        ``foxglove_port`` starts the Foxglove bridge on that port.
+        ``foxglove_port`` starts the Foxglove bridge on that port; once ``stop()`` is true
+        no further node is started.
         """
         f = self.files
         commands = {}
@@ -186,9 +191,14 @@ class Graph:
                               f"wait_for_subscribers:="
                               f"{sensor_subscribers(record, foxglove_port is not None)}"))
         for name, cmd in commands.items():
+            if stop():
+                return
             # Own session: a terminal's Ctrl-C reaches only us, and we stop the nodes in order.
-            self.processes[name] = subprocess.Popen(cmd, env=self.env, start_new_session=True,
-                                                    **popen)
+            # Started with SIGINT / SIGTERM blocked: the node unblocks them once its handler is
+            # in place (stop_signals), so no moment of its start-up is unguarded.
+            with stop_signals.blocked():
+                self.processes[name] = subprocess.Popen(cmd, env=self.env,
+                                                        start_new_session=True, **popen)
 
     def wait(self, timeout_s: float | None = None) -> int:
         """Wait for the simulator to exit; its exit code."""
@@ -215,31 +225,38 @@ class Graph:
             time.sleep(0.05)
 
     def stop(self) -> dict[str, int]:
-        """SIGINT each process still running (simulator, controller, recorder); exit codes."""
-        codes = {}
+        """SIGINT each process still running; exit codes by role.
+
+        The simulator, controller, viz node and bridge are stopped together, the recorder
+        after them, so that it records what they published to the end (the simulator waits
+        for it) and closes the bag.
+        """
         if self.processes.get("simulator") is not None and \
                 self.processes["simulator"].poll() is not None:
             self.settle()
-        for name in ("simulator", "controller", "viz", "foxglove", "recorder"):
-            proc = self.processes.get(name)
-            if proc is None:
-                continue
-            if proc.poll() is None:
-                proc.send_signal(signal.SIGINT)
-                proc.send_signal(signal.SIGCONT)     # a stopped node must run to stop
-                try:
-                    proc.wait(STOP_TIMEOUT_S)
-                except subprocess.TimeoutExpired:
-                    proc.kill()
-                    proc.wait()
-            codes[name] = proc.returncode
-        return codes
+        first = [n for n in ("simulator", "controller", "viz", "foxglove") if n in self.processes]
+        _stop_processes([self.processes[n] for n in first])
+        if "recorder" in self.processes:
+            _stop_processes([self.processes["recorder"]])
+        return {name: self.processes[name].returncode
+                for name in ("simulator", "controller", "viz", "foxglove", "recorder")
+                if name in self.processes}
 
 
-def _terminate(signum: int, frame: object) -> None:
-    # SIGTERM to launch (systemd, ros2 launch, a CI timeout) stops the graph as Ctrl-C does;
-    # the default action would orphan the nodes, which run in their own sessions.
-    raise KeyboardInterrupt
+def _stop_processes(procs: list[subprocess.Popen]) -> None:
+    """SIGINT every process still running, then wait for all (SIGKILL after
+    :data:`STOP_TIMEOUT_S`)."""
+    for proc in procs:
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGINT)
+            proc.send_signal(signal.SIGCONT)         # a stopped node must run to stop
+    deadline = time.monotonic() + STOP_TIMEOUT_S
+    for proc in procs:
+        try:
+            proc.wait(max(0.0, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
 
 
 def conclude(graph: Graph, problem: str | None, codes: dict[str, int],
@@ -279,31 +296,38 @@ def launch(sc: scenario_mod.Scenario, out: str | Path, mode: str = "lockstep",
     print(f"monopod launch: {sc.name} ({mode if hardware == 'sim' else 'mock hardware'}, "
           f"{sc.duration_s:g} s) in ROS_DOMAIN_ID={domain}, "
           f"files in {files.out}", flush=True)
-    problem, interrupted = None, False
-    # SIGTERM (systemd, ros2 launch) stops the graph like Ctrl-C; signal handlers can only be
+    problem = None
+    interrupted: list[int] = []
+    # SIGINT and SIGTERM (Ctrl-C, systemd, ros2 launch, a CI timeout) stop the graph; the
+    # handler only records them (an exception raised at a random point could skip the stop,
+    # and the nodes, in their own sessions, would be orphaned). Signal handlers can only be
     # set from the main thread (a caller may run the graph in a thread of its own).
     main_thread = threading.current_thread() is threading.main_thread()
-    previous = signal.signal(signal.SIGTERM, _terminate) if main_thread else None
+    previous = {}
+    if main_thread:
+        with stop_signals.blocked():
+            for sig in stop_signals.STOP_SIGNALS:
+                previous[sig] = signal.signal(sig, lambda signum, _: interrupted.append(signum))
     try:
-        try:
-            graph.start(record, record_topics, foxglove_port)
-            if foxglove_port is not None:
-                print(f"monopod launch: Foxglove: open ws://127.0.0.1:{foxglove_port}",
-                      flush=True)
-            problem = supervisor.Supervisor(graph, files.heartbeat_dir).watch()
-            if problem is not None:
-                print(f"monopod launch: {problem}; stopping the graph", file=sys.stderr,
-                      flush=True)
-        except KeyboardInterrupt:
-            interrupted = True
-            print("monopod launch: interrupted, stopping the graph", file=sys.stderr,
+        graph.start(record, record_topics, foxglove_port, stop=lambda: bool(interrupted))
+        if foxglove_port is not None and not interrupted:
+            print(f"monopod launch: Foxglove: open ws://127.0.0.1:{foxglove_port}",
                   flush=True)
-        finally:
-            codes = graph.stop()
+        if not interrupted:
+            problem = supervisor.Supervisor(graph, files.heartbeat_dir).watch(
+                stop=lambda: bool(interrupted))
+        if interrupted:
+            print(f"monopod launch: interrupted ({signal.Signals(interrupted[0]).name}), "
+                  f"stopping the graph", file=sys.stderr, flush=True)
+        elif problem is not None:
+            print(f"monopod launch: {problem}; stopping the graph", file=sys.stderr,
+                  flush=True)
     finally:
+        codes = graph.stop()
         if main_thread:
-            signal.signal(signal.SIGTERM, previous)
-    graph.outcome = (supervisor.Outcome(supervisor.EXIT_INTERRUPTED,
-                                        "interrupted: the graph was stopped cleanly")
-                     if interrupted else conclude(graph, problem, codes, record))
+            for sig, handler in previous.items():
+                if handler is not None:          # None: a handler not set from Python
+                    signal.signal(sig, handler)
+    graph.outcome = (supervisor.interrupted(codes) if interrupted
+                     else conclude(graph, problem, codes, record))
     return graph, codes

@@ -16,8 +16,13 @@ Exit codes of ``monopod launch`` (also in the README):
 2    bad input (scenario, option, parameter), refused before anything started
 3    a node failed: died, hung, or stopped answering (named on the line)
 4    the bag is incomplete: sensor ticks missing (named per topic)
-130  interrupted (Ctrl-C / SIGINT, SIGTERM): the graph was stopped cleanly
+130  interrupted (Ctrl-C / SIGINT, SIGTERM to ``monopod launch``): the graph was stopped
+     (the line says whether every node stopped cleanly, else names those that did not)
 ===  ======================================================================================
+
+A node stopped by a signal sent to *it* (not to launch) before the scenario's end is a node
+failure (3): the simulator says so in its status file (``interrupted``), any other node by
+exiting while the run goes on.
 
 When several apply, the first in this order wins: interrupted, node failure, bag incomplete,
 robot failure.
@@ -29,7 +34,7 @@ import signal
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Callable
 
 if TYPE_CHECKING:
     from monopod_bringup.launch import Graph
@@ -117,15 +122,17 @@ class Supervisor:
                 return f"{name} ({role}) hung: no heartbeat for {age:.0f} s"
         return None
 
-    def watch(self, timeout_s: float | None = None) -> str | None:
-        """Wait until the simulator exits (None) or another node fails (its one-line problem).
+    def watch(self, timeout_s: float | None = None,
+              stop: Callable[[], bool] = lambda: False) -> str | None:
+        """Wait until the simulator exits or ``stop()`` (None) or another node fails (its
+        one-line problem).
 
         Raises ``subprocess.TimeoutExpired``-like ``TimeoutError`` after ``timeout_s``.
         """
         deadline = None if timeout_s is None else time.monotonic() + timeout_s
         sim = self.graph.processes["simulator"]
         while True:
-            if sim.poll() is not None:
+            if sim.poll() is not None or stop():
                 return None
             for role in self.graph.processes:
                 problem = self._problem(role)
@@ -144,6 +151,17 @@ def sim_status(path: Path) -> dict:
         return json.loads(path.read_text())
     except (OSError, ValueError):
         return {}
+
+
+def interrupted(codes: dict[str, int]) -> Outcome:
+    """The outcome of a run stopped by a signal to launch: exit code 130, and whether every
+    node stopped cleanly (exit code 0) or which did not."""
+    unclean = [f"{NODE_NAMES[role]} ({role}) {describe_exit(code)}"
+               for role, code in codes.items() if code != 0]
+    if not unclean:
+        return Outcome(EXIT_INTERRUPTED, "interrupted: the graph was stopped cleanly")
+    return Outcome(EXIT_INTERRUPTED, f"interrupted: the graph was stopped; not cleanly: "
+                                     f"{', '.join(unclean)}")
 
 
 def conclude(problem: str | None, codes: dict[str, int], status: dict,
@@ -171,6 +189,12 @@ def conclude(problem: str | None, codes: dict[str, int], status: dict,
         return Outcome(EXIT_NODE_FAILED, f"node failure: {peer} stopped answering; the "
                                          f"simulator held the safe command and ended the run"
                                          f"{_at(status)}")
+    if run_status == "interrupted":
+        # Launch stops the simulator only after the run (interrupted runs are concluded by
+        # interrupted()): someone else's signal ended it early.
+        return Outcome(EXIT_NODE_FAILED, f"node failure: monopod_sim (simulator) was stopped "
+                                         f"by a signal before the scenario's end"
+                                         f"{_at(status)}; stopped the others")
     # Without its status file the simulator did not end the run itself: it crashed (an
     # uncaught exception is exit code 1 too) or was killed.
     if sim not in (0, SIM_EXIT_RUN_FAILED) or not status:

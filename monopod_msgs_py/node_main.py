@@ -116,7 +116,8 @@ def run_node(make_node: Callable[[], N], *, label: str, args: list[str] | None,
         ``node -> None``, run before the node is destroyed (close a bag, log totals).
     """
     previous = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
-    stop_signals.install()     # console scripts: from here on (``python -m``: from line one)
+    # From here a stop is recorded and the node cleans up (before: it ends the process at once).
+    stop_signals.install(deferred=True)
     try:
         return _run_node(make_node, label, args, body, executor, bad_input, close)
     finally:

@@ -1,33 +1,90 @@
-"""SIGINT / SIGTERM noted from the first line of a node process, so a stop at any moment of
-start-up ends the node cleanly.
+"""SIGINT / SIGTERM handled from a node process's first instruction, so a stop at any moment
+of start-up ends the node cleanly.
 
 Without this, a signal during start-up either kills the process mid-import (SIGTERM's default
-action), raises ``KeyboardInterrupt`` inside an import that swallows it (the node then ran a
-whole scenario), or -- once ``rclpy.init`` has installed its handlers -- invalidates the ROS
-context under the node's constructor (``RCLError: ... context is invalid``, a traceback).
+action), raises ``KeyboardInterrupt`` inside an import (a traceback, or an import that
+swallows it and a node that then ran a whole scenario), or -- once ``rclpy.init`` has
+installed its handlers -- invalidates the ROS context under the node's constructor
+(``RCLError: ... context is invalid``, a traceback).
 
-Node modules import this module before anything heavy and call :func:`install`; the handler
-only records the signal. rclpy's own handlers, installed later by ``rclpy.init``, chain to it,
-so a signal after that both shuts the context down (spin loops end) and is recorded here;
-:func:`monopod_msgs_py.node_main.run_node` then ends the node with exit code 0 whatever was
-running. No rclpy import here: this runs before rclpy is loaded.
+Three pieces close every window:
+
+* :func:`blocked` -- the launcher starts each node with SIGINT and SIGTERM *blocked* (the
+  signal mask survives ``exec``), so a signal sent while the interpreter itself starts up stays
+  pending instead of acting;
+* :data:`BOOTSTRAP` -- the launcher runs ``python -c BOOTSTRAP <module> ...`` rather than
+  ``python -m <module>``: its first statement is :func:`install`, which installs the handler
+  and unblocks, before the node's package (numpy, mcap, numba: seconds on a loaded machine) is
+  imported;
+* the handler -- until the node's main has taken over (:func:`install` with ``deferred``,
+  called by :func:`monopod_msgs_py.node_main.run_node` just before ``rclpy.init``) nothing is
+  open, so a stop ends the process at once with exit code 0; from then on it only records the
+  signal and :func:`monopod_msgs_py.node_main.run_node` ends the node with exit code 0 after
+  its normal clean-up (a bag is closed).
+
+A node started by hand with ``python -m`` installs the handler from its module's first line
+(``if __name__ == "__main__": stop_signals.install()``); only the interpreter's own start-up
+before that line then follows Python's defaults. No rclpy import here: this runs before rclpy
+is loaded.
 """
 from __future__ import annotations
 
+import contextlib
+import os
 import signal
+import sys
 from types import FrameType
+from typing import Iterator
+
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+BOOTSTRAP = "from monopod_msgs_py.stop_signals import run_module; run_module()"
+"""``python -c`` code that runs ``sys.argv[1]`` as ``__main__`` (like ``-m``) with the stop
+handler installed first (:func:`run_module`)."""
 
 _received: list[int] = []
+_deferred = False
 
 
 def _note(signum: int, frame: FrameType | None) -> None:
+    if not _deferred:
+        # Start-up: nothing is open yet (no ROS context, no file), nothing to clean up.
+        os._exit(0)
     _received.append(signum)
 
 
-def install() -> None:
-    """Record SIGINT and SIGTERM instead of their default actions (idempotent)."""
-    for sig in (signal.SIGINT, signal.SIGTERM):
+def install(deferred: bool | None = None) -> None:
+    """Handle SIGINT and SIGTERM (idempotent) and unblock them (a pending one is handled now).
+
+    ``deferred=True``: the caller cleans up itself, from now on a signal is only recorded
+    (:func:`requested`); ``None`` keeps the current mode (initially: end at once).
+    """
+    global _deferred
+    if deferred is not None:
+        _deferred = deferred
+    for sig in STOP_SIGNALS:
         signal.signal(sig, _note)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, STOP_SIGNALS)
+
+
+@contextlib.contextmanager
+def blocked() -> Iterator[None]:
+    """SIGINT and SIGTERM blocked in the calling thread: processes started inside inherit the
+    mask, so they cannot be stopped before they have installed their handler
+    (:func:`install`). A signal to the caller meanwhile is delivered on leaving."""
+    previous = signal.pthread_sigmask(signal.SIG_BLOCK, STOP_SIGNALS)
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
+
+
+def run_module() -> None:
+    """``python -c BOOTSTRAP MODULE ARGS...``: install the handler, then run ``MODULE`` as
+    ``python -m MODULE ARGS...`` would."""
+    install()
+    import runpy
+    del sys.argv[0]                         # "-c"; run_module puts the module's path there
+    runpy.run_module(sys.argv[0], run_name="__main__", alter_sys=True)
 
 
 def requested() -> bool:

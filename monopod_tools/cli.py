@@ -4,20 +4,27 @@ Each subcommand lives in the module that implements it and exposes ``register(su
 which adds its parser and sets ``func`` (``args -> exit code``). Bad input
 (:class:`~monopod_tools.errors.UsageError`, a scenario's ``ScenarioError``) is reported on one
 line with exit code 2, never a traceback. No library module imports this one.
+
+Ctrl-C or SIGTERM at any moment ends a command with one line and exit code 130: :func:`main`
+handles both before the commands' modules (numpy, scipy, numba: a second or more) are
+imported, so only the interpreter's own start-up, before this module runs, is unguarded.
 """
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
+import threading
 
-from monopod_sim.scenario import ScenarioError
-from monopod_tools import (animate, cmd_bag, cmd_config, cmd_launch, cmd_scenarios,
-                           cmd_simulate, contract_check, experiments, sweep)
-from monopod_tools.errors import UsageError
+EXIT_INTERRUPTED = 130
 
-# Modules providing subcommands, in the order `monopod --help` lists them.
-COMMAND_MODULES = (cmd_scenarios, cmd_simulate, cmd_bag, sweep, experiments, animate, cmd_launch,
-                   cmd_config, contract_check)
+
+def _command_modules() -> tuple:
+    """Modules providing subcommands, in the order `monopod --help` lists them."""
+    from monopod_tools import (animate, cmd_bag, cmd_config, cmd_launch, cmd_scenarios,
+                               cmd_simulate, contract_check, experiments, sweep)
+    return (cmd_scenarios, cmd_simulate, cmd_bag, sweep, experiments, animate, cmd_launch,
+            cmd_config, contract_check)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -26,22 +33,37 @@ def build_parser() -> argparse.ArgumentParser:
         prog="monopod", description="Monopod x-MP hopping on viscoplastic planetary terrain.")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
-    for module in COMMAND_MODULES:
+    for module in _command_modules():
         module.register(sub)
     return parser
 
 
+def _interrupt(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``monopod`` console script."""
-    args = build_parser().parse_args(argv)
+    main_thread = threading.current_thread() is threading.main_thread()
+    # SIGTERM (systemd, a CI timeout) ends a command as Ctrl-C does: one line, exit 130.
+    previous = signal.signal(signal.SIGTERM, _interrupt) if main_thread else None
+    command = ""
     try:
-        return int(args.func(args) or 0)
-    except (ScenarioError, UsageError) as exc:
-        print(f"monopod {args.command}: {exc}", file=sys.stderr)
-        return 2
+        from monopod_sim.scenario import ScenarioError
+        from monopod_tools.errors import UsageError
+        args = build_parser().parse_args(argv)
+        command = f" {args.command}"
+        try:
+            return int(args.func(args) or 0)
+        except (ScenarioError, UsageError) as exc:
+            print(f"monopod {args.command}: {exc}", file=sys.stderr)
+            return 2
     except KeyboardInterrupt:
-        print(f"monopod {args.command}: interrupted", file=sys.stderr)
-        return 130
+        print(f"monopod{command}: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    finally:
+        if main_thread and previous is not None:
+            signal.signal(signal.SIGTERM, previous)
 
 
 if __name__ == "__main__":

@@ -94,6 +94,9 @@ def play_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--lockstep", action="store_true",
                         help="play the sensor topics to a live controller, waiting for its "
                              "command at each recorded decision tick")
+    parser.add_argument("--skip-gaps", action="store_true",
+                        help="play pauses in log time over a day as none (default: refuse "
+                             "such a bag, e.g. one whose stamps jump by years)")
 
 
 def play_run(args: argparse.Namespace) -> int:
@@ -110,7 +113,8 @@ def play_run(args: argparse.Namespace) -> int:
     overrides = [Parameter("bag", value=args.bag), Parameter("rate", value=args.rate),
                  Parameter("clock", value=args.clock), Parameter("loop", value=args.loop),
                  Parameter("wait_for_subscribers", value=args.wait_for_subscribers),
-                 Parameter("lockstep", value=args.lockstep)]
+                 Parameter("lockstep", value=args.lockstep),
+                 Parameter("skip_gaps", value=args.skip_gaps)]
     if args.topics:
         overrides.append(Parameter("topics", value=args.topics))
     if args.wait_for_topics:

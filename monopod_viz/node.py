@@ -17,8 +17,12 @@ Run: ``python -m monopod_viz.node --ros-args -p robot.body_mass_kg:=4.0`` (conso
 """
 from __future__ import annotations
 
+if __name__ == "__main__":
+    # Run as a process: SIGINT / SIGTERM handled before the heavy imports (stop_signals).
+    from monopod_msgs_py import stop_signals
+    stop_signals.install()
+
 import dataclasses
-import signal
 import sys
 import time
 from pathlib import Path
@@ -38,7 +42,7 @@ from std_msgs.msg import String
 from tf2_msgs.msg import TFMessage
 from visualization_msgs.msg import MarkerArray
 
-from monopod_msgs_py import contact_rule, convert, topics
+from monopod_msgs_py import contact_rule, convert, stop_signals, topics
 from monopod_msgs_py.robot import RobotParams
 from monopod_msgs_py import cdr
 from monopod_viz import description, kinematics, markers
@@ -162,9 +166,11 @@ class RobotVizNode(Node):
         # sensor topic before its first tick, and this node must count on all three.
         self.create_subscription(Imu, topics.IMU.name, lambda data: None, qos, raw=True)
 
-    def drain(self, executor, idle_s: float = 0.5, limit_s: float = 10.0) -> None:
+    def drain(self, executor, idle_s: float = 0.5, limit_s: float = 1.5) -> None:
         """Process what is still queued (a node behind a finished lockstep run), then wait
-        until the transforms and markers are acknowledged (a recorder gets them all)."""
+        until the transforms and markers are acknowledged (a recorder gets them all). Bounded
+        by ``limit_s``: a node stopped mid-run would drain a live stream forever (launch stops
+        it only after the recorder has settled, so nothing is left behind then)."""
         deadline = time.monotonic() + limit_s
         last, quiet_since = -1, time.monotonic()
         while time.monotonic() < deadline:
@@ -225,11 +231,12 @@ def main(args: list[str] | None = None) -> int:
     SIGINT / SIGTERM are handled here, not by rclpy, so that the node can drain its queues
     before it exits (:meth:`RobotVizNode.drain`).
     """
+    # Recorded from here (before rclpy.init), not ended at once: the node drains and cleans up.
+    stop_signals.install(deferred=True)
+    if stop_signals.requested():
+        return EXIT_OK
     rclpy.init(args=sys.argv if args is None else args,
                signal_handler_options=SignalHandlerOptions.NO)
-    stop: list[int] = []
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda number, frame: stop.append(number))
     node = None
     executor = EventsExecutor()
     try:
@@ -238,10 +245,10 @@ def main(args: list[str] | None = None) -> int:
         except (ValueError, OSError, rclpy.exceptions.ParameterException) as exc:
             print(f"{NODE_NAME}: {exc}", file=sys.stderr)
             return EXIT_BAD_PARAMETERS
-        node.wait_for_tf_subscribers(stopped=lambda: bool(stop))
+        node.wait_for_tf_subscribers(stopped=stop_signals.requested)
         node.subscribe_sensors()
         executor.add_node(node)
-        while not stop and rclpy.ok():
+        while not stop_signals.requested() and rclpy.ok():
             executor.spin_once(timeout_sec=0.1)
         node.drain(executor)
     except (KeyboardInterrupt, ExternalShutdownException):

@@ -20,7 +20,7 @@ from monopod_msgs_py import topics
 from monopod_tools import cli
 from monopod_bag import BagError, BagReader, recover
 from monopod_bag.scan import scan
-from monopod_tools.cmd_bag import bag_info_main
+from monopod_tools.cmd_bag import bag_info_main, play_main
 
 REPO = Path(__file__).resolve().parents[1]
 GOLDEN = REPO / "bags" / "fig4-mars-rough"
@@ -356,3 +356,100 @@ def test_chunks_bounded_in_log_time_and_file_valid_after_each(tmp_path):
     assert report.closed and not report.damaged and report.data_crc_ok and report.summary_crc_ok
     spans = [c.end_ns - c.start_ns for c in report.chunks]
     assert len(spans) >= 2000 * 10**6 // bound_ns - 1 and max(spans) <= bound_ns
+
+
+# -- damage anywhere: recover keeps every intact chunk -------------------------------------------
+
+def _summary_schema_offset() -> int:
+    """File offset of the first Schema record of the golden bag's summary section."""
+    report = scan(GOLDEN / "fig4-mars-rough_0.mcap")
+    data = (GOLDEN / "fig4-mars-rough_0.mcap").read_bytes()
+    pos = report.footer.summary_start
+    while data[pos] != 0x03:                       # Schema opcode; the summary opens with them
+        pos += 9 + int.from_bytes(data[pos + 1:pos + 9], "little")
+    return pos
+
+
+@pytest.mark.parametrize("where", ["summary schemas", "header magic"])
+def test_recover_keeps_every_intact_chunk_whatever_else_is_damaged(tmp_path, where):
+    chunks = _golden_chunks()
+    indexed = sum(n for _, _, n in chunks)
+    if where == "header magic":
+        bag = _damaged_copy(tmp_path, [])
+        path = bag / "fig4-mars-rough_0.mcap"
+        data = bytearray(path.read_bytes())
+        data[:8] = bytes(b ^ 0xA5 for b in data[:8])
+        path.write_bytes(bytes(data))
+    else:
+        bag = _damaged_copy(tmp_path, [_summary_schema_offset() + 20])
+    assert bag_info_main([str(bag)]) == 2
+    result = recover(bag, tmp_path / "saved")
+    assert result.message_count == indexed, result.report()
+    assert result.chunks_kept == len(chunks) == result.chunks_total
+    assert result.indexed_messages == indexed
+    text = result.report()
+    assert f"kept {len(chunks)} of {len(chunks)} chunks, {indexed} of {indexed} messages by " \
+           f"the chunk index" in text, text
+    assert "complete" not in text
+    with BagReader(result.path) as saved, BagReader(GOLDEN) as ref:
+        saved.verify()
+        assert {n: t.message_count for n, t in saved.topics.items()} == \
+            {n: t.message_count for n, t in ref.topics.items()}
+
+
+def test_recover_of_random_bytes_is_one_line(tmp_path):
+    junk = tmp_path / "junk.mcap"
+    junk.write_bytes(os.urandom(1 << 20))
+    with pytest.raises(BagError, match="nothing to recover"):
+        recover(junk, tmp_path / "out")
+
+
+# -- play: gaps of years refused, stop signals obeyed -------------------------------------------
+
+def _gap_bag(tmp_path: Path, gap_s: float) -> tuple[Path, int]:
+    """A small bag whose last three messages come ``gap_s`` after the others; its count."""
+    from test_bag import sample_messages, write_bag
+    messages = sample_messages(20)
+    late = [(n, m, ns + int(gap_s * 1e9)) for n, m, ns in messages[-3:]]
+    return write_bag(tmp_path / "gap", messages + late), len(messages) + len(late)
+
+
+def test_play_refuses_stamps_jumping_by_years(tmp_path, capsys):
+    bag, count = _gap_bag(tmp_path, 56 * 365.25 * 86400)
+    assert play_main([str(bag)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "jumps by 56.0 years" in err \
+        and "--skip-gaps" in err, err
+    proc = subprocess.run([sys.executable, "-m", "monopod_tools.cli", "play", str(bag),
+                           "--skip-gaps"], env=_ros_env(), capture_output=True, text=True,
+                          timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert f"played {count} messages" in proc.stderr, proc.stderr
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["INT", "TERM"])
+@pytest.mark.parametrize("waiting", ["sleep", "subscribers"])
+def test_play_stops_within_half_a_second_whatever_it_waits_for(tmp_path, sig, waiting):
+    bag, _ = _gap_bag(tmp_path, 3600.0)            # an hour's pause: played as a sleep
+    extra = ["--wait-for-subscribers", "1"] if waiting == "subscribers" else []
+    proc = subprocess.Popen([sys.executable, "-m", "monopod_tools.cli", "play", str(bag),
+                             *extra], env=_ros_env(), stderr=subprocess.PIPE, text=True)
+    want = "waiting for 1 subscriber" if waiting == "subscribers" else "playing "
+    lines = []
+    while not any(want in ln for ln in lines):
+        line = proc.stderr.readline()
+        assert line, "".join(lines)
+        lines.append(line)
+    time.sleep(0.5)                                  # well into the wait
+    sent = time.time()
+    proc.send_signal(sig)
+    rest = proc.communicate(timeout=30)[1]
+    text = "".join(lines) + rest
+    assert proc.returncode in (0, 130), text
+    assert "Traceback" not in text
+    if waiting == "sleep":
+        # The player's own log stamp of its last line: when its loop noticed the stop
+        # (the interpreter's exit afterwards is not the player's wait).
+        stamp = float(next(ln for ln in rest.splitlines() if "played " in ln)
+                      .split("[", 2)[2].split("]")[0])
+        assert stamp - sent < 0.5, (stamp - sent, text)

@@ -1,0 +1,222 @@
+"""SIGINT / SIGTERM at any moment: launch and every node stop without a traceback, in time.
+
+* every node, started as ``monopod launch`` starts it, stops with exit code 0, no traceback,
+  within :data:`STOP_BOUND_S` of a signal at a random moment of its life (20 moments per
+  node, from its first microsecond on: interpreter start-up, imports, rclpy.init, running);
+* ``monopod launch`` signalled at a random moment of its life (its own imports, the nodes'
+  start-up, the run) exits 130 with one line and no traceback, and every node it started is
+  gone within :data:`STOP_BOUND_S` of the signal;
+* a node stopped by a signal sent to *it* mid-run is a node failure named on launch's line
+  (exit 3), the viz node like any other;
+* the outcome lines (pure): "stopped cleanly" only when every node exited with 0.
+
+The moments are drawn from a fixed seed (a failure is reproducible); processes run a few at
+a time to keep the total time modest. Graphs use ROS_DOMAIN_ID ``MONOPOD_GRAPH_DOMAIN_BASE``
++ 50..69.
+"""
+from __future__ import annotations
+
+import concurrent.futures
+import itertools
+import os
+import random
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from monopod_bringup import launch, supervisor
+from monopod_msgs_py import stop_signals
+from monopod_sim import scenario as scenario_mod
+from processes import SIMULATOR_RUNNING, wait_for_log
+
+SCENARIO = "fig4-mars-rough"
+MOMENTS = 20
+STOP_BOUND_S = 2.0
+LIFE_S = 3.0           # moments drawn in [0, LIFE_S) after the start: start-up and running
+PARALLEL = 4
+_BASE = int(os.environ.get("MONOPOD_GRAPH_DOMAIN_BASE", "40"))
+_DOMAINS = itertools.cycle(range(_BASE + 50, _BASE + 70))
+
+
+def _moments(seed: int) -> list[tuple[float, int]]:
+    """(delay [s], signal): a quarter within the first 0.1 s, the rest over the life."""
+    rng = random.Random(seed)
+    sigs = itertools.cycle([signal.SIGINT, signal.SIGTERM])
+    return [(rng.uniform(0.0, 0.1) if i < MOMENTS // 4 else rng.uniform(0.0, LIFE_S),
+             next(sigs)) for i in range(MOMENTS)]
+
+
+def _commands(tmp: Path) -> dict[str, list[str]]:
+    """Each node's command line and parameters as ``monopod launch`` writes them."""
+    files = launch.write_params(scenario_mod.load(SCENARIO), tmp)
+    return {
+        "sim": launch.node_command(launch.SIM_MODULE, "--params-file", str(files.sim_params)),
+        "control": launch.node_command(launch.CONTROL_MODULE, "--params-file",
+                                       str(files.control_params)),
+        "record": launch.node_command(launch.RECORD_MODULE, "-p", f"output:={tmp}/BAG"),
+        "viz": launch.node_command(launch.VIZ_MODULE, "--params-file", str(files.viz_params)),
+        "driver": launch.node_command(launch.DRIVER_MODULE, "--params-file",
+                                      str(files.driver_params)),
+    }
+
+
+def _signal_node(command: list[str], env: dict[str, str], delay: float,
+                 sig: int) -> tuple[int | None, float, str]:
+    """Start ``command`` as launch does, signal it after ``delay``; (exit code, seconds from
+    the signal to its exit, stderr)."""
+    with stop_signals.blocked():
+        proc = subprocess.Popen(command, env=env, stdout=subprocess.DEVNULL,
+                                stderr=subprocess.PIPE, text=True, start_new_session=True)
+    time.sleep(delay)
+    sent = time.monotonic()
+    proc.send_signal(sig)
+    try:
+        _, err = proc.communicate(timeout=30)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        _, err = proc.communicate()
+        return None, time.monotonic() - sent, err
+    return proc.returncode, time.monotonic() - sent, err
+
+
+@pytest.mark.parametrize("node", ["sim", "control", "record", "viz", "driver"])
+def test_node_stops_cleanly_at_any_moment(tmp_path, node):
+    seed = ["sim", "control", "record", "viz", "driver"].index(node)
+    env = launch.graph_env(next(_DOMAINS), tmp_path)
+    commands = _commands(tmp_path)
+    runs = []
+    with concurrent.futures.ThreadPoolExecutor(PARALLEL) as pool:
+        for i, (delay, sig) in enumerate(_moments(seed)):
+            command = [a.replace("/BAG", f"/bag{i}") for a in commands[node]]
+            runs.append((delay, sig, pool.submit(_signal_node, command, env, delay, sig)))
+    bad = []
+    for delay, sig, future in runs:
+        code, took, err = future.result()
+        if code != 0 or took > STOP_BOUND_S or "Traceback" in err or "RCLError" in err:
+            bad.append((f"{signal.Signals(sig).name} at {delay:.3f} s", code, f"{took:.2f} s",
+                        err[-400:]))
+    assert not bad, bad
+
+
+def _descendants(pid: int) -> set[int]:
+    """Processes whose parent is ``pid``."""
+    out = set()
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            if int(stat.read_text().rsplit(")", 1)[1].split()[1]) == pid:
+                out.add(int(stat.parent.name))
+        except (OSError, IndexError, ValueError):
+            continue
+    return out
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
+
+
+def _signal_launch(tmp: Path, delay: float, sig: int) -> tuple[int | None, float, str, list]:
+    """``monopod launch`` signalled after ``delay``; (exit code, seconds from the signal
+    until launch and every node it started are gone, its output, nodes' logs with a
+    traceback)."""
+    log = tmp / "launch.log"
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    with log.open("w") as f:
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "monopod_tools.cli", "launch", SCENARIO, "--duration", "30",
+             "--out", str(tmp / "out"), "--domain-id", str(next(_DOMAINS))],
+            stdout=f, stderr=subprocess.STDOUT, env=env)
+    children: set[int] = set()
+    start = time.monotonic()
+    while time.monotonic() - start < delay:
+        children |= _descendants(proc.pid)
+        time.sleep(0.01)
+    sent = time.monotonic()
+    proc.send_signal(sig)
+    while time.monotonic() - sent < 30 and (proc.poll() is None or any(map(_alive, children))):
+        children |= _descendants(proc.pid) if proc.poll() is None else set()
+        time.sleep(0.01)
+    took = time.monotonic() - sent
+    if proc.poll() is None:
+        proc.kill()
+    code = proc.wait()
+    logs = [p.name for p in (tmp / "out" / "log").rglob("*") if p.is_file()
+            and "Traceback" in p.read_text(errors="replace")] if (tmp / "out").is_dir() else []
+    return code, took, log.read_text(), logs
+
+
+def test_launch_stops_at_any_moment_with_exit_130(tmp_path):
+    runs = []
+    with concurrent.futures.ThreadPoolExecutor(2) as pool:
+        for i, (delay, sig) in enumerate(_moments(10)):
+            # Launch lives longer than a node before its run starts: moments over 2 x LIFE_S.
+            delay = delay * 2
+            runs.append((delay, sig, pool.submit(_signal_launch, tmp_path / str(i), delay, sig)))
+    bad = []
+    for delay, sig, future in runs:
+        code, took, text, logs = future.result()
+        lines = [ln for ln in text.splitlines() if ln.startswith("monopod launch: interrupted")
+                 or ln == "monopod: interrupted"]
+        if code != 130 or took > STOP_BOUND_S or "Traceback" in text or logs or not lines:
+            bad.append((f"{signal.Signals(sig).name} at {delay:.3f} s", code, f"{took:.2f} s",
+                        logs, text[-600:]))
+    assert not bad, bad
+
+
+def _start_launch(tmp_path: Path) -> tuple[subprocess.Popen, Path]:
+    log = tmp_path / "launch.log"
+    with log.open("w") as f:
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "monopod_tools.cli", "launch", SCENARIO, "--duration", "30",
+             "--out", str(tmp_path / "out"), "--domain-id", str(next(_DOMAINS))],
+            stdout=f, stderr=subprocess.STDOUT, env=dict(os.environ, PYTHONUNBUFFERED="1"))
+    wait_for_log(log, SIMULATOR_RUNNING, 120.0, alive=lambda: proc.poll() is None)
+    time.sleep(0.7)
+    return proc, log
+
+
+@pytest.mark.parametrize("role", ["simulator", "viz", "controller"])
+def test_a_node_stopped_by_its_own_signal_is_a_named_failure(tmp_path, role):
+    module = {"simulator": launch.SIM_MODULE, "viz": launch.VIZ_MODULE,
+              "controller": launch.CONTROL_MODULE}[role]
+    proc, log = _start_launch(tmp_path)
+    try:
+        pid = next(p for p in _descendants(proc.pid)
+                   if module.encode() in Path(f"/proc/{p}/cmdline").read_bytes().split(b"\0"))
+        os.kill(pid, signal.SIGTERM)
+        code = proc.wait(60)
+    finally:
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGINT)
+            proc.wait(60)
+    text = log.read_text()
+    last = [ln for ln in text.splitlines() if ln.startswith("monopod launch: ")][-1]
+    assert code == supervisor.EXIT_NODE_FAILED, text
+    name = supervisor.NODE_NAMES[role]
+    assert last.startswith(f"monopod launch: node failure: {name} ({role})"), last
+    assert "Traceback" not in text
+
+
+def test_outcome_says_stopped_cleanly_only_when_every_node_was():
+    clean = supervisor.interrupted({"simulator": 0, "controller": 0, "recorder": 0})
+    assert clean == supervisor.Outcome(130, "interrupted: the graph was stopped cleanly")
+    unclean = supervisor.interrupted({"simulator": 0, "controller": -9, "viz": 1})
+    assert unclean.code == 130
+    assert unclean.message == ("interrupted: the graph was stopped; not cleanly: "
+                               "monopod_control (controller) killed by SIGKILL, "
+                               "monopod_viz (viz) exit code 1")
+
+
+def test_a_simulator_interrupted_mid_run_is_not_done():
+    status = {"status": "interrupted", "t_s": 0.687, "last_stamp_ns": 687_000_000}
+    out = supervisor.conclude(None, {"simulator": 0, "controller": 0, "recorder": 0}, status, {})
+    assert out.code == supervisor.EXIT_NODE_FAILED
+    assert out.message == ("node failure: monopod_sim (simulator) was stopped by a signal "
+                           "before the scenario's end at t=0.687 s; stopped the others")
