@@ -3,13 +3,14 @@
 Usage on a ROS 2 Jazzy install (colcon build; source install/setup.bash):
     ros2 launch monopod monopod.launch.py                      # Mars, simulator, recording
     ros2 launch monopod monopod.launch.py hardware:=mock params_file:=.../config/moon.yaml
-    ros2 launch monopod monopod.launch.py record:=false bag:=/tmp/run1
+    ros2 launch monopod monopod.launch.py record:=false bag:=/tmp/run1 foxglove:=true
 Arguments (all have defaults): ``hardware`` sim (the simulator node plays the robot) or mock
 (the template hardware driver on its mock robot); ``params_file`` a params file with a section
 per node (default ``share/monopod/config/mars.yaml``; ``monopod launch SCENARIO --out DIR``
 writes per-node files for any scenario); ``record`` true/false; ``bag`` the bag directory
-(default: a timestamped one). The node list is ``monopod_bringup.graph_nodes`` (tested
-without ROS); the run ends when the robot's node exits.
+(default: a timestamped one); ``foxglove`` true/false (the Foxglove bridge). The nodes, their
+sections and their wiring are ``monopod_bringup.graph_nodes``, the description ``monopod
+launch`` is made from too (tested without ROS); the run ends when the robot's node exits.
 """
 from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
@@ -27,7 +28,8 @@ def _nodes(context):
     arg = lambda name: LaunchConfiguration(name).perform(context)   # noqa: E731
     params_file = arg("params_file")
     actions = []
-    for spec in graph_nodes(arg("hardware"), arg("record").lower() == "true", arg("bag")):
+    for spec in graph_nodes(arg("hardware"), arg("record").lower() == "true", arg("bag"),
+                            foxglove=arg("foxglove").lower() == "true"):
         parameters = ([params_file] if spec.uses_params_file else []) + [spec.parameters]
         node = Node(package="monopod", executable=spec.executable, name=spec.name,
                     parameters=parameters, output="screen")
@@ -48,5 +50,7 @@ def generate_launch_description() -> LaunchDescription:
                               description="params file with a section per node"),
         DeclareLaunchArgument("record", default_value="true", description="record a bag"),
         DeclareLaunchArgument("bag", default_value="", description="bag directory"),
+        DeclareLaunchArgument("foxglove", default_value="false",
+                              description="serve every topic to Foxglove (ws://127.0.0.1:8765)"),
         OpaqueFunction(function=_nodes),
     ])

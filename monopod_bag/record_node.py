@@ -36,6 +36,7 @@ from monopod_msgs_py import topics as contract
 from monopod_bag import BagError, BagWriter
 from monopod_bag.completeness import StampSequence
 from monopod_bag.writer import DEFAULT_CHUNK_DURATION_S, DEFAULT_CHUNK_SIZE
+from monopod_msgs_py.diagnostics import Level, Status
 from monopod_msgs_py.node_main import run_node
 from monopod_msgs_py.node_params import ParamError, console_main, declare
 from monopod_bag import log_time as bag_time
@@ -155,6 +156,14 @@ class BagRecorder(Node):
             self._progress_ns = reached
             self._progress_pub.publish(Time(sec=reached // 1_000_000_000,
                                             nanosec=reached % 1_000_000_000))
+
+    def diagnostics(self) -> list[Status]:
+        """This node's health (``/diagnostics`` at 1 Hz): messages written, ticks lost."""
+        lost = self.missing_ticks
+        return [Status(f"{self.get_name()}: bag", Level.ERROR if lost else Level.OK,
+                       f"{lost} sensor ticks lost" if lost else f"recording to {self.bag.path}",
+                       {"messages": self.bag.message_count, "sensor_ticks_lost": lost,
+                        "recorded_up_to_ns": self._progress_ns})]
 
     @property
     def missing_ticks(self) -> int:

@@ -1,18 +1,26 @@
-"""Which nodes make up the graph, for the ROS 2 launch file (``launch/monopod.launch.py``).
+"""The one description of the node graph: which nodes run, the params-file section each reads,
+and how they are wired (the sensor subscribers the robot's side waits for).
 
-Pure Python, so the launch file's logic is tested without the ``launch`` package (which is
-not on PyPI): the launch file only turns these specs into ``launch_ros`` actions.
-``hardware:=sim`` runs the simulator as the robot; ``hardware:=mock`` the template hardware
-driver on its mock robot (ros2_control_demos' ``use_mock_hardware`` switch).
+Both launchers are made from it: ``monopod launch`` (:mod:`monopod_bringup.launch`, one process
+per :class:`NodeSpec`, each node's section and wiring written into its params file) and the ROS 2
+launch file ``launch/monopod.launch.py`` (one ``launch_ros`` ``Node`` per spec: the params file,
+then :attr:`NodeSpec.parameters`). Pure Python, so it is tested without the ``launch`` package
+(not on PyPI). ``hardware:=sim`` runs the simulator as the robot; ``hardware:=mock`` the template
+hardware driver on its mock robot (ros2_control_demos' ``use_mock_hardware`` switch).
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 HARDWARE_CHOICES = ("sim", "mock")
 DEFAULT_BODY = "mars"
 """``params_file`` default: ``share/monopod/config/mars.yaml`` (the simulator's default body)."""
+SIM_NODE, CONTROL_NODE, DRIVER_NODE, VIZ_NODE = (
+    "monopod_sim", "monopod_control", "monopod_driver", "monopod_viz")
+RECORD_NODE, FOXGLOVE_NODE = "monopod_recorder", "monopod_foxglove"
+SECTIONS = (SIM_NODE, CONTROL_NODE, DRIVER_NODE, VIZ_NODE)
+"""Nodes with a section in a params file (``config/<body>.yaml`` holds every one)."""
 
 
 @dataclass(frozen=True)
@@ -21,20 +29,31 @@ class NodeSpec:
 
     Attributes
     ----------
+    role : str
+        The node's part in the graph (``simulator`` names the robot's side, simulator or
+        driver; ``controller``, ``viz``, ``recorder``, ``foxglove``): ``monopod launch``'s
+        process names.
     executable, name : str
-        ``lib/monopod`` executable and node name.
+        ``lib/monopod`` executable and node name (= its section in the params file).
+    module : str
+        The Python module that runs it (``python -m``; what ``monopod launch`` starts).
     uses_params_file : bool
         Whether the node reads its section of the params file.
     parameters : dict
-        Extra parameters (after the file: they win).
+        Graph wiring (after the file: they win).
+    sensor_subscriber : bool
+        Whether it subscribes to the sensor topics (the robot's side waits for all of them).
     ends_run : bool
         The run ends when this node exits (the robot's side).
     """
 
+    role: str
     executable: str
     name: str
+    module: str
     uses_params_file: bool = True
     parameters: dict = field(default_factory=dict)
+    sensor_subscriber: bool = False
     ends_run: bool = False
 
 
@@ -43,9 +62,10 @@ def default_params_file(share_dir: str | Path) -> str:
     return str(Path(share_dir) / "config" / f"{DEFAULT_BODY}.yaml")
 
 
-def graph_nodes(hardware: str, record: bool, bag: str = "") -> list[NodeSpec]:
+def graph_nodes(hardware: str, record: bool, bag: str = "",
+                foxglove: bool = False) -> list[NodeSpec]:
     """The nodes to start, recorder first and the robot's side last (it waits for the rest);
-    the viz node (``monopod_viz``) runs in every graph.
+    the viz node (``monopod_viz``) runs in every graph, the Foxglove bridge with ``foxglove``.
 
     Raises
     ------
@@ -54,18 +74,28 @@ def graph_nodes(hardware: str, record: bool, bag: str = "") -> list[NodeSpec]:
     """
     if hardware not in HARDWARE_CHOICES:
         raise ValueError(f"hardware:={hardware}: one of {', '.join(HARDWARE_CHOICES)}")
-    # Sensor subscribers the robot's side waits for: controller, viz node (+ recorder).
-    subscribers = {"wait_for_subscribers": 3 if record else 2}
-    nodes = [NodeSpec("monopod_record", "monopod_recorder", False,
-                      {"output": bag} if bag else {})] if record else []
-    # URDF, /tf and robot markers (its defaults: the Table 2 robot); it subscribes to the
-    # sensors once the recorder is on /tf, so the bag has the transforms from the first tick.
-    nodes.append(NodeSpec("monopod_viz", "monopod_viz", False,
-                          {"wait_for_tf_subscribers": int(record)}))
-    nodes.append(NodeSpec("monopod_control", "monopod_control"))
-    if hardware == "sim":
-        nodes.append(NodeSpec("monopod_sim", "monopod_sim", True, subscribers, ends_run=True))
-    else:
-        nodes.append(NodeSpec("monopod_driver", "monopod_driver", True, subscribers,
-                              ends_run=True))
+    nodes = [NodeSpec("recorder", "monopod_record", RECORD_NODE, "monopod_bag.record_node",
+                      False, {"output": bag} if bag else {}, sensor_subscriber=True)
+             ] if record else []
+    # URDF, /tf and robot markers of the section's robot; it subscribes to the sensors once
+    # the recorder is on /tf, so the bag has the transforms from the first tick.
+    nodes.append(NodeSpec("viz", "monopod_viz", VIZ_NODE, "monopod_viz.node", True,
+                          {"wait_for_tf_subscribers": int(record)}, sensor_subscriber=True))
+    if foxglove:
+        nodes.append(NodeSpec("foxglove", "monopod_foxglove", FOXGLOVE_NODE,
+                              "monopod_viz.bridge_node", False, sensor_subscriber=True))
+    nodes.append(NodeSpec("controller", "monopod_control", CONTROL_NODE, "monopod_control.node",
+                          sensor_subscriber=True))
+    robot = (NodeSpec("simulator", "monopod_sim", SIM_NODE, "monopod_sim.node", ends_run=True)
+             if hardware == "sim" else
+             NodeSpec("simulator", "monopod_driver", DRIVER_NODE, "monopod_hardware.driver_node",
+                      ends_run=True))
+    wiring = {"wait_for_subscribers": sensor_subscribers(nodes)}
+    nodes.append(replace(robot, parameters=wiring))
     return nodes
+
+
+def sensor_subscribers(nodes: list[NodeSpec]) -> int:
+    """Subscriptions each sensor topic gets in a graph of ``nodes`` (what the robot's side
+    waits for before its first tick)."""
+    return sum(n.sensor_subscriber for n in nodes)

@@ -16,7 +16,6 @@ On a real ROS 2 install ``launch/monopod.launch.py`` (installed as
 from __future__ import annotations
 
 import dataclasses
-import json
 import os
 import random
 import signal
@@ -30,8 +29,9 @@ from typing import Sequence
 
 import yaml
 
-from monopod_bringup import fastdds, supervisor
-from monopod_bringup.params_files import CONTROL_NODE, DRIVER_NODE, SIM_NODE, node_parameters
+from monopod_bringup import fastdds, graph_nodes, supervisor
+from monopod_bringup.graph_nodes import CONTROL_NODE, DRIVER_NODE, SIM_NODE, VIZ_NODE
+from monopod_bringup.params_files import node_parameters
 from monopod_sim import scenario as scenario_mod
 
 SIM_MODULE, CONTROL_MODULE, RECORD_MODULE, DRIVER_MODULE = (
@@ -40,7 +40,6 @@ SIM_MODULE, CONTROL_MODULE, RECORD_MODULE, DRIVER_MODULE = (
 HARDWARE = ("sim", "mock")
 """``--hardware``: the simulator plays the robot, or the template driver on mock hardware."""
 VIZ_MODULE, FOXGLOVE_MODULE = "monopod_viz.node", "monopod_viz.bridge_node"
-VIZ_NODE = "monopod_viz"
 # Domains launch picks from; 0 (the default everyone shares) is avoided on purpose.
 DOMAIN_RANGE = (100, 199)
 STOP_TIMEOUT_S = 15.0
@@ -65,57 +64,49 @@ class GraphFiles:
     driver_params: Path
     heartbeat_dir: Path
     sim_status: Path
-    viz_params: Path | None = None
+    viz_params: Path
+
+    def params_file(self, node: str) -> Path:
+        """The params file of node ``node`` (its section only)."""
+        return self.out / f"{node}.params.yaml"
 
 
 def write_params(sc: scenario_mod.Scenario, out: str | Path, mode: str = "lockstep",
                  record: bool = True, foxglove: bool = False,
                  **sim_parameters: object) -> GraphFiles:
-    """Write the scenario and both nodes' params files into ``out``.
+    """Write the scenario and every node's params file into ``out``.
 
-    ``sim_parameters`` adds or overrides simulator parameters (``command_timeout_s``, ...).
-    The parameters are :func:`monopod_bringup.params_files.node_parameters` (the generator
-    of the checked-in ``config/<body>.yaml`` files), one file per node.
+    Each file holds the node's section of :func:`monopod_bringup.params_files.node_parameters`
+    (the generator of the checked-in ``config/<body>.yaml`` files) plus its wiring in a graph
+    with (``record``) or without a recorder and (``foxglove``) the Foxglove bridge, from the
+    graph description (:func:`monopod_bringup.graph_nodes.graph_nodes`, as the launch file
+    passes it). ``sim_parameters`` adds or overrides simulator parameters
+    (``command_timeout_s``, ``wait_for_subscribers``, ...).
     """
     out = Path(out)
     # Built (and checked: gait feasibility) before anything is written.
-    params = node_parameters(sc, str((out / "scenario.yaml").resolve()), mode, record,
+    params = node_parameters(sc, str((out / "scenario.yaml").resolve()), mode,
                              **sim_parameters)
     if mode == "realtime":
         # The consumer of the 1 kHz ticks is as time-critical as their producer (measured:
         # a normal-priority controller on a loaded machine misses decisions, the robot falls).
         params[CONTROL_NODE]["ros__parameters"]["realtime_priority"] = CONTROL_RT_PRIORITY
+    for hardware in graph_nodes.HARDWARE_CHOICES:
+        for spec in graph_nodes.graph_nodes(hardware, record, foxglove=foxglove):
+            if spec.uses_params_file:
+                section = params[spec.name]["ros__parameters"]
+                for key, value in spec.parameters.items():
+                    section.setdefault(key, value)      # an explicit sim_parameters wins
     out.mkdir(parents=True, exist_ok=True)
     files = GraphFiles(out, out / "scenario.yaml", out / f"{SIM_NODE}.params.yaml",
                        out / f"{CONTROL_NODE}.params.yaml", out / "bag", out / "log",
                        out / f"{DRIVER_NODE}.params.yaml", out / "log" / "heartbeat",
-                       out / "log" / f"{SIM_NODE}.status.json")
+                       out / "log" / f"{SIM_NODE}.status.json",
+                       out / f"{VIZ_NODE}.params.yaml")
     files.scenario.write_text(sc.to_yaml())
-    if "wait_for_subscribers" not in sim_parameters:
-        # node_parameters counts the controller and the recorder; launch also starts the viz
-        # node and, with --foxglove, the bridge, which subscribe to the sensors too.
-        params[SIM_NODE]["ros__parameters"]["wait_for_subscribers"] = \
-            sensor_subscribers(record, foxglove)
-    for path, node in ((files.sim_params, SIM_NODE), (files.control_params, CONTROL_NODE),
-                       (files.driver_params, DRIVER_NODE)):
-        path.write_text(yaml.safe_dump({node: params[node]}, sort_keys=False))
-    files.viz_params = out / f"{VIZ_NODE}.params.yaml"
-    files.viz_params.write_text(yaml.safe_dump({VIZ_NODE: {"ros__parameters": {
-        **viz_parameters(sc), "wait_for_tf_subscribers": int(record)}}}, sort_keys=False))
+    for node in graph_nodes.SECTIONS:
+        files.params_file(node).write_text(yaml.safe_dump({node: params[node]}, sort_keys=False))
     return files
-
-
-def sensor_subscribers(record: bool, foxglove: bool) -> int:
-    """Subscribers of each sensor topic in a launched graph: controller, viz node, recorder,
-    Foxglove bridge."""
-    return 2 + int(record) + int(foxglove)
-
-
-def viz_parameters(sc: scenario_mod.Scenario) -> dict:
-    """The viz node's parameters: the scenario's robot (its URDF) and contact rule."""
-    rule = sc.contact_thresholds
-    return {"robot": dataclasses.asdict(sc.robot), "touchdown_N": float(rule.touchdown_N),
-            "liftoff_N": float(rule.liftoff_N)}
 
 
 def graph_env(domain_id: int, log_dir: str | Path,
@@ -135,6 +126,12 @@ def graph_env(domain_id: int, log_dir: str | Path,
     return env
 
 
+def _ros_value(value: object) -> str:
+    """A parameter value as ``-p NAME:=VALUE`` text (rcl reads it as YAML)."""
+    return yaml.safe_dump(value, default_flow_style=True, width=2**20).removesuffix(
+        "\n...\n").strip()
+
+
 def node_command(module: str, *ros_args: str) -> list[str]:
     """Command line starting a node module with this interpreter."""
     return [sys.executable, "-m", module, "--ros-args", *ros_args]
@@ -150,44 +147,42 @@ class Graph:
     hardware: str = "sim"
     outcome: supervisor.Outcome | None = None
     sensor_rate_hz: float = 1000.0
+    names: dict[str, str] = field(default_factory=dict)
+    """ROS node name of each role (the heartbeat file's name)."""
 
     def start(self, record: bool, record_topics: Sequence[str] = (),
               foxglove_port: int | None = None, **popen: object) -> None:
-        """Start recorder, viz node, bridge and controller, then the simulator (it waits for
-        subscribers).
+        """Start the nodes of the graph description (:func:`graph_nodes.graph_nodes`):
+        recorder, viz node, bridge and controller, then the simulator (it waits for
+        subscribers), each with its params file.
 
         ``record_topics`` limits the recording to these topics (default: all of the contract);
         ``foxglove_port`` starts the Foxglove bridge on that port.
         """
         f = self.files
-        commands = {}
-        if record:
-            topic_args = ("-p", "topics:=" + json.dumps(list(record_topics))) \
-                if record_topics else ()
-            commands["recorder"] = node_command(RECORD_MODULE, "-p", f"output:={f.bag}",
-                                                "-p", f"sensor_rate_hz:={self.sensor_rate_hz!r}",
-                                                *topic_args)
+        specs = graph_nodes.graph_nodes(self.hardware, record, str(f.bag),
+                                        foxglove=foxglove_port is not None)
+        # What only launch knows: the run's tick rate, the port, the status file (launch's
+        # plumbing, not configuration: the params files stay the checked-in config's).
+        extra = {"recorder": {"sensor_rate_hz": self.sensor_rate_hz,
+                              **({"topics": list(record_topics)} if record_topics else {})},
+                 "foxglove": {"port": foxglove_port},
+                 "simulator": {"status_file": str(f.sim_status.resolve())}
+                 if self.hardware == "sim" else {}}
         f.heartbeat_dir.mkdir(parents=True, exist_ok=True)
         f.sim_status.unlink(missing_ok=True)
-        commands["viz"] = node_command(VIZ_MODULE, "--params-file", str(f.viz_params))
-        if foxglove_port is not None:
-            commands["foxglove"] = node_command(FOXGLOVE_MODULE, "-p", f"port:={foxglove_port}")
-        commands["controller"] = node_command(CONTROL_MODULE, "--params-file",
-                                              str(f.control_params))
-        # The robot's side: the simulator, or the template driver on mock hardware (it runs
-        # in real time; "simulator" names that process either way).
-        commands["simulator"] = (
-            # The status file is launch's plumbing, not configuration: on the command line, so
-            # the params file stays the checked-in config/<body>.yaml.
-            node_command(SIM_MODULE, "--params-file", str(f.sim_params), "-p",
-                         f"status_file:={f.sim_status.resolve()}") if self.hardware == "sim"
-            else node_command(DRIVER_MODULE, "--params-file", str(f.driver_params), "-p",
-                              f"wait_for_subscribers:="
-                              f"{sensor_subscribers(record, foxglove_port is not None)}"))
-        for name, cmd in commands.items():
+        for spec in specs:
+            args = ["--params-file", str(f.params_file(spec.name))] if spec.uses_params_file \
+                else []
+            given = {**({} if spec.uses_params_file else spec.parameters),
+                     **extra.get(spec.role, {})}
+            for name, value in given.items():
+                args += ["-p", f"{name}:={_ros_value(value)}"]
+            self.names[spec.role] = spec.name
             # Own session: a terminal's Ctrl-C reaches only us, and we stop the nodes in order.
-            self.processes[name] = subprocess.Popen(cmd, env=self.env, start_new_session=True,
-                                                    **popen)
+            self.processes[spec.role] = subprocess.Popen(node_command(spec.module, *args),
+                                                         env=self.env, start_new_session=True,
+                                                         **popen)
 
     def wait(self, timeout_s: float | None = None) -> int:
         """Wait for the simulator to exit; its exit code."""

@@ -11,6 +11,7 @@ import dataclasses
 import typing
 
 from monopod_control.controller import ALGORITHMS, ControllerConfig
+from monopod_control.estimator import SENSOR_MODEL
 from monopod_control.feasibility import infeasible_targets
 from monopod_control.params import ControllerSetup
 from monopod_msgs_py.samples import StateEstimate
@@ -59,11 +60,18 @@ def controller_config(scenario: Scenario) -> ControllerConfig:
     for key in _OPEN_LOOP_KEYS:
         data.pop(key, None)
     sections = {name: data.pop(name, None) for name in _config_sections()}
+    for key in SENSOR_MODEL:
+        if isinstance(sections["estimator"], dict) and key in sections["estimator"]:
+            raise ScenarioError(f"controller.estimator.{key}: the estimator's noise is the "
+                                f"robot's sensor model; set sensors.{SENSOR_MODEL[key]}")
     targets = {target: data.pop(key) for key, target in _TARGET_KEYS if key in data}
     if targets:
         sections["xmp"] = {**(sections["xmp"] or {}), **targets}
     built = {name: build_dataclass(cls, sections[name], f"controller.{name}")
              for name, cls in _config_sections().items()}
+    # The estimator weighs the measurements with the scenario's sensor model.
+    built["estimator"] = dataclasses.replace(built["estimator"], **{
+        mine: getattr(scenario.sensors, theirs) for mine, theirs in SENSOR_MODEL.items()})
     if data:
         raise ScenarioError(f"controller.{sorted(data)[0]}: unknown key")
     try:
@@ -112,6 +120,5 @@ def controller_setup(scenario: Scenario, plant: Plant | None = None) -> Controll
     ground = float(plant.terrain.height(scenario.initial.x_m))
     config = dataclasses.replace(config, initial_ground_height_m=ground)
     check_feasible(scenario, config)
-    return ControllerSetup(config, scenario.robot, scenario.gravity_mps2,
-                           scenario.contact_thresholds, initial_estimate(plant),
-                           scenario.sensors.rate_hz, scenario.commands)
+    return ControllerSetup(config, scenario.robot, scenario.gravity_mps2, scenario.sensors,
+                           scenario.thresholds, initial_estimate(plant), scenario.commands)

@@ -20,7 +20,8 @@ Exit codes of ``monopod launch`` (also in the README):
 ===  ======================================================================================
 
 When several apply, the first in this order wins: interrupted, node failure, bag incomplete,
-robot failure.
+robot failure. A node that never writes its first heartbeat (hung while it was built) counts
+as hung :data:`STARTUP_TIMEOUT_S` after the graph started.
 """
 from __future__ import annotations
 
@@ -48,6 +49,11 @@ HANG_TIMEOUT_S = 10.0
 """A heartbeat older than this is a hung node. Long, because a node beats only from its
 executor, and a simulator legitimately spends up to ``lockstep_timeout_s`` (2 s) in one wait
 and a loaded machine stalls processes for a second or more."""
+STARTUP_TIMEOUT_S = 90.0
+"""A node whose first heartbeat has not come this long after its start never came up (hung
+while it was built). Above what start-up legitimately takes: the viz node waits up to 60 s
+for the recorder on ``/tf`` before it beats, and the controller compiles its kernels
+(seconds on a cold cache, more on a loaded machine)."""
 
 
 @dataclass(frozen=True)
@@ -93,15 +99,18 @@ class Supervisor:
     """
 
     def __init__(self, graph: "Graph", heartbeat_dir: Path | None,
-                 hang_timeout_s: float = HANG_TIMEOUT_S) -> None:
+                 hang_timeout_s: float = HANG_TIMEOUT_S,
+                 startup_timeout_s: float = STARTUP_TIMEOUT_S) -> None:
         self.graph = graph
         self.heartbeat_dir = heartbeat_dir
         self.hang_timeout_s = hang_timeout_s
+        self.startup_timeout_s = startup_timeout_s
+        self._started = time.time()
 
     def _problem(self, role: str) -> str | None:
         """Why the node in ``role`` is failing (died, stopped, hung), or None."""
         proc = self.graph.processes[role]
-        name = NODE_NAMES[role]
+        name = self.graph.names.get(role, NODE_NAMES[role])
         code = proc.poll()
         if code is not None:
             return f"{name} ({role}) died: {describe_exit(code)}"
@@ -111,8 +120,11 @@ class Supervisor:
             beat = self.heartbeat_dir / name
             try:
                 age = time.time() - beat.stat().st_mtime
-            except OSError:
-                return None                # not up yet: start-up is the node's own affair
+            except OSError:                # not up yet, within the start-up deadline
+                waited = time.time() - self._started
+                if waited > self.startup_timeout_s:
+                    return f"{name} ({role}) hung: no heartbeat {waited:.0f} s after its start"
+                return None
             if age > self.hang_timeout_s:
                 return f"{name} ({role}) hung: no heartbeat for {age:.0f} s"
         return None

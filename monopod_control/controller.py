@@ -24,6 +24,7 @@ from monopod_control.stance_log import StanceLog, stance_rows
 from monopod_control.touchdown import GroundPoint, ground_point
 from monopod_control.xmp import XmpConfig, XmpPolicy
 from monopod_msgs_py.contact_rule import ContactThresholds
+from monopod_msgs_py.ranges import bounded, check, one_of
 from monopod_msgs_py.robot import RobotParams
 from monopod_msgs_py.samples import COL, StateEstimate, StrideCommand
 
@@ -82,23 +83,18 @@ class ControllerConfig:
         the pending command and neither its ground point nor its log is used.
     """
 
-    algorithm: str = "xmp"
+    algorithm: str = one_of("xmp", ALGORITHMS)
     xmp: XmpConfig = field(default_factory=XmpConfig)
     raibert: RaibertConfig = field(default_factory=RaibertConfig)
     estimator: EstimatorConfig | None = None
-    initial_ground_height_m: float = 0.0
-    min_stance_s: float = 0.015
-    max_speed_step_mps: float = 0.1
-    max_clearance_step_m: float = 0.02
-    min_foot_clearance_m: float = 0.01
+    initial_ground_height_m: float = bounded(0.0, -1e4, 1e4, unit="m")
+    min_stance_s: float = bounded(0.015, 0.0, 1.0, unit="s")
+    max_speed_step_mps: float = bounded(0.1, 0.0, 10.0, lo_open=True, unit="m/s")
+    max_clearance_step_m: float = bounded(0.02, 0.0, 10.0, lo_open=True, unit="m")
+    min_foot_clearance_m: float = bounded(0.01, 0.0, 10.0, unit="m")
 
     def __post_init__(self) -> None:
-        if self.algorithm not in ALGORITHMS:
-            raise ValueError(f"algorithm must be one of {ALGORITHMS}, got {self.algorithm!r}")
-        if self.min_stance_s < 0.0:
-            raise ValueError(f"min_stance_s must be >= 0, got {self.min_stance_s!r}")
-        if not (self.max_speed_step_mps > 0.0 and self.max_clearance_step_m > 0.0):
-            raise ValueError("max_speed_step_mps and max_clearance_step_m must be > 0")
+        check(self)
 
 
 def make_policy(config: ControllerConfig, robot: RobotParams,

@@ -19,6 +19,7 @@ from monopod_control.stance_log import (BODY_VX, BODY_VY, BODY_X, BODY_Y, FOOT_V
                                         FORCE_X, FORCE_Y, LEG_LENGTH, LEG_LENGTH_RATE, T,
                                         StanceLog)
 from monopod_control.touchdown import GroundPoint
+from monopod_msgs_py.ranges import bounded, check
 from monopod_msgs_py.robot import RobotParams
 
 # Status codes returned by the stride integrator.
@@ -67,11 +68,10 @@ class IdentificationOptions:
         Fewer stance ticks than this (a grazing contact) keep the nominal model.
     """
 
-    min_samples: int = 10
+    min_samples: int = bounded(10, 3, 100_000)
 
     def __post_init__(self) -> None:
-        if self.min_samples < 3:
-            raise ValueError(f"min_samples must be >= 3, got {self.min_samples!r}")
+        check(self)
 
 
 def nominal_model(robot: RobotParams) -> EquivalentModel:
@@ -168,19 +168,16 @@ class StrideOptions:
         Secant iterations that locate the liftoff inside the last step.
     """
 
-    step_s: float = 1e-3
-    max_stance_s: float = 0.5
-    min_leg_fraction: float = 0.3
-    liftoff_iterations: int = 12
+    step_s: float = bounded(1e-3, 0.0, 1.0, lo_open=True, unit="s")
+    max_stance_s: float = bounded(0.5, 0.0, 100.0, lo_open=True, unit="s")
+    min_leg_fraction: float = bounded(0.3, 0.0, 1.0, lo_open=True, hi_open=True)
+    liftoff_iterations: int = bounded(12, 1, 1000)
 
     def __post_init__(self) -> None:
-        if not 0.0 < self.step_s < self.max_stance_s:
-            raise ValueError("need 0 < step_s < max_stance_s, got "
+        check(self)
+        if not self.step_s < self.max_stance_s:
+            raise ValueError("need step_s < max_stance_s, got "
                              f"{self.step_s!r}, {self.max_stance_s!r}")
-        if not 0.0 < self.min_leg_fraction < 1.0:
-            raise ValueError(f"min_leg_fraction must be in (0, 1), got {self.min_leg_fraction!r}")
-        if self.liftoff_iterations < 1:
-            raise ValueError(f"liftoff_iterations must be >= 1, got {self.liftoff_iterations!r}")
 
 
 @dataclass(frozen=True)

@@ -69,7 +69,8 @@ from numba import njit
 from monopod_msgs_py.contact_rule import ContactThresholds, next_in_contact
 from monopod_msgs_py.robot import RobotParams
 from monopod_msgs_py.samples import COL, N_SENSOR_FIELDS, StateEstimate
-from monopod_msgs_py.sensors import NOMINAL as SENSORS
+from monopod_msgs_py.ranges import bounded, bounded_by, check, range_of
+from monopod_msgs_py.sensors import NOMINAL as SENSORS, SensorNoise
 
 _next_in_contact = njit(cache=True)(next_in_contact)
 
@@ -182,44 +183,53 @@ class EstimatorConfig:
         Uncertainty of the release state passed to the constructor.
     """
 
-    # The measurement noise defaults to the contract's sensor model (one source of truth).
-    force_std_N: float = SENSORS.force_std_N
-    leg_angle_resolution_rad: float = SENSORS.leg_angle_resolution_rad
-    leg_length_resolution_m: float = SENSORS.leg_length_resolution_m
-    leg_angle_rate_std_radps: float = SENSORS.leg_angle_rate_std
-    leg_length_rate_std_mps: float = SENSORS.leg_length_rate_std
-    accel_std_mps2: float = SENSORS.accel_std_mps2
-    accel_sampling_std_mps2: float = 0.5
-    accel_bias_std_mps2: float = 0.02
-    accel_bias_walk_mps2_per_sqrt_s: float = 1e-4
-    impact_force_factor: float = 0.05
-    slip_force_ratio: float = 0.3
-    slip_test_sigmas: float = 3.0
-    slip_speed_std_mps: float = 1.0
-    creep_speed_std_mps: float = 1e-4
-    sink_exponent: float = 1.5
-    compliance_prior: float = 3e-4
-    compliance_prior_std: float = 3e-4
-    deformation_prior: float = 0.0
-    deformation_prior_std: float = 1.5e-4
-    compliance_walk: float = 1e-5
-    deformation_walk: float = 1e-5
-    compliance_walk_fraction: float = 0.05
-    contact_damping_s_per_m: float = 0.3
-    sink_model_std_m: float = 1e-4
-    sink_std_fraction: float = 0.0
-    foot_speed_std_mps: float = 1e-3
-    initial_position_std_m: float = 1e-3
-    initial_velocity_std_mps: float = 1e-2
+    # The measurement noise is the robot's sensor model (SENSOR_MODEL below): defaults and
+    # accepted ranges are the contract's, and a scenario's setup fills in its own sensors.
+    force_std_N: float = bounded_by(SENSORS.force_std_N, range_of(SensorNoise, "force_std_N"))
+    leg_angle_resolution_rad: float = bounded_by(SENSORS.leg_angle_resolution_rad,
+                                                 range_of(SensorNoise, "leg_angle_resolution_rad"))
+    leg_length_resolution_m: float = bounded_by(SENSORS.leg_length_resolution_m,
+                                                range_of(SensorNoise, "leg_length_resolution_m"))
+    leg_angle_rate_std_radps: float = bounded_by(SENSORS.leg_angle_rate_std,
+                                                 range_of(SensorNoise, "leg_angle_rate_std"))
+    leg_length_rate_std_mps: float = bounded_by(SENSORS.leg_length_rate_std,
+                                                range_of(SensorNoise, "leg_length_rate_std"))
+    accel_std_mps2: float = bounded_by(SENSORS.accel_std_mps2,
+                                       range_of(SensorNoise, "accel_std_mps2"))
+    accel_sampling_std_mps2: float = bounded(0.5, 0.0, 100.0, unit="m/s^2")
+    accel_bias_std_mps2: float = bounded(0.02, 0.0, 100.0, unit="m/s^2")
+    accel_bias_walk_mps2_per_sqrt_s: float = bounded(1e-4, 0.0, 100.0, unit="m/s^2/sqrt(s)")
+    impact_force_factor: float = bounded(0.05, 0.0, 100.0)
+    slip_force_ratio: float = bounded(0.3, 0.0, 100.0)
+    slip_test_sigmas: float = bounded(3.0, 0.0, 100.0)
+    slip_speed_std_mps: float = bounded(1.0, 0.0, 100.0, unit="m/s")
+    creep_speed_std_mps: float = bounded(1e-4, 0.0, 100.0, unit="m/s")
+    sink_exponent: float = bounded(1.5, 0.0, 10.0, lo_open=True)
+    compliance_prior: float = bounded(3e-4, 0.0, 1.0, unit="m/N^(1/n)")
+    compliance_prior_std: float = bounded(3e-4, 0.0, 1.0, unit="m/N^(1/n)")
+    deformation_prior: float = bounded(0.0, 0.0, 1.0, unit="m/N^(1/n)")
+    deformation_prior_std: float = bounded(1.5e-4, 0.0, 1.0, unit="m/N^(1/n)")
+    compliance_walk: float = bounded(1e-5, 0.0, 1.0, unit="m/N^(1/n)")
+    deformation_walk: float = bounded(1e-5, 0.0, 1.0, unit="m/N^(1/n)")
+    compliance_walk_fraction: float = bounded(0.05, 0.0, 100.0)
+    contact_damping_s_per_m: float = bounded(0.3, 0.0, 100.0, unit="s/m")
+    sink_model_std_m: float = bounded(1e-4, 0.0, 1.0, lo_open=True, unit="m")
+    sink_std_fraction: float = bounded(0.0, 0.0, 100.0)
+    foot_speed_std_mps: float = bounded(1e-3, 0.0, 100.0, lo_open=True, unit="m/s")
+    initial_position_std_m: float = bounded(1e-3, 0.0, 100.0, lo_open=True, unit="m")
+    initial_velocity_std_mps: float = bounded(1e-2, 0.0, 100.0, lo_open=True, unit="m/s")
 
     def __post_init__(self) -> None:
-        for name, value in self.__dict__.items():
-            if not value >= 0.0:
-                raise ValueError(f"estimator.{name} must be >= 0, got {value!r}")
-        for name in ("sink_exponent", "foot_speed_std_mps", "sink_model_std_m",
-                     "initial_position_std_m", "initial_velocity_std_mps"):
-            if not getattr(self, name) > 0.0:
-                raise ValueError(f"estimator.{name} must be > 0, got {getattr(self, name)!r}")
+        check(self)
+
+
+SENSOR_MODEL: dict[str, str] = {
+    "force_std_N": "force_std_N", "leg_angle_resolution_rad": "leg_angle_resolution_rad",
+    "leg_length_resolution_m": "leg_length_resolution_m",
+    "leg_angle_rate_std_radps": "leg_angle_rate_std",
+    "leg_length_rate_std_mps": "leg_length_rate_std", "accel_std_mps2": "accel_std_mps2"}
+"""EstimatorConfig field -> SensorNoise field: the estimator's measurement noise is the
+robot's sensor model (a scenario's ``sensors`` section, a node's ``sensors.*``)."""
 
 
 def _kernel_params(robot: RobotParams, gravity_mps2: float, thresholds: ContactThresholds,

@@ -27,29 +27,27 @@ if __name__ == "__main__":
 import dataclasses
 import hashlib
 import json
-import math
 import sys
 import time
 from typing import Any
 
 import numpy as np
-from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped, WrenchStamped
 from nav_msgs.msg import Odometry
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from sensor_msgs.msg import Imu, JointState
 
 from monopod_control.feasibility import infeasible_targets
-from monopod_control.params import default_parameters, from_parameters
+from monopod_control.params import CHANGE_KEYS, default_parameters, from_parameters
 from monopod_control.tick_stream import Stamped, TickStream
 from monopod_msgs_py import convert, topics
-from monopod_msgs_py.contact_rule import ContactThresholds
-from monopod_msgs_py.diagnostics import DIAGNOSTICS_PERIOD_S, Level, RateMeter, Status
+from monopod_msgs_py.diagnostics import Level, RateMeter, Status
 from monopod_msgs_py.node_main import run_node
-from monopod_msgs_py.node_params import ParamError
+from monopod_msgs_py.node_params import (ParamError, checked, declare_raw,
+                                         declare_robot_section, refuse_unknown,
+                                         robot_section_from)
+from monopod_msgs_py.ranges import Range, RangeError, build
 from monopod_msgs_py.rt_sched import set_realtime_priority
 from monopod_msgs_py.samples import COL, N_SENSOR_FIELDS
 from monopod_msgs_py.timebase import TimeBaseLimits
@@ -60,12 +58,9 @@ from monopod_msgs_py.timebase import TimeBaseLimits
 SENSOR_QUEUE_DEPTH = 1000
 STREAM_CHECK_PERIOD_S = 1.0
 HANDSHAKE_POLL_S = 0.02
-# What the controller cannot guess: the robot it controls and the gravity it runs in.
-REQUIRED = ("gravity_mps2", "robot.body_mass_kg", "robot.foot_mass_kg",
-            "robot.leg_rest_length_m", "robot.leg_stiffness_N_per_m",
-            "robot.leg_damping_Ns_per_m", "robot.torque_limit_Nm")
-# Derived from the robot, gravity and force noise unless given (as the simulator derives them).
-DERIVED_THRESHOLDS = ("thresholds.touchdown_N", "thresholds.liftoff_N")
+RATE_HZ = Range(0.0, 1e5, lo_open=True, unit="Hz")
+TIMEOUT_S = Range(0.0, 3600.0, lo_open=True, unit="s")
+PRIORITY = Range(0, 99)
 # Pending ticks older than the newest accepted one by this many periods can never be used.
 PENDING_KEEP_PERIODS = 50
 
@@ -77,17 +72,13 @@ def _warm_up(setup) -> None:
     ticks[:, COL["t"]] = np.arange(60) / setup.sensor_rate_hz
     ticks[:, COL["leg_length"]] = setup.robot.leg_rest_length_m
     stance = slice(10, 40)
-    ticks[stance, COL["force_axial"]] = 10.0 * setup.thresholds.touchdown_N
+    ticks[stance, COL["force_axial"]] = 10.0 * setup.contact_thresholds.touchdown_N
     ticks[stance, COL["leg_length"]] *= 0.98
     ticks[stance, COL["accel_z"]] = 2.0 * setup.gravity_mps2
     controller = setup.build()
     controller.initial_command()
     for row in ticks:
         controller.process(row[np.newaxis, :])
-
-
-def _descriptor(description: str, **kwargs: Any) -> ParameterDescriptor:
-    return ParameterDescriptor(description=description, **kwargs)
 
 
 def configuration_summary(values: dict[str, Any]) -> str:
@@ -105,7 +96,7 @@ def configuration_summary(values: dict[str, Any]) -> str:
             f"{values['initial.x']:g}, {values['initial.y']:g}) m, "
             f"({values['initial.vx']:g}, {values['initial.vy']:g}) m/s over ground "
             f"{values['controller.initial_ground_height_m']:g} m, ticks at "
-            f"{values['sensor_rate_hz']:g} Hz, {len(values.get('target_changes.t_s') or [])} "
+            f"{values['sensors.rate_hz']:g} Hz, {len(values.get('target_changes.t_s') or [])} "
             f"target changes")
 
 
@@ -116,10 +107,11 @@ class ControllerNode(Node):
     ----------------
     robot.*, gravity_mps2
         Required: the robot and the gravity (no defaults; see ``share/monopod/config``).
-    thresholds.*
-        Contact rule; default ``ContactThresholds.for_robot`` of the robot, g and
-        ``controller.estimator.force_std_N`` (the simulator's rule).
-    initial.*, controller.*, sensor_rate_hz, target_changes.{t_s,speed_mps,clearance_m}
+    sensors.*, thresholds.*
+        The robot's sensor model (the estimator's noise) and contact rule; without
+        ``thresholds.*`` the rule is derived from robot, g and force noise, as on every node
+        (:class:`monopod_msgs_py.robot_section.RobotSection`).
+    initial.*, controller.*, target_changes.{t_s,speed_mps,clearance_m}
         The rest of the controller setup (:class:`monopod_control.params.ControllerSetup`),
         read-only; target-change times are run times (from the first tick).
     time_base.max_gap_s, time_base.max_backstep_s : float
@@ -134,35 +126,36 @@ class ControllerNode(Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__("monopod_control", **kwargs)
-        values = self._declare_setup()
-        limits_default = TimeBaseLimits()
+        # Everything is declared first, so that a misspelt key is named as unknown before
+        # the key it misspells is reported missing.
+        raw = self._declare_setup()
+        limits_raw = {f"time_base.{k}": declare_raw(
+            self, f"time_base.{k}", v, "time base: " + k + " [s]")
+            for k, v in dataclasses.asdict(TimeBaseLimits()).items()}
+        estimate_rate = declare_raw(self, "estimate_rate_hz", topics.ESTIMATE_RATE_HZ,
+                                    "state estimate publishing rate in tick time [Hz]")
+        sensor_timeout = declare_raw(self, "sensor_timeout_s", 2.0,
+                                     "warn when a sensor topic is silent this long [s, wall]")
+        declare_raw(self, "executor", "events", "executor: events or single_threaded")
+        priority = declare_raw(self, "realtime_priority", 0,
+                               "SCHED_FIFO priority where permitted (0 = normal scheduling;"
+                               " monopod launch sets it in realtime mode)")
+        refuse_unknown(self, "see share/monopod/config/mars.yaml for every parameter")
+        robot_section_from(raw)            # a missing robot or g named first
+        if raw["initial.t"] != 0.0:
+            raise ParamError(f"parameter initial.t: must be 0, got {raw['initial.t']!r} "
+                             f"(the release is at run time 0, the first tick's stamp)")
         try:
-            limits = TimeBaseLimits(
-                self._declare("time_base.max_gap_s", limits_default.max_gap_s,
-                              "largest step between ticks before the time base is broken [s]"),
-                self._declare("time_base.max_backstep_s", limits_default.max_backstep_s,
-                              "a tick older than the newest by more: clock went back [s]"))
-        except ValueError as exc:
-            raise ParamError(str(exc)) from None
-        estimate_rate = self._declare("estimate_rate_hz", topics.ESTIMATE_RATE_HZ,
-                                      "state estimate publishing rate in tick time [Hz]")
-        self.sensor_timeout_s = self._declare(
-            "sensor_timeout_s", 2.0, "warn when a sensor topic is silent this long [s, wall]")
-        self.declare_parameter("executor", "events",
-                               _descriptor("executor: events or single_threaded"))
-        if not estimate_rate > 0 or not self.sensor_timeout_s > 0:
-            raise ParamError("estimate_rate_hz and sensor_timeout_s must be > 0")
-        priority = self._declare("realtime_priority", 0,
-                                 "SCHED_FIFO priority where permitted (0 = normal scheduling;"
-                                 " monopod launch sets it in realtime mode)")
-        if not 0 <= priority <= 99:
-            raise ParamError(f"parameter realtime_priority: must be in [0, 99], got {priority}")
-        # rclpy keeps undeclared overrides without a word: a misspelt key would be ignored.
-        unknown = sorted(set(self._parameter_overrides) - set(self._parameters))
-        if unknown:
-            raise ParamError(f"parameter {unknown[0]}: unknown for monopod_control (see "
-                             f"share/monopod/config/mars.yaml for every parameter)")
-        self.setup = from_parameters(values)
+            self.setup = from_parameters(raw)
+            limits = build(TimeBaseLimits, "time_base.", limits_raw)
+        except RangeError as exc:
+            raise ParamError(f"parameter {exc}") from None
+        estimate_rate = checked("estimate_rate_hz", estimate_rate, float, RATE_HZ)
+        self.sensor_timeout_s = checked("sensor_timeout_s", sensor_timeout, float, TIMEOUT_S)
+        priority = checked("realtime_priority", priority, int, PRIORITY)
+        rule = self.setup.contact_thresholds
+        values = {**raw, "thresholds.touchdown_N": rule.touchdown_N,
+                  "thresholds.liftoff_N": rule.liftoff_N}
         # The same refusal of unreachable targets as a scenario's at load (not a clamp).
         problem = infeasible_targets(self.setup.robot, self.setup.gravity_mps2,
                                      self.setup.controller.xmp,
@@ -172,6 +165,7 @@ class ControllerNode(Node):
         if priority:
             self.get_logger().info(f"scheduling: {set_realtime_priority(priority)}")
         self.get_logger().info(configuration_summary(values))
+        self.get_logger().info(self.setup.section.describe())
         self.get_logger().debug("parameters: " + json.dumps(values, default=str))
 
         _warm_up(self.setup)
@@ -199,8 +193,6 @@ class ControllerNode(Node):
         self._prediction_pub = self.create_publisher(
             PointStamped, topics.PREDICTED_TOUCHDOWN.name,
             topics.PREDICTED_TOUCHDOWN.qos.profile())
-        self._diag_pub = self.create_publisher(
-            DiagnosticArray, topics.DIAGNOSTICS.name, topics.DIAGNOSTICS.qos.profile())
         sensor_qos = dataclasses.replace(topics.SENSOR_QOS, depth=SENSOR_QUEUE_DEPTH).profile()
         self._subs = [self.create_subscription(cls, topic.name, self._sensor_callback(slot),
                                                sensor_qos)
@@ -214,7 +206,6 @@ class ControllerNode(Node):
         # Wall clock on purpose: these must fire even when no sim time flows.
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(STREAM_CHECK_PERIOD_S, self._check_streams, clock=steady)
-        self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics, clock=steady)
         self._handshake = self.create_timer(HANDSHAKE_POLL_S, self._try_start, clock=steady)
         self.get_logger().info(
             f"controller {self.setup.controller.algorithm} ready (contract "
@@ -224,47 +215,18 @@ class ControllerNode(Node):
         self._try_start()
 
     # --- parameters --------------------------------------------------------------------
-    def _declare(self, name: str, default: Any, description: str) -> Any:
-        return self.declare_parameter(name, default, _descriptor(description)).value
-
     def _declare_setup(self) -> dict[str, Any]:
-        """Declare the setup's parameters; their values with the derived ones filled in."""
-        values: dict[str, Any] = {}
+        """Declare the setup's parameters (the robot section without defaults); raw values."""
+        values = declare_robot_section(self)
         for name, default in default_parameters().items():
-            described = _descriptor("controller setup (monopod_control.params)",
-                                    read_only=True)
-            if name in REQUIRED:
-                values[name] = self.declare_parameter(name, Parameter.Type.DOUBLE,
-                                                      described).value
-            elif name in DERIVED_THRESHOLDS:
-                values[name] = self.declare_parameter(name, math.nan, described).value
-            else:
-                values[name] = self.declare_parameter(name, default, described).value
-        missing = [n for n in REQUIRED if values[n] is None]
-        if missing:
-            raise ParamError(f"parameter {missing[0]}: required (the robot and the gravity it "
-                             f"runs in; e.g. --params-file share/monopod/config/mars.yaml), "
-                             f"missing: {', '.join(missing)}")
-        if values["initial.t"] != 0.0:
-            raise ParamError(f"parameter initial.t: must be 0, got {values['initial.t']!r} "
-                             f"(the release is at run time 0, the first tick's stamp)")
-        if any(math.isnan(values[n]) for n in DERIVED_THRESHOLDS):
-            derived = ContactThresholds.for_robot(
-                values["robot.body_mass_kg"] + values["robot.foot_mass_kg"],
-                values["gravity_mps2"], values["controller.estimator.force_std_N"])
-            for name, value in zip(DERIVED_THRESHOLDS, (derived.touchdown_N, derived.liftoff_N)):
-                if math.isnan(values[name]):
-                    values[name] = value
-        for key in ("t_s", "speed_mps", "clearance_m"):
+            if name not in values:
+                values[name] = declare_raw(self, name, default,
+                                           "controller setup (monopod_control.params)",
+                                           read_only=True)
+        for key in CHANGE_KEYS:
             name = f"target_changes.{key}"
-            values[name] = self.declare_parameter(
-                name, Parameter.Type.DOUBLE_ARRAY,
-                _descriptor("target changes at run times t_s, parallel arrays "
-                            "(NaN = unchanged)", read_only=True)).value
-        try:
-            from_parameters(values)
-        except ValueError as exc:
-            raise ParamError(str(exc)) from None
+            values[name] = declare_raw(self, name, None, "target changes at run times t_s, "
+                                       "parallel arrays (NaN = unchanged)", read_only=True)
         return values
 
     # --- start-up handshake --------------------------------------------------------------
@@ -419,9 +381,6 @@ class ControllerNode(Node):
              "speed_target_mps": self.controller.targets.speed_mps,
              "clearance_target_m": self.controller.targets.clearance_m})
         return [sensors, timebase, estimator, commands]
-
-    def _publish_diagnostics(self) -> None:
-        self._diag_pub.publish(convert.diagnostics_to_msg(time.time_ns(), self.diagnostics()))
 
 
 def _log_totals(node: ControllerNode) -> None:

@@ -12,19 +12,17 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import types
-import typing
 from dataclasses import dataclass, field
 from typing import Any, Mapping
 
 from monopod_control.controller import Controller, ControllerConfig, make_controller
-from monopod_control.estimator import EstimatorConfig
+from monopod_control.estimator import SENSOR_MODEL, EstimatorConfig
 from monopod_msgs_py.contact_rule import ContactThresholds
-from monopod_msgs_py.ranges import GRAVITY_MPS2, RangeError, bounded_by, check, range_of
+from monopod_msgs_py.ranges import GRAVITY_MPS2, RangeError, bounded_by, build, check, flatten
 from monopod_msgs_py.robot import RobotParams
+from monopod_msgs_py.robot_section import RobotSection
 from monopod_msgs_py.samples import StateEstimate, TargetChange
 from monopod_msgs_py.sensors import SensorNoise
-from monopod_msgs_py.topics import SENSOR_RATE_HZ
 
 Scalar = bool | int | float | str
 CHANGE_KEYS = ("t_s", "speed_mps", "clearance_m")
@@ -33,25 +31,53 @@ CHANGE_KEYS = ("t_s", "speed_mps", "clearance_m")
 @dataclass(frozen=True)
 class ControllerSetup:
     """Everything :func:`~monopod_control.controller.make_controller` takes, plus the run's
-    target changes and the sensor tick rate that dates them."""
+    target changes.
+
+    ``robot``, ``gravity_mps2``, ``sensors`` and ``thresholds`` are the robot-and-contact
+    section every node reads (:class:`monopod_msgs_py.robot_section.RobotSection`, the same
+    parameter keys); the estimator's measurement noise is ``sensors``
+    (:data:`monopod_control.estimator.SENSOR_MODEL`), and ``sensors.rate_hz`` dates the
+    target changes.
+    """
 
     controller: ControllerConfig = field(
         default_factory=lambda: ControllerConfig(estimator=EstimatorConfig()))
     robot: RobotParams = field(default_factory=RobotParams)
     gravity_mps2: float = bounded_by(9.81, GRAVITY_MPS2)
-    thresholds: ContactThresholds = field(default_factory=ContactThresholds)
+    sensors: SensorNoise = field(default_factory=SensorNoise)
+    thresholds: ContactThresholds | None = None
     initial: StateEstimate = field(
         default_factory=lambda: StateEstimate(0.0, 0.0, 0.32, 0.6, 0.0, False))
-    sensor_rate_hz: float = bounded_by(SENSOR_RATE_HZ, range_of(SensorNoise, "rate_hz"))
     target_changes: tuple[TargetChange, ...] = ()
 
     def __post_init__(self) -> None:
         check(self)
+        estimator = self.controller.estimator
+        for mine, theirs in SENSOR_MODEL.items():
+            if estimator is not None and getattr(estimator, mine) != getattr(self.sensors, theirs):
+                raise ValueError(f"controller.estimator.{mine}: the estimator's noise is the "
+                                 f"sensor model, sensors.{theirs} = {getattr(self.sensors, theirs)!r}"
+                                 f", got {getattr(estimator, mine)!r}")
+
+    @property
+    def section(self) -> RobotSection:
+        """The robot-and-contact section of this setup."""
+        return RobotSection(self.robot, self.gravity_mps2, self.sensors, self.thresholds)
+
+    @property
+    def contact_thresholds(self) -> ContactThresholds:
+        """The contact rule in force (explicit, or derived as on every node)."""
+        return self.section.contact_thresholds
+
+    @property
+    def sensor_rate_hz(self) -> float:
+        """The sensor tick rate [Hz]."""
+        return self.sensors.rate_hz
 
     def build(self) -> Controller:
         """A fresh controller of this setup."""
-        return make_controller(self.controller, self.robot, self.gravity_mps2, self.thresholds,
-                               self.initial)
+        return make_controller(self.controller, self.robot, self.gravity_mps2,
+                               self.contact_thresholds, self.initial)
 
 
 class TargetSchedule:
@@ -78,55 +104,23 @@ class TargetSchedule:
         return self._changes[start:self._next]
 
 
-def _field_kinds(cls: type) -> dict[str, tuple[type, bool]]:
-    """Field name -> (base type, optional) from the resolved annotations of ``cls``."""
-    kinds = {}
-    for name, hint in typing.get_type_hints(cls).items():
-        args = typing.get_args(hint)
-        optional = isinstance(hint, types.UnionType) and type(None) in args
-        base = next(a for a in args if a is not type(None)) if optional else hint
-        kinds[name] = (base, optional)
-    return kinds
-
-
-def _flatten(obj: Any, prefix: str, out: dict[str, Scalar]) -> None:
-    kinds = _field_kinds(type(obj))
-    for f in dataclasses.fields(obj):
-        base, optional = kinds[f.name]
-        value = getattr(obj, f.name)
-        key = f"{prefix}{f.name}"
-        if dataclasses.is_dataclass(base):
-            _flatten(value if value is not None else base(), f"{key}.", out)
-        elif base is float:
-            out[key] = math.nan if value is None else float(value)
-        elif base in (bool, int, str):
-            out[key] = base(value)
-
-
-def _build(cls: type, prefix: str, values: Mapping[str, Any]) -> Any:
-    kinds = _field_kinds(cls)
-    kwargs = {}
-    for f in dataclasses.fields(cls):
-        base, optional = kinds[f.name]
-        key = f"{prefix}{f.name}"
-        if dataclasses.is_dataclass(base):
-            kwargs[f.name] = _build(base, f"{key}.", values)
-        elif base in (bool, int, float, str):
-            value = values[key]
-            kwargs[f.name] = None if optional and isinstance(value, float) and math.isnan(value) \
-                else base(value)
-    try:
-        return cls(**kwargs)
-    except RangeError as exc:
-        raise exc.within(prefix.rstrip(".")) from None
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"{prefix.rstrip('.')}: {exc}") from None
+# The estimator's measurement noise: not parameters of their own (the sensors.* are).
+_ESTIMATOR_SENSOR_KEYS = {f"controller.estimator.{mine}": f"sensors.{theirs}"
+                          for mine, theirs in SENSOR_MODEL.items()}
 
 
 def to_parameters(setup: ControllerSetup) -> dict[str, Scalar | list[float]]:
-    """Flat parameter mapping of ``setup`` (target changes as three parallel float arrays)."""
+    """Flat parameter mapping of ``setup`` (target changes as three parallel float arrays;
+    an unset optional float as NaN; the thresholds only when explicit)."""
     out: dict[str, Any] = {}
-    _flatten(dataclasses.replace(setup, target_changes=()), "", out)
+    for key, value in flatten(ControllerSetup, "", setup).items():
+        if key == "target_changes" or key in _ESTIMATOR_SENSOR_KEYS:
+            continue
+        if value is None:
+            if key.startswith("thresholds."):
+                continue
+            value = math.nan
+        out[key] = float(value) if isinstance(value, float) else value
     if setup.target_changes:
         for key in CHANGE_KEYS:
             out[f"target_changes.{key}"] = [
@@ -136,20 +130,31 @@ def to_parameters(setup: ControllerSetup) -> dict[str, Scalar | list[float]]:
 
 
 def from_parameters(values: Mapping[str, Any]) -> ControllerSetup:
-    """Inverse of :func:`to_parameters`; ValueError naming the section if a value is invalid.
+    """Inverse of :func:`to_parameters`; RangeError naming the key if a value is invalid.
 
-    ``target_changes.*`` may be absent or None (no changes).
+    ``target_changes.*`` and ``thresholds.*`` may be absent or None (no changes; the
+    derived contact rule).
     """
-    setup = _build(ControllerSetup, "", values)
+    values = {**values, **{mine: values.get(theirs, getattr(SensorNoise(), theirs[8:]))
+                           for mine, theirs in _ESTIMATOR_SENSOR_KEYS.items()}}
+    values.pop("target_changes", None)
+    setup = build(ControllerSetup, "", values)
     arrays = [list(values.get(f"target_changes.{k}") or []) for k in CHANGE_KEYS]
     if len({len(a) for a in arrays}) != 1:
-        raise ValueError("target_changes: t_s, speed_mps and clearance_m need equal lengths")
+        raise RangeError("target_changes", "t_s, speed_mps and clearance_m need equal lengths")
     try:
-        changes = tuple(TargetChange(float(t), *(None if math.isnan(v) else float(v)
-                                                 for v in sc)) for t, *sc in zip(*arrays))
+        changes = tuple(TargetChange(_number(t), *(None if math.isnan(v := _number(x)) else v
+                                                   for x in rest))
+                        for t, *rest in zip(*arrays))
     except RangeError as exc:
         raise exc.within("target_changes") from None
     return dataclasses.replace(setup, target_changes=changes)
+
+
+def _number(value: Any) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise RangeError("target_changes", f"expected numbers, got {value!r}")
+    return float(value)
 
 
 def default_parameters() -> dict[str, Scalar]:

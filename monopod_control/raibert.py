@@ -15,6 +15,7 @@ from dataclasses import dataclass
 
 from monopod_control.decision import StrideContext, StrideDecision
 from monopod_control.touchdown import apex_from_liftoff, center_of_mass
+from monopod_msgs_py.ranges import bounded, check
 from monopod_msgs_py.robot import RobotParams
 
 
@@ -35,19 +36,19 @@ class RaibertConfig:
         Bounds of the commanded touchdown angle.
     """
 
-    speed_gain_s: float = 0.05
-    stance_torque_Nm: float = -1.5
-    height_gain_Nm_per_m: float = 30.0
-    touchdown_angle_min_rad: float = math.radians(-10.0)
-    touchdown_angle_max_rad: float = math.radians(30.0)
+    speed_gain_s: float = bounded(0.05, 0.0, 10.0, unit="s")
+    stance_torque_Nm: float = bounded(-1.5, -1e5, 1e5, unit="N m")
+    height_gain_Nm_per_m: float = bounded(30.0, 0.0, 1e5, unit="N m/m")
+    touchdown_angle_min_rad: float = bounded(math.radians(-10.0), -0.5 * math.pi, 0.5 * math.pi,
+                                             lo_open=True, hi_open=True, unit="rad")
+    touchdown_angle_max_rad: float = bounded(math.radians(30.0), -0.5 * math.pi, 0.5 * math.pi,
+                                             lo_open=True, hi_open=True, unit="rad")
 
     def __post_init__(self) -> None:
-        if self.speed_gain_s < 0.0 or self.height_gain_Nm_per_m < 0.0:
-            raise ValueError("speed_gain_s and height_gain_Nm_per_m must be >= 0")
-        if not (-0.5 * math.pi < self.touchdown_angle_min_rad < self.touchdown_angle_max_rad
-                < 0.5 * math.pi):
-            raise ValueError("need -pi/2 < touchdown_angle_min_rad < touchdown_angle_max_rad "
-                             "< pi/2")
+        check(self)
+        if not self.touchdown_angle_min_rad < self.touchdown_angle_max_rad:
+            raise ValueError("need touchdown_angle_min_rad < touchdown_angle_max_rad, got "
+                             f"{self.touchdown_angle_min_rad!r}, {self.touchdown_angle_max_rad!r}")
 
 
 class RaibertPolicy:

@@ -23,6 +23,7 @@ from monopod_control.equivalent import (EquivalentModel, IdentificationOptions, 
                                         identify, nominal_model, stride)
 from monopod_control.touchdown import (apex_from_liftoff, center_of_mass, com_leg_length,
                                        desired_apex_height, predict_touchdown, slope_estimate)
+from monopod_msgs_py.ranges import bounded, check, one_of
 from monopod_msgs_py.robot import RobotParams
 
 # Exit codes of the shooting solver.
@@ -57,22 +58,17 @@ class ShootingOptions:
         Rejected trial steps per iteration before the solver reports STALLED.
     """
 
-    max_iterations: int = 30
-    tolerance: float = 1e-9
-    height_scale_m: float = 0.01
-    speed_scale_mps: float = 0.01
-    fd_step_angle_rad: float = 1e-7
-    fd_step_torque_Nm: float = 1e-6
-    initial_damping: float = 1e-6
-    max_damping_increases: int = 12
+    max_iterations: int = bounded(30, 1, 10_000)
+    tolerance: float = bounded(1e-9, 0.0, lo_open=True)
+    height_scale_m: float = bounded(0.01, 0.0, lo_open=True, unit="m")
+    speed_scale_mps: float = bounded(0.01, 0.0, lo_open=True, unit="m/s")
+    fd_step_angle_rad: float = bounded(1e-7, 0.0, 0.1, lo_open=True, unit="rad")
+    fd_step_torque_Nm: float = bounded(1e-6, 0.0, 1.0, lo_open=True, unit="N m")
+    initial_damping: float = bounded(1e-6, 0.0, lo_open=True)
+    max_damping_increases: int = bounded(12, 1, 1000)
 
     def __post_init__(self) -> None:
-        for name in ("tolerance", "height_scale_m", "speed_scale_mps", "fd_step_angle_rad",
-                     "fd_step_torque_Nm", "initial_damping"):
-            if not getattr(self, name) > 0.0:
-                raise ValueError(f"solver.{name} must be > 0, got {getattr(self, name)!r}")
-        if self.max_iterations < 1 or self.max_damping_increases < 1:
-            raise ValueError("solver iteration counts must be >= 1")
+        check(self)
 
 
 @dataclass(frozen=True)
@@ -177,47 +173,40 @@ class XmpConfig:
         :class:`~monopod_control.equivalent.IdentificationOptions`.
     """
 
-    speed_target_mps: float = 0.6
-    clearance_target_m: float = 0.32
-    touchdown_angle_min_rad: float = math.radians(-10.0)
-    touchdown_angle_max_rad: float = math.radians(30.0)
-    stance_torque_limit_Nm: float | None = None
-    bias_mode: str = "hindcast"
-    bias_gain: float = 0.5
-    bias_limit_height_m: float = 0.1
-    bias_limit_speed_mps: float = 0.3
+    # Only finite: what the robot can reach on a body is the gait-feasibility check's
+    # business (monopod_control.feasibility), which names the limit.
+    speed_target_mps: float = bounded(0.6, unit="m/s")
+    clearance_target_m: float = bounded(0.32, 0.0, lo_open=True, unit="m")
+    touchdown_angle_min_rad: float = bounded(math.radians(-10.0), -0.5 * math.pi, 0.5 * math.pi,
+                                             lo_open=True, hi_open=True, unit="rad")
+    touchdown_angle_max_rad: float = bounded(math.radians(30.0), -0.5 * math.pi, 0.5 * math.pi,
+                                             lo_open=True, hi_open=True, unit="rad")
+    stance_torque_limit_Nm: float | None = bounded(None, 0.0, 1e5, lo_open=True, unit="N m")
+    bias_mode: str = one_of("hindcast", BIAS_MODES)
+    bias_gain: float = bounded(0.5, 0.0, 1.0)
+    bias_limit_height_m: float = bounded(0.1, 0.0, 10.0, unit="m")
+    bias_limit_speed_mps: float = bounded(0.3, 0.0, 10.0, unit="m/s")
     com_refinement: bool = True
-    slope_min_dx_m: float = 0.02
-    slope_limit_rad: float = math.radians(10.0)
-    max_apex_drop_m: float | None = 0.01
-    model_max_ratio_step: float | None = 0.15
+    slope_min_dx_m: float = bounded(0.02, 0.0, 10.0, unit="m")
+    slope_limit_rad: float = bounded(math.radians(10.0), 0.0, 0.5 * math.pi, hi_open=True,
+                                     unit="rad")
+    max_apex_drop_m: float | None = bounded(0.01, 0.0, 10.0, unit="m")
+    model_max_ratio_step: float | None = bounded(0.15, 0.0, 100.0)
     slope_filter: bool = True
-    slope_rate_var_per_m: float = 0.02
+    slope_rate_var_per_m: float = bounded(0.02, 0.0, 100.0, unit="rad^2/m")
     slope_persistence: bool = True
-    ground_height_sigma_m: float = 0.002
-    slope_gate_sigma: float = 2.5
+    ground_height_sigma_m: float = bounded(0.002, 0.0, 1.0, lo_open=True, unit="m")
+    slope_gate_sigma: float = bounded(2.5, 0.0, lo_open=True)
     clearance_over_apex_ground: bool = True
     solver: ShootingOptions = field(default_factory=ShootingOptions)
     stride: StrideOptions = field(default_factory=StrideOptions)
     identification: IdentificationOptions = field(default_factory=IdentificationOptions)
 
     def __post_init__(self) -> None:
-        if not self.clearance_target_m > 0.0:
-            raise ValueError(f"clearance_target_m must be > 0, got {self.clearance_target_m!r}")
-        if not (-0.5 * math.pi < self.touchdown_angle_min_rad < self.touchdown_angle_max_rad
-                < 0.5 * math.pi):
-            raise ValueError("need -pi/2 < touchdown_angle_min_rad < touchdown_angle_max_rad "
-                             "< pi/2")
-        if self.stance_torque_limit_Nm is not None and not self.stance_torque_limit_Nm > 0.0:
-            raise ValueError("stance_torque_limit_Nm must be > 0 or None")
-        if self.bias_mode not in BIAS_MODES:
-            raise ValueError(f"bias_mode must be one of {BIAS_MODES}, got {self.bias_mode!r}")
-        if not 0.0 <= self.bias_gain <= 1.0:
-            raise ValueError(f"bias_gain must be in [0, 1], got {self.bias_gain!r}")
-        if self.bias_limit_height_m < 0.0 or self.bias_limit_speed_mps < 0.0:
-            raise ValueError("bias limits must be >= 0")
-        if self.slope_min_dx_m < 0.0 or not 0.0 <= self.slope_limit_rad < 0.5 * math.pi:
-            raise ValueError("need slope_min_dx_m >= 0 and 0 <= slope_limit_rad < pi/2")
+        check(self)
+        if not self.touchdown_angle_min_rad < self.touchdown_angle_max_rad:
+            raise ValueError("need touchdown_angle_min_rad < touchdown_angle_max_rad, got "
+                             f"{self.touchdown_angle_min_rad!r}, {self.touchdown_angle_max_rad!r}")
 
     def torque_limit(self, robot: RobotParams) -> float:
         """Bound on |tau_s| [N*m]: the configured one, never above the actuator's."""

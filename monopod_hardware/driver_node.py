@@ -40,9 +40,6 @@ from pathlib import Path
 from typing import Any, Callable
 
 import numpy as np
-import rclpy
-from diagnostic_msgs.msg import DiagnosticArray
-from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
 from rclpy.executors import Executor
 from rclpy.node import Node
@@ -53,10 +50,12 @@ from monopod_hardware.interface import HardwareInterface, Reading
 from monopod_hardware.mock_hopper import MockHopper, MockHopperParams
 from monopod_msgs_py import convert, topics
 from monopod_msgs_py.contact_rule import ContactThresholds
-from monopod_msgs_py.diagnostics import DIAGNOSTICS_PERIOD_S, Level, RateMeter, Status
+from monopod_msgs_py.diagnostics import Level, RateMeter, Status
 from monopod_msgs_py.driver import COMMAND_TIMEOUT_S, DriverLoop, DriverParams
 from monopod_msgs_py.node_main import EXIT_OK, run_node, running, spin_until
-from monopod_msgs_py.node_params import ParamError, console_main, declare
+from monopod_msgs_py.node_params import (ParamError, console_main, declare, declare_raw,
+                                         declare_robot_section, refuse_unknown,
+                                         robot_section_from)
 from monopod_msgs_py.robot import RobotParams
 from monopod_msgs_py.samples import COL, N_SENSOR_FIELDS
 from monopod_msgs_py.sensors import SensorNoise
@@ -92,8 +91,10 @@ class DriverNode(Node):
     ----------------
     hardware : str
         Key of :data:`HARDWARE`.
-    robot.*, gravity_mps2 : float
-        Required: the robot (its weight scales the contact rule) and g.
+    robot.*, gravity_mps2, sensors.*, thresholds.* : float
+        The robot-and-contact section (:mod:`monopod_msgs_py.robot_section`): robot and g
+        required; the sensor model (the mock's noise, the contact rule's noise floor); the
+        contact rule, derived from them unless given.
     driver.kp_Nm_per_rad, driver.kd_Nms_per_rad : float
         Flight servo gains.
     sensors.* : float
@@ -119,16 +120,11 @@ class DriverNode(Node):
         p = self._param
         self.hardware_name = p("hardware", "mock", "hardware: " + ", ".join(HARDWARE), str,
                                lambda v: v in HARDWARE, f"(one of {', '.join(HARDWARE)})")
-        robot_fields = {f.name: p(f"robot.{f.name}", None, f"robot {f.name}", float)
-                        for f in dataclasses.fields(RobotParams)}
-        gravity = p("gravity_mps2", None, "gravity [m/s^2]", float, lambda v: v > 0, "> 0")
+        section_values = declare_robot_section(self)
         base = DriverParams()
         gains = DriverParams(p("driver.kp_Nm_per_rad", base.kp_Nm_per_rad, "flight servo Kp",
                                float), p("driver.kd_Nms_per_rad", base.kd_Nms_per_rad,
                                          "flight servo Kd", float))
-        noise = SensorNoise(**{f.name: p(f"sensors.{f.name}", getattr(SensorNoise(), f.name),
-                                         f"sensor model {f.name}", float)
-                               for f in dataclasses.fields(SensorNoise)})
         timeout = p("command_timeout_s", COMMAND_TIMEOUT_S,
                     "safe hold after a decision tick without a command [s]", float,
                     lambda v: v > 0, "> 0")
@@ -156,19 +152,12 @@ class DriverNode(Node):
                         int if name == "substeps" else float)
                 for name in ("ground_stiffness_N_per_m", "ground_damping_Ns_per_m", "friction",
                              "friction_damping_Ns_per_m", "substeps", "height_m", "speed_mps")}
-        self.declare_parameter("executor", "events")
-        unknown = sorted(set(self._parameter_overrides) - set(self._parameters))
-        if unknown:
-            raise ParamError(f"parameter {unknown[0]}: unknown for {NODE_NAME}")
-        missing = [k for k, v in (*((f"robot.{k}", v) for k, v in robot_fields.items()),
-                                  ("gravity_mps2", gravity)) if v is None]
-        if missing:
-            raise ParamError(f"parameter {missing[0]}: required (the robot and the gravity; "
-                             f"e.g. --params-file share/monopod/config/mars.yaml)")
+        declare_raw(self, "executor", "events", "executor: events or single_threaded")
+        refuse_unknown(self)
+        section = robot_section_from(section_values)
+        robot, gravity, noise = section.robot, section.gravity_mps2, section.sensors
+        thresholds = section.contact_thresholds
         try:
-            robot = RobotParams(**robot_fields)
-            thresholds = ContactThresholds.for_robot(robot.total_mass_kg, gravity,
-                                                     noise.force_std_N)
             self.config = DriverConfig(robot, gravity, gains, noise, thresholds, timeout,
                                        MockHopperParams(robot, gravity, sensors=noise,
                                                         seed=seed, **mock))
@@ -183,10 +172,6 @@ class DriverNode(Node):
             for cls, t in zip((WrenchStamped, JointState, Imu), topics.SENSOR_TOPICS)]
         self.create_subscription(JointState, topics.STRIDE_COMMAND.name, self._on_command,
                                  topics.STRIDE_COMMAND.qos.profile())
-        self._diag_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS.name,
-                                               topics.DIAGNOSTICS.qos.profile())
-        self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics,
-                          clock=Clock(clock_type=ClockType.STEADY_TIME))
         self._rate = RateMeter(time.monotonic())
         self._origin_ns = 0
         self._tick = -1
@@ -203,14 +188,10 @@ class DriverNode(Node):
             f"{thresholds.touchdown_N:.3g}/{thresholds.liftoff_N:.3g} N, servo "
             f"{gains.kp_Nm_per_rad:g}/{gains.kd_Nms_per_rad:g}, ticks at {noise.rate_hz:g} Hz, "
             f"command timeout {timeout:g} s")
+        self.get_logger().info(section.describe())
 
     def _param(self, name: str, default: Any, description: str, kind: type,
                check: Callable[[Any], bool] | None = None, accepted: str = "") -> Any:
-        if default is None:          # required: no default, so a missing value is None
-            value = self.declare_parameter(name, rclpy.Parameter.Type.DOUBLE).value
-            if value is not None and not (kind is float and isinstance(value, (int, float))):
-                raise ParamError(f"parameter {name}: expected a number, got {value!r}")
-            return None if value is None else float(value)
         return declare(self, name, default, description, kind, check, accepted)
 
     # --- commands ----------------------------------------------------------------------
@@ -336,9 +317,6 @@ class DriverNode(Node):
                     "latency_median_ms": statistics.median(latency) / 1e6 if latency else
                     float("nan"),
                     "latency_max_ms": latency[-1] / 1e6 if latency else float("nan")})]
-
-    def _publish_diagnostics(self) -> None:
-        self._diag_pub.publish(convert.diagnostics_to_msg(time.time_ns(), self.diagnostics()))
 
     def report(self) -> dict[str, Any]:
         """The run's figures (``report_file``)."""

@@ -72,6 +72,17 @@ class ContactThresholds:
                 f"liftoff_N={self.liftoff_N!r}, touchdown_N={self.touchdown_N!r}")
 
 
+def contact_thresholds(explicit: ContactThresholds | None, total_mass_kg: float,
+                       gravity_mps2: float, force_std_N: float) -> ContactThresholds:
+    """The contact rule a node runs: ``explicit`` if given, else
+    :meth:`ContactThresholds.for_robot` of the robot, g and force noise. The one place the
+    choice is made (simulator, controller, driver and viz node all call it through
+    :class:`monopod_msgs_py.robot_section.RobotSection`)."""
+    if explicit is not None:
+        return explicit
+    return ContactThresholds.for_robot(total_mass_kg, gravity_mps2, force_std_N)
+
+
 def next_in_contact(in_contact: bool, force_axial_N: float,
                     touchdown_N: float, liftoff_N: float) -> bool:
     """Contact state after one force sample (plain function so numba can compile it too)."""

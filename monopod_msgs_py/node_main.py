@@ -6,7 +6,8 @@ rclpy's lifecycle has pitfalls that each node would otherwise handle again
 ``spin_once``; the executor must be shut down explicitly before the node is destroyed (else
 EventsExecutor with shared-memory transport segfaults at exit); and ``rclpy.shutdown()`` must
 not run twice. Bad parameters and bad ROS arguments (a missing ``--params-file``) end the node
-with one line on stderr and exit code 2 (:mod:`monopod_msgs_py.node_params`).
+while it is built with one line on stderr and exit code 2 (:mod:`monopod_msgs_py.node_params`);
+a failure once it runs is logged with its traceback, exit code :data:`EXIT_NODE_FAILED`.
 
 This module imports rclpy: only node modules use it, never the pure cores.
 """
@@ -15,6 +16,7 @@ from __future__ import annotations
 import os
 import sys
 import time
+import traceback
 from pathlib import Path
 from typing import Callable, TypeVar
 
@@ -34,6 +36,10 @@ EXECUTORS: dict[str, type[Executor]] = {"events": EventsExecutor,
                                         "single_threaded": SingleThreadedExecutor}
 """Executors a node's ``executor`` parameter may name."""
 EXIT_OK, EXIT_BAD_PARAMETERS = 0, 2
+EXIT_NODE_FAILED = 70
+"""A node that failed while running (an exception: a bug, a lost device), not on bad input:
+sysexits' EX_SOFTWARE, distinct from every node's own codes (0 done, 1 robot failed, 2 bad
+input, 3 peer lost)."""
 EXECUTOR_FROM_PARAMETER = "parameter"
 """``executor=`` value of :func:`run_node`: the node's own ``executor`` parameter decides."""
 
@@ -90,12 +96,58 @@ def spin(node: Node, executor: Executor) -> int:
     return EXIT_OK
 
 
+def diagnostics_stamp_ns(node: Node) -> int:
+    """The stamp of a node's ``/diagnostics`` message [ns]: the one place it is chosen."""
+    return time.time_ns()
+
+
+def attach_diagnostics(node: Node) -> None:
+    """Publish ``node.diagnostics()`` (a list of :class:`~monopod_msgs_py.diagnostics.Status`)
+    on ``/diagnostics`` every :data:`~monopod_msgs_py.diagnostics.DIAGNOSTICS_PERIOD_S` of
+    wall time, from the node's executor (nothing if the node has no ``diagnostics``)."""
+    report = getattr(node, "diagnostics", None)
+    if report is None:
+        return
+    from diagnostic_msgs.msg import DiagnosticArray
+    from monopod_msgs_py import convert, topics
+    from monopod_msgs_py.diagnostics import DIAGNOSTICS_PERIOD_S
+    publisher = node.create_publisher(DiagnosticArray, topics.DIAGNOSTICS.name,
+                                      topics.DIAGNOSTICS.qos.profile())
+    node.create_timer(DIAGNOSTICS_PERIOD_S, lambda: publisher.publish(
+        convert.diagnostics_to_msg(diagnostics_stamp_ns(node), report())),
+        clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+
+def start_ros(args: list[str] | None, label: str) -> int | None:
+    """``rclpy.init`` on the node's ROS arguments; None, or the exit code if they are bad
+    (one line on stderr) or a stop signal came during it."""
+    try:
+        # rclpy's handlers would shut the context down under the node's constructor (a
+        # traceback) and end logging: ours only note the signal, loops test running().
+        init_ros(args, signal_handlers=False)
+    except ParamError as exc:
+        print(f"{label}: {exc}", file=sys.stderr)
+        return EXIT_BAD_PARAMETERS
+    if stop_signals.requested():           # during rclpy.init itself
+        rclpy.try_shutdown()
+        return EXIT_OK
+    return None
+
+
 def run_node(make_node: Callable[[], N], *, label: str, args: list[str] | None,
              body: Callable[[N, Executor | None], int] = spin,
              executor: str | None = EXECUTOR_FROM_PARAMETER,
              bad_input: tuple[type[Exception], ...] = (ValueError,),
-             close: Callable[[N], None] | None = None) -> int:
+             close: Callable[[N], None] | None = None,
+             prepare: Callable[[N], None] | None = None) -> int:
     """Initialise rclpy, build the node, run it, and always clean up; the exit code.
+
+    Bad input is what goes wrong while the node is *built* (``make_node``, the executor
+    parameter): one line on stderr, exit code 2. What goes wrong once it runs (``prepare``,
+    ``body``, ``close``) is a node failure: the traceback goes to the node's log (stderr and
+    the ROS log file), exit code :data:`EXIT_NODE_FAILED`. Every node gets the heartbeat
+    (:func:`attach_heartbeat`) and, if it has a ``diagnostics()`` method, ``/diagnostics``
+    at 1 Hz (:func:`attach_diagnostics`).
 
     Parameters
     ----------
@@ -111,14 +163,17 @@ def run_node(make_node: Callable[[], N], *, label: str, args: list[str] | None,
         A key of :data:`EXECUTORS`, :data:`EXECUTOR_FROM_PARAMETER` (read the node's
         ``executor`` parameter), or None: ``body`` gets no executor (it makes its own).
     bad_input : tuple of exception types
-        Errors that mean bad input, anywhere in the run: reported on one line, exit 2.
+        Errors that mean bad input while the node is built: reported on one line, exit 2.
     close : callable, optional
         ``node -> None``, run before the node is destroyed (close a bag, log totals).
+    prepare : callable, optional
+        ``node -> None``, run after the node is built and before it joins its executor
+        (which takes the entities a node has then): late subscriptions.
     """
     previous = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
     stop_signals.install()     # console scripts: from here on (``python -m``: from line one)
     try:
-        return _run_node(make_node, label, args, body, executor, bad_input, close)
+        return _run_node(make_node, label, args, body, executor, bad_input, close, prepare)
     finally:
         stop_signals.reset()
         for sig, handler in previous.items():
@@ -126,49 +181,66 @@ def run_node(make_node: Callable[[], N], *, label: str, args: list[str] | None,
                 signal.signal(sig, handler)
 
 
-def _run_node(make_node, label, args, body, executor, bad_input, close) -> int:
-    if stop_signals.requested():
-        return EXIT_OK                     # stopped while importing: nothing to clean up
-    try:
-        # rclpy's handlers would shut the context down under the node's constructor (a
-        # traceback) and end logging: ours only note the signal, loops test running().
-        init_ros(args, signal_handlers=False)
-    except ParamError as exc:
-        print(f"{label}: {exc}", file=sys.stderr)
-        return EXIT_BAD_PARAMETERS
-    if stop_signals.requested():           # during rclpy.init itself
-        rclpy.try_shutdown()
-        return EXIT_OK
-    node: N | None = None
-    spinner: Executor | None = None
+def _build(make_node, label, executor, bad_input) -> tuple[Node | None, str | None, int | None]:
+    """Build the node and pick its executor: (node, executor kind, None) or, on bad input or
+    a stop, (node or None, None, exit code)."""
+    node = None
     try:
         node = make_node()
-        if _stopping():
-            return EXIT_OK
-        attach_heartbeat(node)
         kind = executor
         if kind == EXECUTOR_FROM_PARAMETER:
             kind = node.get_parameter("executor").value
+        if kind is not None and kind not in EXECUTORS:
+            raise ParamError(f"parameter executor: one of {', '.join(EXECUTORS)}, "
+                             f"got {kind!r}")
+        return node, kind, None
+    except (KeyboardInterrupt, ExternalShutdownException):
+        return node, None, EXIT_OK
+    except (*bad_input, ParamError, ParameterException) as exc:
+        if _stopping():
+            return node, None, EXIT_OK
+        print(f"{label}: {exc}", file=sys.stderr)
+        return node, None, EXIT_BAD_PARAMETERS
+    except Exception:
+        # A signal shut the context down under the constructor (RCLError "context is
+        # invalid"): a clean stop, not a crash.
+        if _stopping():
+            return node, None, EXIT_OK
+        raise
+
+
+def _run_node(make_node, label, args, body, executor, bad_input, close, prepare) -> int:
+    if stop_signals.requested():
+        return EXIT_OK                     # stopped while importing: nothing to clean up
+    code = start_ros(args, label)
+    if code is not None:
+        return code
+    node: N | None = None
+    spinner: Executor | None = None
+    try:
+        node, kind, code = _build(make_node, label, executor, bad_input)
+        if code is not None:
+            return code
+        if _stopping():
+            return EXIT_OK
+        attach_diagnostics(node)
+        if prepare is not None:
+            prepare(node)
+            if _stopping():
+                return EXIT_OK
+        attach_heartbeat(node)
         if kind is not None:
-            if kind not in EXECUTORS:
-                raise bad_input[0](f"parameter executor: one of {', '.join(EXECUTORS)}, "
-                                   f"got {kind!r}")
             spinner = EXECUTORS[kind]()
             spinner.add_node(node)
         return body(node, spinner)
     except (KeyboardInterrupt, ExternalShutdownException):
         return EXIT_OK
-    except (*bad_input, ParamError, ParameterException) as exc:
-        if _stopping():
-            return EXIT_OK
-        print(f"{label}: {exc}", file=sys.stderr)
-        return EXIT_BAD_PARAMETERS
     except Exception:
-        # A signal shut the context down under whatever ran (RCLError "context is invalid"
-        # from a constructor, a publish after shutdown): a clean stop, not a crash.
+        # A signal shut the context down under whatever ran (a publish after shutdown): a
+        # clean stop. Anything else is the node failing, not bad input.
         if _stopping():
             return EXIT_OK
-        raise
+        return _failed(node, label)
     finally:
         if spinner is not None:
             spinner.shutdown()
@@ -177,3 +249,13 @@ def _run_node(make_node, label, args, body, executor, bad_input, close) -> int:
                 close(node)
             node.destroy_node()
         rclpy.try_shutdown()
+
+
+def _failed(node: Node | None, label: str) -> int:
+    """Log the exception being handled, with its traceback, in the node's log."""
+    text = f"{label}: node failed:\n{traceback.format_exc()}".rstrip()
+    if node is not None:
+        node.get_logger().error(text)
+    else:
+        print(text, file=sys.stderr)
+    return EXIT_NODE_FAILED

@@ -1,22 +1,31 @@
-"""Checked ROS parameters and arguments for the tool nodes (recorder, player).
+"""Checked ROS parameters and arguments of every node: the nodes' half of the one validation
+mechanism (:mod:`monopod_msgs_py.ranges`).
 
 rclpy's own checks end in tracebacks (``InvalidParameterTypeException`` from deep inside
 ``declare_parameter``; ``RCLError`` from ``rclpy.init`` for a missing ``--params-file``) and
-refuse ``rate:=2`` for a float parameter. Here every parameter is declared with dynamic typing
-and checked by us, so a wrong value is one line naming the parameter, the expected type and
-the accepted range, and integers are accepted where a float is expected.
+refuse ``rate:=2`` for a float parameter; worse, rcl silently *drops* a ``-p NODE:NAME:=VALUE``
+whose type differs from the params file's value (``-p monopod_control:gravity_mps2:=banana``
+over a file's ``3.711``: the node ran on the file's g). Here every parameter is declared with
+dynamic typing, the command line's ``-p`` values are re-read (:func:`command_line_value`, the
+last one wins as in rcl), and each value is checked by :func:`ranges.coerce` (its type) and
+its :class:`~monopod_msgs_py.ranges.Range` (its value), so a wrong value is one line naming
+the parameter, the expected type and the accepted range, and integers are accepted where a
+float is expected. :class:`Declared` collects a node's parameters so that a key no
+declaration names is reported as *unknown* before a required one is reported missing (a
+misspelt key in a params file is both).
 """
 from __future__ import annotations
 
 import math
 import sys
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Callable, Mapping
 
 import yaml
 from rcl_interfaces.msg import ParameterDescriptor
 
 from monopod_msgs_py import yaml12
+from monopod_msgs_py.ranges import RANGE_KEY, Choice, Range, RangeError, check_value, coerce
 
 
 class ParamError(ValueError):
@@ -25,6 +34,85 @@ class ParamError(ValueError):
 
 _TYPE_NAMES = {bool: "a boolean (true/false)", int: "an integer", float: "a number",
                str: "a string", list: "a list of strings"}
+
+_COMMAND_LINE: list[tuple[str | None, str, Any]] = []
+"""``-p [NODE:]NAME:=VALUE`` of the ROS arguments given to :func:`init_ros`, in order."""
+
+
+def _parse_command_line(args: list[str] | None) -> list[tuple[str | None, str, Any]]:
+    """The ``-p`` / ``--param`` rules of every ``--ros-args`` block, values read as YAML (as
+    rcl reads them: ``banana`` and ``'four'`` are strings, ``4`` an integer)."""
+    out: list[tuple[str | None, str, Any]] = []
+    in_ros, pending = False, False
+    for arg in args or []:
+        if arg == "--ros-args":
+            in_ros = True
+        elif arg == "--":
+            in_ros = False
+        elif in_ros and arg in ("-p", "--param"):
+            pending = True
+        elif pending:
+            pending = False
+            rule, _, text = arg.partition(":=")
+            node, _, name = rule.rpartition(":")
+            try:
+                value = yaml12.load(text) if text else ""
+            except yaml.YAMLError:
+                value = text
+            out.append((node or None, name, value))
+    return out
+
+
+def command_line_value(node: Any, name: str, missing: Any = None) -> Any:
+    """The last ``-p`` value for ``name`` that applies to ``node`` (``missing`` if none)."""
+    names = {node.get_name(), node.get_fully_qualified_name(),
+             node.get_fully_qualified_name().lstrip("/"), "/**", "**", "*"}
+    value = missing
+    for target, key, v in _COMMAND_LINE:
+        if key == name and (target is None or target in names):
+            value = v
+    return value
+
+
+def _command_line_names(node: Any) -> set[str]:
+    return {key for target, key, _ in _COMMAND_LINE if target is None or target in {
+        node.get_name(), node.get_fully_qualified_name(),
+        node.get_fully_qualified_name().lstrip("/")}}
+
+
+_NONE = object()
+
+
+def declare_raw(node: Any, name: str, default: Any, description: str,
+                read_only: bool = False) -> Any:
+    """Declare ``name`` with dynamic typing; its value as given (params file or ``-p``, the
+    command line winning), unchecked. ``default=None``: no default (the value is None unless
+    given)."""
+    value = node.declare_parameter(name, default, ParameterDescriptor(
+        description=description, dynamic_typing=True, read_only=read_only)).value
+    given = command_line_value(node, name, _NONE)
+    return value if given is _NONE else given
+
+
+def checked(name: str, value: Any, kind: type, accepted: Range | Choice | None = None) -> Any:
+    """``value`` of parameter ``name`` as a ``kind``, within ``accepted``; ParamError if not."""
+    try:
+        value = coerce(name, value, kind)
+        if accepted is not None:
+            check_value(name, value, accepted)
+    except RangeError as exc:
+        raise ParamError(f"parameter {exc}") from None
+    return value
+
+
+def refuse_unknown(node: Any, hint: str = "") -> None:
+    """Refuse a parameter given for ``node`` (params file or ``-p``) that it did not declare:
+    rclpy keeps undeclared overrides without a word, so a misspelt key would be ignored."""
+    given = set(node._parameter_overrides) | _command_line_names(node)
+    unknown = sorted(given - set(node._parameters))
+    if unknown:
+        raise ParamError(f"parameter {unknown[0]}: unknown for {node.get_name()}"
+                         + (f" ({hint})" if hint else ""))
 
 
 def declare(node: Any, name: str, default: Any, description: str, kind: type,
@@ -51,8 +139,7 @@ def declare(node: Any, name: str, default: Any, description: str, kind: type,
     ParamError
         Wrong type or out of range: ``parameter rate: expected a number > 0, got 'abc'``.
     """
-    value = node.declare_parameter(
-        name, default, ParameterDescriptor(description=description, dynamic_typing=True)).value
+    value = declare_raw(node, name, default, description)
     expected = _TYPE_NAMES[kind] + (f" {accepted}" if accepted else "")
 
     def bad() -> ParamError:
@@ -63,17 +150,13 @@ def declare(node: Any, name: str, default: Any, description: str, kind: type,
         if not isinstance(value, (list, tuple)) or not all(isinstance(v, str) for v in value):
             raise bad()
         value = list(value)
-    elif kind is float:
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
+    else:
+        try:
+            value = coerce(name, value, kind)
+        except RangeError:
+            raise bad() from None
+        if kind is float and math.isnan(value):
             raise bad()
-        value = float(value)
-        if math.isnan(value):
-            raise bad()
-    elif kind is int:
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise bad()
-    elif not isinstance(value, kind):
-        raise bad()
     if check is not None and not check(value):
         raise bad()
     return value
@@ -117,6 +200,7 @@ def init_ros(args: list[str] | None, signal_handlers: bool = True) -> None:
     """
     import rclpy
     from rclpy.signals import SignalHandlerOptions
+    _COMMAND_LINE[:] = _parse_command_line(args)
     from rclpy._rclpy_pybind11 import RCLError
     # Checked here first: rcl would also log its own "[ERROR] ... Failed to parse" line.
     ros = (args or [])[(args or []).index("--ros-args"):] if "--ros-args" in (args or []) else []
@@ -135,3 +219,40 @@ def init_ros(args: list[str] | None, signal_handlers: bool = True) -> None:
     except RCLError as exc:
         text = str(exc).split(", at ")[0].replace("failed to initialize rcl: ", "")
         raise ParamError(f"bad ROS arguments: {text}") from None
+
+
+REQUIRED_SECTION_KEYS = ("gravity_mps2", "robot.body_mass_kg", "robot.foot_mass_kg",
+                         "robot.leg_rest_length_m", "robot.leg_stiffness_N_per_m",
+                         "robot.leg_damping_Ns_per_m", "robot.torque_limit_Nm")
+"""What a node acting on the robot cannot guess: the robot and the gravity it runs in."""
+
+
+def declare_robot_section(node: Any) -> dict[str, Any]:
+    """Declare the robot-and-contact section (:mod:`monopod_msgs_py.robot_section`) on
+    ``node``; the raw values (None where not given). Check them with
+    :func:`robot_section_from` after :func:`refuse_unknown`."""
+    from monopod_msgs_py import robot_section
+    return {name: declare_raw(node, name, None, f"robot-and-contact section: {name}",
+                              read_only=True)
+            for name in robot_section.parameter_names()}
+
+
+def robot_section_from(values: Mapping[str, Any], required: bool = True) -> Any:
+    """The :class:`~monopod_msgs_py.robot_section.RobotSection` of declared ``values``.
+
+    Raises
+    ------
+    ParamError
+        A required key missing (``required``: the robot and g), or a value of the wrong type
+        or out of range, on one line naming the parameter.
+    """
+    from monopod_msgs_py import robot_section
+    missing = [n for n in REQUIRED_SECTION_KEYS if values.get(n) is None] if required else []
+    if missing:
+        raise ParamError(f"parameter {missing[0]}: required (the robot and the gravity it "
+                         f"runs in; e.g. --params-file share/monopod/config/mars.yaml), "
+                         f"missing: {', '.join(missing)}")
+    try:
+        return robot_section.from_parameters(values)
+    except RangeError as exc:
+        raise ParamError(f"parameter {exc}") from None

@@ -23,6 +23,8 @@ from __future__ import annotations
 import enum
 from dataclasses import dataclass
 
+from monopod_msgs_py.ranges import bounded, check
+
 NS_PER_S = 1_000_000_000
 
 
@@ -41,13 +43,11 @@ class TimeBaseLimits:
         out-of-order tick (dropped and counted); by more, the clock went backwards [s].
     """
 
-    max_gap_s: float = 0.02
-    max_backstep_s: float = 0.005
+    max_gap_s: float = bounded(0.02, 0.0, 3600.0, lo_open=True, unit="s")
+    max_backstep_s: float = bounded(0.005, 0.0, 3600.0, unit="s")
 
     def __post_init__(self) -> None:
-        if not (self.max_gap_s > 0.0 and self.max_backstep_s >= 0.0):
-            raise ValueError("time base limits need max_gap_s > 0 and max_backstep_s >= 0, "
-                             f"got {self.max_gap_s!r}, {self.max_backstep_s!r}")
+        check(self)
 
 
 class Verdict(enum.Enum):

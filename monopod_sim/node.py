@@ -36,11 +36,8 @@ import time
 from typing import Any
 
 import numpy as np
-from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Vector3Stamped, WrenchStamped
 from nav_msgs.msg import Odometry
-from rcl_interfaces.msg import ParameterDescriptor
-from rclpy.clock import Clock as RosClock, ClockType
 from rclpy.duration import Duration
 from rclpy.executors import Executor
 from rclpy.node import Node
@@ -50,9 +47,10 @@ from sensor_msgs.msg import Imu, JointState
 from visualization_msgs.msg import MarkerArray
 
 from monopod_msgs_py import convert, topics
-from monopod_msgs_py.diagnostics import DIAGNOSTICS_PERIOD_S, Level, RateMeter, Status
+from monopod_msgs_py.diagnostics import Level, RateMeter, Status
 from monopod_msgs_py.driver import SAFE_COMMAND, SAFE_STRIDE
 from monopod_msgs_py.node_main import EXIT_OK, run_node, running, spin_until
+from monopod_msgs_py.node_params import ParamError, declare, declare_raw, refuse_unknown
 from monopod_sim import engine, realtime, scenario as scenario_mod
 from monopod_sim.plant import Plant, Segment
 from monopod_sim.scenario import Scenario, ScenarioError
@@ -230,15 +228,14 @@ class SimulatorNode(Node):
         self.commands_received = 0
         self.late_commands = 0         # arrived after command_timeout_s (realtime)
         self._rate = RateMeter(time.monotonic())
-        self._diag_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS.name,
-                                               topics.DIAGNOSTICS.qos.profile())
-        self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics,
-                          clock=RosClock(clock_type=ClockType.STEADY_TIME))
+        self.get_logger().info(sc.robot_section.describe())
 
     # --- set-up ------------------------------------------------------------------------
     def _declare(self, name: str, default: Any, description: str) -> Any:
-        return self.declare_parameter(
-            name, default, ParameterDescriptor(description=description, read_only=True)).value
+        try:
+            return declare(self, name, default, description, type(default))
+        except ParamError as exc:
+            raise ScenarioError(str(exc)) from None
 
     def _load_scenario(self, source: str) -> Scenario:
         """The scenario with every ``<section>.<key>`` parameter override applied."""
@@ -249,15 +246,9 @@ class SimulatorNode(Node):
         for key, default in _leaves(data).items():
             # Dynamic typing: a wrong type becomes a ScenarioError naming the key, not an
             # rclpy type exception.
-            leaves[key] = self.declare_parameter(key, default, ParameterDescriptor(
-                description=f"scenario value {key}", dynamic_typing=True,
-                read_only=True)).value
-        # A misspelt override would otherwise be ignored silently (rclpy keeps undeclared
-        # overrides without complaint).
-        unknown = sorted(set(self._parameter_overrides) - set(self._parameters))
-        if unknown:
-            raise ScenarioError(f"parameter {unknown[0]}: unknown for monopod_sim (scenario "
-                                f"keys are <section>.<key>, e.g. robot.body_mass_kg)")
+            leaves[key] = declare_raw(self, key, default, f"scenario value {key}",
+                                      read_only=True)
+        refuse_unknown(self, "scenario keys are <section>.<key>, e.g. robot.body_mass_kg")
         return scenario_mod.from_dict({**fixed, **_nest(leaves)})
 
     def _on_command(self, msg: JointState) -> None:
@@ -315,7 +306,8 @@ class SimulatorNode(Node):
         else:
             self._hold_safe(f"no stride-1 command within {self.startup_timeout_s:g} s of start")
 
-    def _publish_diagnostics(self) -> None:
+    def diagnostics(self) -> list[Status]:
+        """This node's health (``/diagnostics`` at 1 Hz, :func:`node_main.attach_diagnostics`)."""
         rate = self._rate.read(time.monotonic())
         name = self.get_name()
         statuses = [
@@ -327,7 +319,7 @@ class SimulatorNode(Node):
                    "holding the safe command" if self._holding_safe else "in force",
                    {"received": self.commands_received, "late": self.late_commands,
                     "safe_holds": self.safe_holds, "liftoffs": self.plant.stride})]
-        self._diag_pub.publish(convert.diagnostics_to_msg(time.time_ns(), statuses))
+        return statuses
 
     # --- publishing --------------------------------------------------------------------
     def _publish(self, seg: Segment, first_tick: int) -> None:

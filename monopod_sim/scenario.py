@@ -26,6 +26,7 @@ from monopod_msgs_py.contact_rule import ContactThresholds
 from monopod_msgs_py.driver import DriverParams
 from monopod_msgs_py.ranges import INT64_MAX, RangeError, bounded, check
 from monopod_msgs_py.robot import RobotParams
+from monopod_msgs_py.robot_section import RobotSection
 from monopod_msgs_py.samples import TargetChange
 from monopod_msgs_py.sensors import SensorNoise
 from monopod_sim import terrain as terrain_mod
@@ -84,10 +85,12 @@ class Scenario:
         """The contact rule of the motor driver and the controller: the scenario's
         ``thresholds`` section, or (none given) the rule scaled to the robot's weight and
         force-sensor noise (:meth:`ContactThresholds.for_robot`)."""
-        if self.thresholds is not None:
-            return self.thresholds
-        return ContactThresholds.for_robot(self.robot.total_mass_kg, self.gravity_mps2,
-                                           self.sensors.force_std_N)
+        return self.robot_section.contact_thresholds
+
+    @property
+    def robot_section(self) -> RobotSection:
+        """The robot-and-contact section every node of this run reads."""
+        return RobotSection(self.robot, self.gravity_mps2, self.sensors, self.thresholds)
 
     def plant_params(self) -> PlantParams:
         """The plant's parameters."""

@@ -17,21 +17,20 @@ Run: ``python -m monopod_viz.node --ros-args -p robot.body_mass_kg:=4.0`` (conso
 """
 from __future__ import annotations
 
+if __name__ == "__main__":
+    # Run as a process: note SIGINT / SIGTERM before the heavy imports (start-up stops cleanly).
+    from monopod_msgs_py import stop_signals
+    stop_signals.install()
+
 import dataclasses
-import signal
 import sys
 import time
 from pathlib import Path
 from typing import Any
 
-import rclpy
 from geometry_msgs.msg import Point, PointStamped, WrenchStamped
 from nav_msgs.msg import Odometry
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.duration import Duration
-from rclpy.executors import ExternalShutdownException
-from rclpy.signals import SignalHandlerOptions
-from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import String
@@ -39,7 +38,11 @@ from tf2_msgs.msg import TFMessage
 from visualization_msgs.msg import MarkerArray
 
 from monopod_msgs_py import contact_rule, convert, topics
-from monopod_msgs_py.robot import RobotParams
+from monopod_msgs_py.diagnostics import Level, Status
+from monopod_msgs_py.node_main import EXIT_OK, run_node, running, spin
+from monopod_msgs_py.node_params import (ParamError, declare, declare_raw,
+                                         declare_robot_section, refuse_unknown,
+                                         robot_section_from)
 from monopod_bag import cdr
 from monopod_viz import description, kinematics, markers
 from monopod_viz.tf_stream import TfPairer, tf_message
@@ -49,7 +52,6 @@ BODY_TOPICS = (topics.STATE_ESTIMATE.name, topics.GROUND_TRUTH.name)
 WRITER_DEPTH = 1000
 STARTUP_TIMEOUT_S = 60.0     # the simulator's own wait for its subscribers
 MAX_TOUCHDOWNS = 12          # touchdown points drawn (the latest ones)
-EXIT_OK, EXIT_BAD_PARAMETERS = 0, 2
 
 
 class RobotVizNode(Node):
@@ -57,8 +59,11 @@ class RobotVizNode(Node):
 
     Parameters (ROS)
     ----------------
-    robot.<field> : float
-        :class:`~monopod_msgs_py.robot.RobotParams` fields for the generated URDF.
+    robot.*, gravity_mps2, sensors.*, thresholds.* : float
+        The robot-and-contact section (:mod:`monopod_msgs_py.robot_section`): the robot of
+        the generated URDF, and the contact rule the driver and the controller apply
+        (measured touchdown points are drawn at its touchdown ticks); defaults: the Table 2
+        robot on Earth.
     description_file : str
         URDF file to publish instead of the generated one ("" = generate).
     body_topic : str
@@ -68,37 +73,40 @@ class RobotVizNode(Node):
         Marker rate in stamp (sim) time [Hz].
     force_scale_m_per_N : float
         Length of the force arrow per newton [m/N].
-    touchdown_N, liftoff_N : float
-        The contact rule the controller applies (measured touchdown points are drawn at its
-        touchdown ticks).
+    wait_for_tf_subscribers : int
+        Matched ``/tf`` subscriptions (a recorder) to wait for before subscribing to the
+        sensors.
     """
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(NODE_NAME, **kwargs)
-        defaults = RobotParams()
-        values = {f.name: self._param(f"robot.{f.name}", float(getattr(defaults, f.name)),
-                                      f"robot parameter {f.name} for the URDF")
-                  for f in dataclasses.fields(RobotParams)}
-        self.robot = RobotParams(**values)
-        path = self._param("description_file", "", "URDF to publish (empty: generate)")
-        self.body_topic = self._param("body_topic", topics.STATE_ESTIMATE.name,
-                                      "odometry topic for odom -> base_link")
-        rate = self._param("marker_rate_hz", topics.MARKER_RATE_HZ, "marker rate [Hz]")
-        self.force_scale = self._param("force_scale_m_per_N", markers.FORCE_SCALE_M_PER_N,
-                                       "force arrow length per newton [m/N]")
-        default_rule = contact_rule.ContactThresholds()
-        self._thresholds = contact_rule.ContactThresholds(
-            self._param("touchdown_N", default_rule.touchdown_N,
-                        "contact rule: touchdown force (the controller's) [N]"),
-            self._param("liftoff_N", default_rule.liftoff_N,
-                        "contact rule: liftoff force (the controller's) [N]"))
-        if self.body_topic not in BODY_TOPICS:
-            raise ValueError(f"parameter body_topic: one of {', '.join(BODY_TOPICS)}, got "
-                             f"{self.body_topic!r}")
-        if not rate > 0:
-            raise ValueError(f"parameter marker_rate_hz must be > 0, got {rate}")
+        section_values = declare_robot_section(self)
+        path = declare(self, "description_file", "", "URDF to publish (empty: generate)", str)
+        self.body_topic = declare(self, "body_topic", topics.STATE_ESTIMATE.name,
+                                  "odometry topic for odom -> base_link", str,
+                                  lambda v: v in BODY_TOPICS, f"(one of {', '.join(BODY_TOPICS)})")
+        rate = declare(self, "marker_rate_hz", topics.MARKER_RATE_HZ, "marker rate [Hz]",
+                       float, lambda v: 0 < v <= 1e5, "in (0, 100000] Hz")
+        self.force_scale = declare(self, "force_scale_m_per_N", markers.FORCE_SCALE_M_PER_N,
+                                   "force arrow length per newton [m/N]", float,
+                                   lambda v: 0 < v <= 100, "in (0, 100] m/N")
+        self._tf_subscribers = declare(
+            self, "wait_for_tf_subscribers", 0, "matched /tf subscriptions (a recorder) to wait "
+            "for before subscribing to the sensors, which a driver waits for before its first "
+            "tick", int, lambda v: v >= 0, ">= 0")
+        declare_raw(self, "executor", "events", "executor: events or single_threaded")
+        refuse_unknown(self)
+        # The robot's section (its defaults: the Table 2 robot on Earth): the URDF's robot,
+        # and the contact rule the driver and the controller apply.
+        section = robot_section_from(section_values, required=False)
+        self.robot = section.robot
+        self._thresholds = section.contact_thresholds
         self._marker_period_ns = round(1e9 / rate)
-        self.urdf = Path(path).read_text() if path else description.urdf(self.robot)
+        try:
+            self.urdf = Path(path).read_text() if path else description.urdf(self.robot)
+        except OSError as exc:
+            raise ParamError(f"parameter description_file: {exc}") from None
+        self.get_logger().info(section.describe())
 
         self._description_pub = self.create_publisher(
             String, topics.ROBOT_DESCRIPTION.name, topics.ROBOT_DESCRIPTION.qos.profile())
@@ -110,9 +118,6 @@ class RobotVizNode(Node):
         self._marker_pub = self.create_publisher(MarkerArray, topics.ROBOT_MARKERS.name,
                                                  dataclasses.replace(topics.ROBOT_MARKERS.qos,
                                                                      depth=WRITER_DEPTH).profile())
-        self._tf_subscribers = self._param(
-            "wait_for_tf_subscribers", 0, "matched /tf subscriptions (a recorder) to wait for "
-            "before subscribing to the sensors, which a driver waits for before its first tick")
         self._sensor_qos = dataclasses.replace(topics.SENSOR_QOS, depth=1000).profile()
         body = topics.BY_NAME[self.body_topic]
         self.create_subscription(Odometry, body.name, self._on_body, body.qos.profile())
@@ -176,9 +181,14 @@ class RobotVizNode(Node):
         for pub in (self._tf_pub, self._marker_pub):
             pub.wait_for_all_acked(Duration(seconds=2.0))
 
-    def _param(self, name: str, default: Any, text: str) -> Any:
-        return self.declare_parameter(name, default, ParameterDescriptor(
-            description=text, read_only=True)).value
+    def diagnostics(self) -> list[Status]:
+        """This node's health (``/diagnostics`` at 1 Hz): sensor messages taken, transforms
+        published."""
+        return [Status(f"{self.get_name()}: view", Level.OK if self.callbacks else Level.STALE,
+                       f"{self.tf_count} transforms published" if self.callbacks
+                       else "waiting for sensor messages",
+                       {"sensor_messages": self.callbacks, "transforms": self.tf_count,
+                        "touchdowns_measured": len(self._measured)})]
 
     def _publish_poses(self, poses) -> None:
         for pose in poses:
@@ -219,39 +229,25 @@ class RobotVizNode(Node):
                 self.force_scale))
 
 
+def _prepare(node: RobotVizNode) -> None:
+    # Before the node joins its executor, which takes the entities a node has then.
+    node.wait_for_tf_subscribers(stopped=lambda: not running())
+    node.subscribe_sensors()
+
+
+def _spin_and_drain(node: RobotVizNode, executor) -> int:
+    spin(node, executor)
+    node.drain(executor)
+    return EXIT_OK
+
+
 def main(args: list[str] | None = None) -> int:
     """Console script ``monopod_viz``: 0 on a clean stop, 2 on bad parameters.
 
-    SIGINT / SIGTERM are handled here, not by rclpy, so that the node can drain its queues
-    before it exits (:meth:`RobotVizNode.drain`).
+    On SIGINT / SIGTERM the node drains its queues before it exits (:meth:`RobotVizNode.drain`).
     """
-    rclpy.init(args=sys.argv if args is None else args,
-               signal_handler_options=SignalHandlerOptions.NO)
-    stop: list[int] = []
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda number, frame: stop.append(number))
-    node = None
-    executor = EventsExecutor()
-    try:
-        try:
-            node = RobotVizNode()
-        except (ValueError, OSError, rclpy.exceptions.ParameterException) as exc:
-            print(f"{NODE_NAME}: {exc}", file=sys.stderr)
-            return EXIT_BAD_PARAMETERS
-        node.wait_for_tf_subscribers(stopped=lambda: bool(stop))
-        node.subscribe_sensors()
-        executor.add_node(node)
-        while not stop and rclpy.ok():
-            executor.spin_once(timeout_sec=0.1)
-        node.drain(executor)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        executor.shutdown()
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return EXIT_OK
+    return run_node(RobotVizNode, label=NODE_NAME, args=sys.argv if args is None else args,
+                    executor="events", prepare=_prepare, body=_spin_and_drain)
 
 
 if __name__ == "__main__":

@@ -11,8 +11,9 @@ import time
 import pytest
 import yaml
 
-from monopod_bringup import launch, params_files
+from monopod_bringup import graph_nodes, launch, params_files
 from monopod_control.params import from_parameters
+from monopod_msgs_py import robot_section
 from monopod_sim import scenario as scenario_mod
 from monopod_tools import cli
 
@@ -37,19 +38,28 @@ def test_body_file_equals_what_monopod_launch_writes(tmp_path, body):
     sc = scenario_mod.load(preset)
     checked_in = yaml.safe_load((params_files.CONFIG_DIR / f"{body}.yaml").read_text())
     files = launch.write_params(sc, tmp_path, "lockstep", record=False)
-    for node, path in ((launch.CONTROL_NODE, files.control_params),
-                       (launch.DRIVER_NODE, files.driver_params),
-                       (launch.SIM_NODE, files.sim_params)):
-        written = yaml.safe_load(path.read_text())[node]["ros__parameters"]
+    assert set(checked_in) == set(graph_nodes.SECTIONS)
+    wiring = {spec.name: spec.parameters for hardware in graph_nodes.HARDWARE_CHOICES
+              for spec in graph_nodes.graph_nodes(hardware, record=False)}
+    for node in graph_nodes.SECTIONS:
+        written = yaml.safe_load(files.params_file(node).read_text())[node]["ros__parameters"]
         mine = checked_in[node]["ros__parameters"]
         if node == launch.SIM_NODE:
             # launch names its copy of the scenario, the file names the preset
             assert scenario_mod.load(written.pop("scenario")) == sc
             assert mine.pop("scenario") == preset
-        assert mine == written, node
+        # launch adds the graph's wiring, which the launch file passes after the file
+        assert {k: v for k, v in written.items() if k not in wiring.get(node, {})} == mine, node
+        assert {k: written[k] for k in wiring.get(node, {})} == wiring.get(node, {}), node
     control = from_parameters(checked_in[launch.CONTROL_NODE]["ros__parameters"])
     assert control.gravity_mps2 == sc.gravity_mps2 and control.robot == sc.robot
-    assert control.thresholds == sc.contact_thresholds
+    assert control.contact_thresholds == sc.contact_thresholds
+    # One robot-and-contact section, the same keys and values in every node's section.
+    section = robot_section.to_parameters(sc.robot_section)
+    for node in (launch.CONTROL_NODE, launch.DRIVER_NODE, launch.VIZ_NODE):
+        mine = checked_in[node]["ros__parameters"]
+        assert {k: mine[k] for k in section} == section, node
+        assert not any(k.startswith("thresholds.") for k in mine), node   # derived
 
 
 def _controller(tmp_path, *ros_args: str, run_s: float | None = None):

@@ -102,7 +102,7 @@ def test_colcon_build_installs_executables_launch_and_config(tmp_path, symlink):
     run = subprocess.run([str(lib / "monopod_driver"), "--ros-args"], env=ros_env,
                          capture_output=True, text=True, timeout=120)
     assert run.returncode == 2, run.stderr
-    assert run.stderr.strip().startswith("monopod_driver: parameter robot.body_mass_kg: "
+    assert run.stderr.strip().startswith("monopod_driver: parameter gravity_mps2: "
                                          "required"), run.stderr
     share = prefix / "share" / "monopod"
     assert (share / "package.xml").is_file()
@@ -122,7 +122,7 @@ def test_launch_file_arguments_all_have_defaults():
     declared = [n for n in ast.walk(tree) if isinstance(n, ast.Call)
                 and getattr(n.func, "id", "") == "DeclareLaunchArgument"]
     names = {n.args[0].value for n in declared}
-    assert names == {"hardware", "params_file", "record", "bag"}
+    assert names == {"hardware", "params_file", "record", "bag", "foxglove"}
     for call in declared:
         assert any(k.arg == "default_value" for k in call.keywords), call.args[0].value
 
@@ -138,6 +138,10 @@ def test_launch_nodes_by_hardware(tmp_path):
     mock = graph_nodes.graph_nodes("mock", record=False)
     assert [n.executable for n in mock] == ["monopod_viz", "monopod_control", "monopod_driver"]
     assert mock[-1].parameters == {"wait_for_subscribers": 2}
+    live = graph_nodes.graph_nodes("sim", record=True, foxglove=True)
+    assert [n.executable for n in live] == ["monopod_record", "monopod_viz", "monopod_foxglove",
+                                            "monopod_control", "monopod_sim"]
+    assert live[-1].parameters == {"wait_for_subscribers": 4}
     # Every executable the launch file can start is installed.
     assert {n.executable for n in sim + mock} <= EXECUTABLES
     with pytest.raises(ValueError, match="hardware:=real"):

@@ -4,7 +4,6 @@ monopod_sim:
   ros__parameters:
     scenario: crater-earth
     mode: lockstep
-    wait_for_subscribers: 2
 monopod_control:
   ros__parameters:
     controller.algorithm: xmp
@@ -46,12 +45,6 @@ monopod_control:
     controller.raibert.height_gain_Nm_per_m: 30.0
     controller.raibert.touchdown_angle_min_rad: -0.17453292519943295
     controller.raibert.touchdown_angle_max_rad: 0.5235987755982988
-    controller.estimator.force_std_N: 0.2
-    controller.estimator.leg_angle_resolution_rad: 0.0003834951969714103
-    controller.estimator.leg_length_resolution_m: 1.0e-05
-    controller.estimator.leg_angle_rate_std_radps: 0.01
-    controller.estimator.leg_length_rate_std_mps: 0.001
-    controller.estimator.accel_std_mps2: 0.05
     controller.estimator.accel_sampling_std_mps2: 0.5
     controller.estimator.accel_bias_std_mps2: 0.02
     controller.estimator.accel_bias_walk_mps2_per_sqrt_s: 0.0001
@@ -86,27 +79,6 @@ monopod_control:
     robot.leg_damping_Ns_per_m: 3.0
     robot.torque_limit_Nm: 10.0
     gravity_mps2: 9.81
-    thresholds.touchdown_N: 5.0
-    thresholds.liftoff_N: 2.5
-    initial.t: 0.0
-    initial.x: 0.0
-    initial.y: 0.32
-    initial.vx: 0.6
-    initial.vy: 0.0
-    initial.in_contact: false
-    sensor_rate_hz: 1000.0
-monopod_driver:
-  ros__parameters:
-    hardware: mock
-    gravity_mps2: 9.81
-    robot.body_mass_kg: 4.0
-    robot.foot_mass_kg: 0.5
-    robot.leg_rest_length_m: 0.3
-    robot.leg_stiffness_N_per_m: 12000.0
-    robot.leg_damping_Ns_per_m: 3.0
-    robot.torque_limit_Nm: 10.0
-    driver.kp_Nm_per_rad: 144.0
-    driver.kd_Nms_per_rad: 4.8
     sensors.rate_hz: 1000.0
     sensors.force_std_N: 0.2
     sensors.leg_angle_resolution_rad: 0.0003834951969714103
@@ -117,6 +89,53 @@ monopod_driver:
     sensors.accel_bias_max_mps2: 0.02
     sensors.gyro_std_radps: 0.005
     sensors.gyro_bias_max_radps: 0.001
+    initial.t: 0.0
+    initial.x: 0.0
+    initial.y: 0.32
+    initial.vx: 0.6
+    initial.vy: 0.0
+    initial.in_contact: false
+monopod_driver:
+  ros__parameters:
+    hardware: mock
+    robot.body_mass_kg: 4.0
+    robot.foot_mass_kg: 0.5
+    robot.leg_rest_length_m: 0.3
+    robot.leg_stiffness_N_per_m: 12000.0
+    robot.leg_damping_Ns_per_m: 3.0
+    robot.torque_limit_Nm: 10.0
+    gravity_mps2: 9.81
+    sensors.rate_hz: 1000.0
+    sensors.force_std_N: 0.2
+    sensors.leg_angle_resolution_rad: 0.0003834951969714103
+    sensors.leg_length_resolution_m: 1.0e-05
+    sensors.leg_angle_rate_std: 0.01
+    sensors.leg_length_rate_std: 0.001
+    sensors.accel_std_mps2: 0.05
+    sensors.accel_bias_max_mps2: 0.02
+    sensors.gyro_std_radps: 0.005
+    sensors.gyro_bias_max_radps: 0.001
+    driver.kp_Nm_per_rad: 144.0
+    driver.kd_Nms_per_rad: 4.8
     mock.height_m: 0.32
     mock.speed_mps: 0.6
     duration_s: 30.0
+monopod_viz:
+  ros__parameters:
+    robot.body_mass_kg: 4.0
+    robot.foot_mass_kg: 0.5
+    robot.leg_rest_length_m: 0.3
+    robot.leg_stiffness_N_per_m: 12000.0
+    robot.leg_damping_Ns_per_m: 3.0
+    robot.torque_limit_Nm: 10.0
+    gravity_mps2: 9.81
+    sensors.rate_hz: 1000.0
+    sensors.force_std_N: 0.2
+    sensors.leg_angle_resolution_rad: 0.0003834951969714103
+    sensors.leg_length_resolution_m: 1.0e-05
+    sensors.leg_angle_rate_std: 0.01
+    sensors.leg_length_rate_std: 0.001
+    sensors.accel_std_mps2: 0.05
+    sensors.accel_bias_max_mps2: 0.02
+    sensors.gyro_std_radps: 0.005
+    sensors.gyro_bias_max_radps: 0.001
