@@ -159,6 +159,17 @@ class Graph:
         ``record_topics`` limits the recording to these topics (default: all of the contract);
         ``foxglove_port`` starts the Foxglove bridge on that port.
         """
+        self.files.heartbeat_dir.mkdir(parents=True, exist_ok=True)
+        self.files.sim_status.unlink(missing_ok=True)
+        for role, cmd in self.commands(record, record_topics, foxglove_port).items():
+            # Own session: a terminal's Ctrl-C reaches only us, and we stop the nodes in order.
+            self.processes[role] = subprocess.Popen(cmd, env=self.env, start_new_session=True,
+                                                    **popen)
+
+    def commands(self, record: bool, record_topics: Sequence[str] = (),
+                 foxglove_port: int | None = None) -> dict[str, list[str]]:
+        """The command line of each node, by role, in start order (:meth:`start`); fills
+        :attr:`names`."""
         f = self.files
         specs = graph_nodes.graph_nodes(self.hardware, record, str(f.bag),
                                         foxglove=foxglove_port is not None)
@@ -169,8 +180,7 @@ class Graph:
                  "foxglove": {"port": foxglove_port},
                  "simulator": {"status_file": str(f.sim_status.resolve())}
                  if self.hardware == "sim" else {}}
-        f.heartbeat_dir.mkdir(parents=True, exist_ok=True)
-        f.sim_status.unlink(missing_ok=True)
+        commands = {}
         for spec in specs:
             args = ["--params-file", str(f.params_file(spec.name))] if spec.uses_params_file \
                 else []
@@ -179,10 +189,8 @@ class Graph:
             for name, value in given.items():
                 args += ["-p", f"{name}:={_ros_value(value)}"]
             self.names[spec.role] = spec.name
-            # Own session: a terminal's Ctrl-C reaches only us, and we stop the nodes in order.
-            self.processes[spec.role] = subprocess.Popen(node_command(spec.module, *args),
-                                                         env=self.env, start_new_session=True,
-                                                         **popen)
+            commands[spec.role] = node_command(spec.module, *args)
+        return commands
 
     def wait(self, timeout_s: float | None = None) -> int:
         """Wait for the simulator to exit; its exit code."""

@@ -135,7 +135,17 @@ CONTROL_PARAMS = [
     ("gravity_mps2:=1.0e6", "gravity_mps2: must be in (0, 30] m/s^2"),
     ("robot.body_mass_kg:=-1.0", "robot.body_mass_kg: must be in (0, 1000] kg"),
     ("controller.xmp.speed_target_mps:=50.0", "speed 50 m/s exceeds"),
-    ("sensor_rate_hz:=.nan", "sensor_rate_hz: must be in [10, 100000] Hz, got nan"),
+    ("sensors.rate_hz:=.nan", "sensors.rate_hz: must be in [10, 100000] Hz, got nan"),
+    # rcl drops a -p whose type differs from the params file's: these ran on the file's g
+    ("gravity_mps2:=banana", "parameter gravity_mps2: expected a number, got 'banana'"),
+    ("gravity_mps2:=moon", "parameter gravity_mps2: expected a number, got 'moon'"),
+    ("robot.body_mass_kg:='four'", "parameter robot.body_mass_kg: expected a number, got 'four'"),
+    ("controller.xmp.com_refinement:=1", "controller.xmp.com_refinement: expected a boolean"),
+    ("controller.algorithm:=mpc", "controller.algorithm: must be one of xmp, raibert, got 'mpc'"),
+    ("controller.estimator.sink_exponent:=0.0", "controller.estimator.sink_exponent: must be in "
+                                                "(0, 10], got 0.0"),
+    ("time_base.max_gap_s:=-1.0", "time_base.max_gap_s: must be in (0, 3600] s, got -1.0"),
+    ("estimate_rate_hz:=fast", "parameter estimate_rate_hz: expected a number, got 'fast'"),
 ]
 
 
@@ -157,6 +167,41 @@ def test_bad_controller_parameter(tmp_path, param, key):
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and key in lines[0] and "Traceback" not in result.stderr, \
         result.stderr
+
+
+DRIVER_PARAMS = [
+    ("gravity_mps2:=banana", "parameter gravity_mps2: expected a number, got 'banana'"),
+    ("robot.body_mass_kg:='four'", "parameter robot.body_mass_kg: expected a number, got 'four'"),
+    ("sensors.force_std_N:=-1.0", "parameter sensors.force_std_N: must be in [0, 100] N"),
+    ("thresholds.touchdown_N:=2.0", "thresholds: contact thresholds need 0 < liftoff_N <= "
+                                    "touchdown_N"),
+]
+
+
+@pytest.mark.parametrize("param, key", DRIVER_PARAMS, ids=[p for p, _ in DRIVER_PARAMS])
+def test_bad_driver_parameter(tmp_path, param, key):
+    mars = Path(launch.__file__).parent / "config" / "mars.yaml"
+    result = _node(tmp_path, launch.DRIVER_MODULE, "--params-file", str(mars), "-p",
+                   f"{launch.DRIVER_NODE}:{param}")
+    assert result.returncode == 2, result.stderr
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and key in lines[0] and "Traceback" not in result.stderr, \
+        result.stderr
+
+
+@pytest.mark.parametrize("module, node", [(launch.CONTROL_MODULE, launch.CONTROL_NODE),
+                                          (launch.DRIVER_MODULE, launch.DRIVER_NODE),
+                                          (launch.VIZ_MODULE, launch.VIZ_NODE)])
+def test_misspelt_key_in_a_params_file_is_named_as_unknown(tmp_path, module, node):
+    mars = (Path(launch.__file__).parent / "config" / "mars.yaml").read_text()
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(mars.replace("    robot.body_mass_kg:", "    robot.body_mas_kg:"))
+    result = _node(tmp_path, module, "--params-file", str(bad))
+    assert result.returncode == 2, result.stderr
+    assert result.stderr.strip().splitlines() == [
+        f"{node}: parameter robot.body_mas_kg: unknown for {node}"
+        + (" (see share/monopod/config/mars.yaml for every parameter)"
+           if node == launch.CONTROL_NODE else "")], result.stderr
 
 
 @pytest.mark.parametrize("module", [launch.SIM_MODULE, launch.CONTROL_MODULE])

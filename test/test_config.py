@@ -1,7 +1,9 @@
-"""Self-contained configuration: the checked-in params files per body, and a controller node
-that refuses to run without its robot, refuses unknown parameters and logs what it runs."""
+"""Self-contained configuration: the checked-in params files per body, a controller node that
+refuses to run without its robot, refuses unknown parameters and logs what it runs, and one
+robot-and-contact section that every node (simulator, controller, driver, viz) runs with."""
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import os
 import signal
@@ -12,10 +14,12 @@ import pytest
 import yaml
 
 from monopod_bringup import graph_nodes, launch, params_files
+from monopod_control.estimator import EstimatorConfig
 from monopod_control.params import from_parameters
 from monopod_msgs_py import robot_section
 from monopod_sim import scenario as scenario_mod
 from monopod_tools import cli
+from processes import stop
 
 _BASE = int(os.environ.get("MONOPOD_GRAPH_DOMAIN_BASE", "40"))
 _DOMAINS = itertools.cycle(range(_BASE + 15, _BASE + 20))
@@ -102,3 +106,82 @@ def test_controller_logs_its_configuration(tmp_path):
     for part in (f"g={sc.gravity_mps2:g} m/s^2", f"robot M={sc.robot.body_mass_kg:g} kg",
                  f"contact {th.touchdown_N:.4g}/{th.liftoff_N:.4g} N"):
         assert part in line, (part, line)
+
+
+# -- one robot-and-contact section: what every node logs it runs with -------------------------
+
+SECTION_NODES = {launch.SIM_NODE: launch.SIM_MODULE, launch.CONTROL_NODE: launch.CONTROL_MODULE,
+                 launch.DRIVER_NODE: launch.DRIVER_MODULE, launch.VIZ_NODE: launch.VIZ_MODULE}
+
+
+def _logged_sections(tmp_path, params: dict[str, str]) -> dict[str, dict]:
+    """Start each node of ``params`` (node -> params file) at once; the robot section each
+    logs at start (the nodes are stopped once they have logged it)."""
+    procs = {}
+    for node, path in params.items():
+        log = tmp_path / f"{node}.log"
+        env = launch.graph_env(next(_DOMAINS), tmp_path / node)
+        procs[node] = (subprocess.Popen(launch.node_command(SECTION_NODES[node], "--params-file",
+                                                            str(path)),
+                                        env=env, stdout=log.open("w"), stderr=subprocess.STDOUT),
+                       log)
+    logged: dict[str, dict] = {}
+    deadline = time.monotonic() + 120.0
+    try:
+        while len(logged) < len(procs) and time.monotonic() < deadline:
+            for node, (proc, log) in procs.items():
+                record = next((r for r in map(robot_section.parse_log_line,
+                                              log.read_text().splitlines()) if r), None)
+                if record is not None:
+                    logged[node] = record
+                else:
+                    assert proc.poll() is None, (node, log.read_text())
+            time.sleep(0.2)
+    finally:
+        for proc, _ in procs.values():
+            stop(proc, 30.0)
+    assert set(logged) == set(procs), {n: log.read_text() for n, (_, log) in procs.items()}
+    return logged
+
+
+@pytest.mark.parametrize("body", sorted(params_files.BODIES))
+def test_every_node_runs_the_robot_section_of_its_config(tmp_path, body):
+    config = params_files.CONFIG_DIR / f"{body}.yaml"
+    logged = _logged_sections(tmp_path, {node: str(config) for node in SECTION_NODES})
+    expected = params_files.scenario_mod.load(params_files.BODIES[body]).robot_section
+    for node, record in logged.items():
+        assert record == expected.log_record(), node
+        assert record["contact.origin"] == "derived", node
+
+
+def test_explicit_thresholds_and_sensor_model_reach_every_node(tmp_path):
+    text = (scenario_mod.preset_text("crater-moon")
+            + "thresholds: {touchdown_N: 3.5, liftoff_N: 1.5}\n"
+            + "sensors: {force_std_N: 0.5, accel_std_mps2: 0.08}\n")
+    (tmp_path / "moon.yaml").write_text(text)
+    sc = scenario_mod.load(tmp_path / "moon.yaml")
+    files = launch.write_params(sc, tmp_path / "out", record=False)
+    logged = _logged_sections(tmp_path, {node: str(files.params_file(node))
+                                         for node in SECTION_NODES})
+    for node, record in logged.items():
+        assert record == sc.robot_section.log_record(), node
+        assert (record["contact.touchdown_N"], record["contact.liftoff_N"],
+                record["contact.origin"]) == (3.5, 1.5, "explicit"), node
+        assert record["sensors.force_std_N"] == 0.5, node
+
+
+def test_the_estimator_weighs_with_the_scenario_sensor_model(tmp_path):
+    from monopod_bringup.setups import controller_setup
+    base = scenario_mod.load("crater-moon")
+    noisy = base.replace(sensors=dataclasses.replace(base.sensors, force_std_N=0.5,
+                                                     leg_angle_rate_std=0.02))
+    estimator = controller_setup(noisy).controller.estimator
+    assert (estimator.force_std_N, estimator.leg_angle_rate_std_radps) == (0.5, 0.02)
+    # the derived contact rule follows the noise floor: 6 sigma of the force noise
+    assert controller_setup(noisy).contact_thresholds.touchdown_N == pytest.approx(3.0)
+    # the default sensor model gives the estimator its defaults (default runs unchanged)
+    assert controller_setup(base).controller.estimator == EstimatorConfig()
+    (tmp_path / "bad.yaml").write_text("controller: {kind: xmp, estimator: {force_std_N: 0.3}}\n")
+    with pytest.raises(scenario_mod.ScenarioError,
+                       match="controller.estimator.force_std_N: .*set sensors.force_std_N"):
+        controller_setup(scenario_mod.load(tmp_path / "bad.yaml"))
