@@ -15,7 +15,6 @@ On a real ROS 2 install ``launch/monopod.launch.py`` (installed as
 """
 from __future__ import annotations
 
-import dataclasses
 import os
 import random
 import signal

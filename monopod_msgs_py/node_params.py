@@ -25,15 +25,14 @@ import yaml
 from rcl_interfaces.msg import ParameterDescriptor
 
 from monopod_msgs_py import yaml12
-from monopod_msgs_py.ranges import RANGE_KEY, Choice, Range, RangeError, check_value, coerce
+from monopod_msgs_py.ranges import KIND_NAMES, Choice, Range, RangeError, check_value, coerce
 
 
 class ParamError(ValueError):
     """A node argument or parameter is wrong; ``str()`` is one line for the user."""
 
 
-_TYPE_NAMES = {bool: "a boolean (true/false)", int: "an integer", float: "a number",
-               str: "a string", list: "a list of strings"}
+_TYPE_NAMES = {**KIND_NAMES, list: "a list of strings"}
 
 _COMMAND_LINE: list[tuple[str | None, str, Any]] = []
 """``-p [NODE:]NAME:=VALUE`` of the ROS arguments given to :func:`init_ros`, in order."""

@@ -132,8 +132,9 @@ def range_of(cls: type, name: str) -> Range | None:
                 None)
 
 
-_KIND_NAMES = {bool: "a boolean (true/false)", int: "an integer", float: "a number",
-               str: "a string"}
+KIND_NAMES = {bool: "a boolean (true/false)", int: "an integer", float: "a number",
+              str: "a string"}
+"""How a value of each type is named in messages (``expected a number, got 'banana'``)."""
 
 
 def coerce(key: str, value: Any, kind: type) -> Any:
@@ -148,12 +149,14 @@ def coerce(key: str, value: Any, kind: type) -> Any:
     RangeError
         ``gravity_mps2: expected a number, got 'banana'``.
     """
-    ok = (isinstance(value, bool) if kind is bool
-          else isinstance(value, kind) and not isinstance(value, bool) if kind is int
-          else isinstance(value, (int, float)) and not isinstance(value, bool) if kind is float
-          else isinstance(value, kind))
+    if kind is float:
+        ok = isinstance(value, (int, float)) and not isinstance(value, bool)
+    elif kind is int:
+        ok = isinstance(value, int) and not isinstance(value, bool)
+    else:
+        ok = isinstance(value, kind)
     if not ok:
-        raise RangeError(key, f"expected {_KIND_NAMES.get(kind, kind.__name__)}, got {value!r}")
+        raise RangeError(key, f"expected {KIND_NAMES.get(kind, kind.__name__)}, got {value!r}")
     return float(value) if kind is float else value
 
 

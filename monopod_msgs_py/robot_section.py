@@ -15,7 +15,6 @@ none; without them every node derives the same rule in one function
 from __future__ import annotations
 
 import json
-import math
 from dataclasses import dataclass, field
 from typing import Any, Mapping
 
@@ -61,10 +60,9 @@ class RobotSection:
     def log_record(self) -> dict[str, Any]:
         """What a node logs: every parameter, and the contact rule in force with its origin."""
         rule = self.contact_thresholds
-        record = {k: v for k, v in to_parameters(self).items()}
-        record.update({"contact.touchdown_N": rule.touchdown_N, "contact.liftoff_N": rule.liftoff_N,
-                       "contact.origin": "derived" if self.thresholds is None else "explicit"})
-        return record
+        return {**to_parameters(self), "contact.touchdown_N": rule.touchdown_N,
+                "contact.liftoff_N": rule.liftoff_N,
+                "contact.origin": "derived" if self.thresholds is None else "explicit"}
 
     def describe(self) -> str:
         """One log line: ``robot section: {...}`` (JSON, floats in full)."""
@@ -73,9 +71,8 @@ class RobotSection:
 
 def to_parameters(section: RobotSection) -> dict[str, float]:
     """The section as flat ROS parameters (thresholds only when explicit)."""
-    out = {key: float(value) for key, value in flatten(RobotSection, "", section).items()
-           if value is not None}
-    return out
+    return {key: float(value) for key, value in flatten(RobotSection, "", section).items()
+            if value is not None}
 
 
 def parameter_names() -> list[str]:
@@ -95,8 +92,3 @@ def parse_log_line(line: str) -> dict[str, Any] | None:
     if at < 0:
         return None
     return json.loads(line[at + len(LOG_PREFIX):])
-
-
-def is_set(value: Any) -> bool:
-    """Whether a parameter value was given (not None or NaN)."""
-    return value is not None and not (isinstance(value, float) and math.isnan(value))

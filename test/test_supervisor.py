@@ -32,15 +32,12 @@ def _graph(procs):
 @pytest.mark.parametrize("role, name", [("viz", "monopod_viz"), ("recorder", "monopod_recorder")])
 def test_a_node_that_never_beats_is_hung_after_the_start_up_deadline(tmp_path, processes, role,
                                                                    name):
-    for other, node in _graph(processes).names.items():
-        if other != role:
-            (tmp_path / node).touch()
+    for node in _graph(processes).names.values():
+        if node != name:
+            (tmp_path / node).touch()            # the others beat
     watch = supervisor.Supervisor(_graph(processes), tmp_path, hang_timeout_s=30.0,
                                   startup_timeout_s=1.0)
     assert watch._problem(role) is None           # within the deadline: still starting
-    for node in _graph(processes).names.values():
-        if node != name:
-            (tmp_path / node).touch()
     time.sleep(1.2)
     problem = watch.watch(timeout_s=5.0)
     assert problem is not None and problem.startswith(f"{name} ({role}) hung: no heartbeat")
