@@ -3,29 +3,30 @@
 It runs the body-state estimator on every tick, finds the touchdown and liftoff ticks from the
 contact column (the contact rule the motor driver applies to the same samples), logs each
 stance, measures each touchdown ground point (eqs 18-19), and at every liftoff tick asks the
-stride policy (x-MP or the Raibert baseline) for the next stride's command. All per-tick work
-is vectorised over a batch and every decision depends only on the logged arrays, so feeding
-ticks one at a time or in batches gives bit-identical results.
+stride policy (x-MP or the Raibert baseline) for the next stride's command. All of that runs
+as one compiled loop per batch (:mod:`monopod_control.tick_loop`, x-MP's decision included);
+this facade turns its output into commands and records. Every decision depends only on the
+logged arrays, so feeding ticks one at a time or in batches gives bit-identical results.
 """
 from __future__ import annotations
 
 import logging
-from collections import deque
 from dataclasses import dataclass, field, replace
 from typing import Any, Callable, Protocol
 
 import numpy as np
 
+from monopod_control import tick_loop as loop
 from monopod_control.decision import StrideContext, StridePolicy, Targets
 from monopod_control.feasibility import GaitLimits, gait_limits
-from monopod_control.estimator import BodyEstimator, EstimatorConfig
+from monopod_control.estimator import N_OUTPUT, BodyEstimator, EstimatorConfig
 from monopod_control.raibert import RaibertConfig, RaibertPolicy
-from monopod_control.stance_log import StanceLog, stance_rows
-from monopod_control.touchdown import GroundPoint, ground_point
-from monopod_control.xmp import XmpConfig, XmpPolicy
+from monopod_control.stance_log import N_COLUMNS, StanceLog
+from monopod_control.touchdown import GroundPoint
+from monopod_control.xmp import XmpConfig, XmpPolicy, log_dict
 from monopod_msgs_py.contact_rule import ContactThresholds
 from monopod_msgs_py.robot import RobotParams
-from monopod_msgs_py.samples import COL, StateEstimate, StrideCommand
+from monopod_msgs_py.samples import COL, N_SENSOR_FIELDS, StateEstimate, StrideCommand
 
 # The stride policies by ``ControllerConfig.algorithm``. A new kind of controller is added in
 # this file: its config class as a field of ControllerConfig (the scenario's
@@ -37,8 +38,8 @@ POLICIES: dict[str, Callable[[ControllerConfig, RobotParams, float], StridePolic
 ALGORITHMS = tuple(POLICIES)
 _LOG = logging.getLogger("monopod_control")
 # Columns of the estimator output (see :class:`StateEstimator`).
-EST_BODY, EST_FOOT, EST_FOOT_VEL, EST_CONTACT = slice(0, 4), slice(4, 8), slice(6, 8), 8
-GROUND_POINTS_KEPT = 2   # eq 20 needs the last two touchdown points
+EST_BODY, EST_FOOT = slice(0, 4), slice(4, 8)
+STANCE_ROWS = 1024   # stance-log rows allocated at first (grown when a stance is longer)
 
 
 class StateEstimator(Protocol):
@@ -110,6 +111,10 @@ def make_policy(config: ControllerConfig, robot: RobotParams,
 class Controller:
     """Per-run controller state; build with :func:`make_controller`.
 
+    The per-tick work is one compiled call per batch (:mod:`monopod_control.tick_loop`); this
+    class holds its flat state, turns its output into commands and log records, and serves a
+    policy without a kernel (the Raibert baseline) at the loop's edge.
+
     Parameters
     ----------
     config : ControllerConfig
@@ -143,26 +148,44 @@ class Controller:
         if problem is not None:
             raise ValueError(problem)
         self._effective = self._targets         # the commanded targets within the gait limits
-        self._active_targets = self._targets  # what the policy aims at, ramped toward them
         self.infeasible: list[dict[str, Any]] = []   # clamped target changes
         self._initial = initial
         self._initial_command: StrideCommand | None = None
-        self._estimate = initial
-        self._in_contact = bool(initial.in_contact)
-        self._stride = 1                      # the stride whose flight is under way at t0
-        self._ground_points: deque[GroundPoint] = deque(maxlen=GROUND_POINTS_KEPT)
-        self._touchdown_point: GroundPoint | None = None   # of the stance under way
-        self._last_command: StrideCommand | None = None
-        self._grazes = 0
-        self._stance_chunks: list[np.ndarray] = []
-        self._foot_velocity_td = np.zeros(2)
-        self._last_foot_velocity = np.array([initial.vx, initial.vy])
-        self.stride_log: list[dict[str, Any]] = []
+        self._initial_ground = GroundPoint(initial.x, config.initial_ground_height_m)
+        cs = np.zeros(loop.N_STATE)
+        cs[loop.C_IN_CONTACT] = bool(initial.in_contact)
+        cs[loop.C_STRIDE] = 1                      # the stride whose flight is under way at t0
+        cs[loop.C_LAST_FV_X], cs[loop.C_LAST_FV_Y] = initial.vx, initial.vy
+        # what the policy aims at, ramped toward the effective targets
+        cs[loop.C_ACTIVE_SPEED] = self._targets.speed_mps
+        cs[loop.C_ACTIVE_CLEARANCE] = self._targets.clearance_m
+        self._state = cs
+        self._write_targets()
+        kernel_policy = isinstance(self._policy, XmpPolicy)
+        self._constants = np.array([config.min_stance_s, config.max_speed_step_mps,
+                                    config.max_clearance_step_m, initial.x,
+                                    config.initial_ground_height_m, kernel_policy],
+                                   dtype=np.float64)
+        if kernel_policy:
+            self._policy_state, self._policy_params = self._policy.state, self._policy.params
+        else:
+            self._policy_state = self._policy_params = np.zeros(0)
+        self._log_row = np.zeros(loop.N_LOG_ROW)
+        self._stance = np.empty((STANCE_ROWS, N_COLUMNS))
+        self._est = np.empty((0, N_OUTPUT))
+        self._estimator_kernel = (self._estimator.kernel_arguments()
+                                  if isinstance(self._estimator, BodyEstimator) else None)
+        self._stride_log: list[dict[str, Any]] = []
+        self._kernel_rows: list[np.ndarray] = []   # x-MP log rows not yet made dicts
 
     @property
     def estimate(self) -> StateEstimate:
         """Latest body-state estimate."""
-        return self._estimate
+        cs = self._state
+        if not cs[loop.C_HAS_ESTIMATE]:
+            return self._initial
+        t, x, y, vx, vy, contact = cs[loop.C_EST_T:loop.C_EST_CONTACT + 1].tolist()
+        return StateEstimate(t, x, y, vx, vy, contact > 0.5)
 
     @property
     def targets(self) -> Targets:
@@ -173,6 +196,15 @@ class Controller:
     def effective_targets(self) -> Targets:
         """The objectives within the gait limits (equal to :attr:`targets` when feasible)."""
         return self._effective
+
+    @property
+    def stride_log(self) -> list[dict[str, Any]]:
+        """One record per decided stride (the facade's fields, then the policy's log)."""
+        if self._kernel_rows:
+            for row in self._kernel_rows:
+                self._stride_log.append(self._record(row, log_dict(row[loop.N_RECORD:])))
+            self._kernel_rows = []
+        return self._stride_log
 
     def set_targets(self, speed_mps: float | None = None,
                     clearance_m: float | None = None) -> str | None:
@@ -189,17 +221,25 @@ class Controller:
         problem = self.limits.check(self._targets.speed_mps, self._targets.clearance_m)
         self._effective = Targets(*self.limits.clamp(self._targets.speed_mps,
                                                      self._targets.clearance_m))
+        self._write_targets()
         if problem is not None:
+            t = self.estimate.t
             self.infeasible.append({
-                "t": self._estimate.t, "reason": problem,
+                "t": t, "reason": problem,
                 "commanded": {"speed_mps": self._targets.speed_mps,
                               "clearance_m": self._targets.clearance_m},
                 "effective": {"speed_mps": self._effective.speed_mps,
                               "clearance_m": self._effective.clearance_m}})
             _LOG.warning("infeasible target change at t = %.3f s: %s; using %.3f m/s, %.3f m",
-                         self._estimate.t, problem, self._effective.speed_mps,
-                         self._effective.clearance_m)
+                         t, problem, self._effective.speed_mps, self._effective.clearance_m)
         return problem
+
+    def _write_targets(self) -> None:
+        cs = self._state
+        cs[loop.C_COMMANDED_SPEED] = self._targets.speed_mps
+        cs[loop.C_COMMANDED_CLEARANCE] = self._targets.clearance_m
+        cs[loop.C_EFFECTIVE_SPEED] = self._effective.speed_mps
+        cs[loop.C_EFFECTIVE_CLEARANCE] = self._effective.clearance_m
 
     def _limits_at(self, clearance_m: float) -> GaitLimits:
         cfg = self.config
@@ -210,101 +250,100 @@ class Controller:
         """Command of stride 1 at t0 from the release state (computed once)."""
         if self._initial_command is None:
             ini = self._initial
-            body = np.array([ini.x, ini.y, ini.vx, ini.vy])
+            body = np.array([ini.x, ini.y, ini.vx, ini.vy], dtype=np.float64)
             foot = body - np.array([0.0, self.robot.leg_rest_length_m, 0.0, 0.0])
-            self._initial_command = self._decide(1, ini.t, body, foot, None)
+            event = loop.decide(self._state, self._constants, self._policy_state,
+                                self._policy_params, 1.0, float(ini.t), body, foot,
+                                self._stance[:0], False, self._log_row)
+            self._initial_command = self._command(event, float(ini.t), body, foot)
         return self._initial_command
 
     def process(self, ticks: np.ndarray) -> list[StrideCommand]:
         """Consume sensor ticks; return one command per liftoff tick among them."""
-        ticks = np.atleast_2d(np.asarray(ticks, dtype=np.float64))
-        if ticks.shape[0] == 0:
+        ticks = np.ascontiguousarray(np.atleast_2d(ticks), dtype=np.float64)
+        n = ticks.shape[0]
+        if n == 0:
             return []
-        est = np.asarray(self._estimator.update(ticks), dtype=np.float64)
-        contact = est[:, EST_CONTACT] > 0.5
-        previous = np.concatenate(([self._in_contact], contact[:-1]))
-        switches = np.flatnonzero(contact != previous)
+        cs = self._state
+        needed = int(cs[loop.C_STANCE_N]) + n
+        if needed > self._stance.shape[0]:
+            grown = np.empty((max(needed, 2 * self._stance.shape[0]), N_COLUMNS))
+            grown[:self._stance.shape[0]] = self._stance
+            self._stance = grown
+        args = (cs, self._constants, self._stance, self._policy_state, self._policy_params,
+                self._log_row)
+        kernel = self._estimator_kernel
+        if kernel is not None:
+            if ticks.shape[1] != N_SENSOR_FIELDS:
+                raise ValueError(f"ticks must have {N_SENSOR_FIELDS} columns, got "
+                                 f"{ticks.shape}")
+            if self._est.shape[0] < n:
+                self._est = np.empty((max(n, 2 * self._est.shape[0]), N_OUTPUT))
+            est = self._est[:n]
+        else:
+            est = np.ascontiguousarray(self._estimator.update(ticks), dtype=np.float64)
         commands = []
         start = 0
-        for i in switches:
-            if self._in_contact:                       # stance [start, i) ends at liftoff i
-                self._stance_chunks.append(stance_rows(ticks[start:i], est[start:i]))
-                commands.append(self._on_liftoff(ticks[i], est[i]))
-            else:                                      # touchdown tick i
-                self._on_touchdown(ticks[i], est[i],
-                                   est[i - 1, EST_FOOT_VEL] if i > 0 else self._last_foot_velocity)
-            self._in_contact = not self._in_contact
-            start = i
-        if self._in_contact:
-            self._stance_chunks.append(stance_rows(ticks[start:], est[start:]))
-        self._last_foot_velocity = est[-1, EST_FOOT_VEL].copy()
-        last = est[-1]
-        self._estimate = StateEstimate(float(ticks[-1, COL["t"]]), float(last[0]),
-                                       float(last[1]), float(last[2]), float(last[3]),
-                                       bool(contact[-1]))
+        while start < n:
+            if kernel is not None:
+                start, event = loop.process(ticks, *kernel, est, start, *args)
+            else:
+                start, event = loop.walk(ticks, est, start, *args)
+            if event == loop.END:
+                break
+            i = int(cs[loop.C_DECISION_TICK])
+            commands.append(self._command(event, float(ticks[i, COL["t"]]), est[i, EST_BODY],
+                                          est[i, EST_FOOT]))
         return commands
 
-    def _on_touchdown(self, tick: np.ndarray, est: np.ndarray,
-                      foot_velocity_before: np.ndarray) -> None:
-        self._touchdown_point = ground_point(float(est[0]), float(est[1]),
-                                             float(tick[COL["leg_length"]]),
-                                             float(tick[COL["leg_angle"]]))   # eqs 18-19
-        self._foot_velocity_td = np.array(foot_velocity_before, dtype=np.float64)
-        self._stance_chunks = []
+    def _command(self, event: int, t: float, body: np.ndarray,
+                 foot: np.ndarray) -> StrideCommand:
+        """The command the loop's ``event`` at ``t`` calls for (deciding here for a Python
+        policy, from the decision tick's body and foot estimates)."""
+        cs = self._state
+        if event == loop.DECIDE_IN_PYTHON:
+            self._decide_here(t, body, foot)
+        elif event == loop.DECIDED:
+            self._kernel_rows.append(self._log_row.copy())
+        t, stride, gamma, tau = cs[loop.C_CMD_T:loop.C_CMD_TAU + 1].tolist()
+        return StrideCommand(t, int(stride), gamma, tau)
 
-    def _on_liftoff(self, tick: np.ndarray, est: np.ndarray) -> StrideCommand:
-        t = float(tick[COL["t"]])
-        rows = np.vstack(self._stance_chunks)
-        self._stance_chunks = []
-        if self._touchdown_point is None:
-            log = None                  # released in contact: no touchdown was measured
-        else:
-            log = StanceLog(rows, self._foot_velocity_td, t)
-            if log.duration < self.config.min_stance_s and self._last_command is not None:
-                self._grazes += 1
-                self._touchdown_point = None
-                return replace(self._last_command, t=t)
-            self._ground_points.append(self._touchdown_point)
-            self._touchdown_point = None
-        self._stride += 1
-        return self._decide(self._stride, t, est[EST_BODY].copy(), est[EST_FOOT].copy(), log)
-
-    def _ramped_targets(self) -> Targets:
-        """The active targets moved one bounded step toward the commanded ones."""
-        def toward(now: float, goal: float, step: float) -> float:
-            return now + min(step, max(-step, goal - now))
-        cfg, now, goal = self.config, self._active_targets, self._effective
-        return Targets(toward(now.speed_mps, goal.speed_mps, cfg.max_speed_step_mps),
-                       toward(now.clearance_m, goal.clearance_m, cfg.max_clearance_step_m))
-
-    def _decide(self, stride: int, t: float, body: np.ndarray, foot: np.ndarray,
-                stance: StanceLog | None) -> StrideCommand:
-        self._active_targets = self._ramped_targets()
-        ctx = StrideContext(stride, t, body, foot, self._active_targets,
-                            tuple(self._ground_points),
-                            GroundPoint(self._initial.x, self.config.initial_ground_height_m),
-                            stance, self._grazes)
+    def _decide_here(self, t: float, body: np.ndarray, foot: np.ndarray) -> None:
+        """The decision the loop left to the (Python) policy, recorded like the kernel's."""
+        cs = self._state
+        has_stance = bool(cs[loop.C_HAS_STANCE])
+        stride = int(cs[loop.C_STRIDE])
+        stance = None
+        if has_stance:
+            rows = self._stance[:int(cs[loop.C_STANCE_N])].copy()
+            stance = StanceLog(rows, cs[loop.C_FV_TD_X:loop.C_FV_TD_Y + 1].copy(), t)
+        n_points = int(cs[loop.C_N_POINTS])
+        points = tuple(GroundPoint(*cs[loop.C_P0_X + 2 * j:loop.C_P0_X + 2 * j + 2].tolist())
+                       for j in range(n_points))
+        targets = Targets(cs[loop.C_ACTIVE_SPEED].item(), cs[loop.C_ACTIVE_CLEARANCE].item())
+        ctx = StrideContext(stride, t, body.copy(), foot.copy(), targets, points,
+                            self._initial_ground, stance, int(cs[loop.C_GRAZES]))
         decision = self._policy.decide(ctx)
-        measured = self._ground_points[-1] if stance is not None else None
-        self.stride_log.append({
-            "stride": stride, "t_decision": t, "algorithm": self.config.algorithm,
-            "gamma_td": decision.touchdown_angle, "tau_s": decision.stance_torque,
-            "speed_target": self._active_targets.speed_mps,
-            "clearance_target": self._active_targets.clearance_m,
-            "speed_command": self._targets.speed_mps,
-            "clearance_command": self._targets.clearance_m,
-            "speed_effective": self._effective.speed_mps,
-            "clearance_effective": self._effective.clearance_m,
-            "measured_td_x": measured.x if measured else float("nan"),
-            "measured_td_y": measured.y if measured else float("nan"),
-            "stance_duration": stance.duration if stance is not None else float("nan"),
-            "grazes": self._grazes,
-            **decision.log,
-        })
-        self._grazes = 0
-        self._last_command = StrideCommand(t, stride, decision.touchdown_angle,
-                                           decision.stance_torque)
-        return self._last_command
+        loop.record_decision(cs, float(stride), t, float(decision.touchdown_angle),
+                             float(decision.stance_torque), has_stance, self._log_row)
+        self.stride_log.append(self._record(self._log_row, decision.log))
+
+    def _record(self, row: np.ndarray, decision_log: dict[str, Any]) -> dict[str, Any]:
+        """A stride's log record from its row (:data:`tick_loop.RECORD_FIELDS`) and the
+        policy's log."""
+        (stride, t, gamma, tau, speed_target, clearance_target, speed_command,
+         clearance_command, speed_effective, clearance_effective, measured_x, measured_y,
+         stance_duration, grazes) = row[:loop.N_RECORD].tolist()
+        return {
+            "stride": int(stride), "t_decision": t, "algorithm": self.config.algorithm,
+            "gamma_td": gamma, "tau_s": tau,
+            "speed_target": speed_target, "clearance_target": clearance_target,
+            "speed_command": speed_command, "clearance_command": clearance_command,
+            "speed_effective": speed_effective, "clearance_effective": clearance_effective,
+            "measured_td_x": measured_x, "measured_td_y": measured_y,
+            "stance_duration": stance_duration, "grazes": int(grazes),
+            **decision_log,
+        }
 
 
 def make_controller(config: ControllerConfig, robot: RobotParams, gravity_mps2: float,

@@ -100,16 +100,28 @@ def identify(log: StanceLog, contact: GroundPoint, robot: RobotParams,
     options : IdentificationOptions
         Guards.
     """
-    if len(log.rows) < options.min_samples:
-        return nominal_model(robot)
-    k, b = robot.leg_stiffness_N_per_m, robot.leg_damping_Ns_per_m
-    k_fit, e_leg, e_ground, rate_sq = _stance_integrals(
-        log.rows, contact.x, contact.y, k, b, robot.leg_rest_length_m)
+    *values, identified = identify_kernel(
+        np.ascontiguousarray(log.rows, dtype=np.float64), float(contact.x), float(contact.y),
+        robot.leg_stiffness_N_per_m, robot.leg_damping_Ns_per_m, robot.leg_rest_length_m,
+        robot.foot_mass_kg, np.ascontiguousarray(log.foot_velocity_td, dtype=np.float64),
+        options.min_samples)
+    return EquivalentModel(*values, identified=identified)
+
+
+@njit(cache=True)
+def identify_kernel(rows, cx, cy, k, b, rest, foot_mass, foot_velocity_td, min_samples):
+    """:func:`identify` on the stance rows and the touchdown point ``(cx, cy)``.
+
+    Returns ``(k', b', E_b, E_g, E_arrest, identified)``; too few rows give the nominal model.
+    """
+    if rows.shape[0] < min_samples:
+        return k, b, 0.0, 0.0, 0.0, False
+    k_fit, e_leg, e_ground, rate_sq = _stance_integrals(rows, cx, cy, k, b, rest)
     k_eq = k_fit if math.isfinite(k_fit) and k_fit > 0.0 else k
-    e_arrest = 0.5 * robot.foot_mass_kg * float(np.dot(log.foot_velocity_td,
-                                                       log.foot_velocity_td))
+    # np.dot as numpy's (both BLAS ddot: one fused multiply-add, not the plain sum)
+    e_arrest = 0.5 * foot_mass * np.dot(foot_velocity_td, foot_velocity_td)
     b_eq = max(0.0, (e_leg + e_ground - e_arrest) / rate_sq) if rate_sq > 0.0 else b
-    return EquivalentModel(k_eq, b_eq, e_leg, e_ground, e_arrest, identified=True)
+    return k_eq, b_eq, e_leg, e_ground, e_arrest, True
 
 
 @njit(cache=True)

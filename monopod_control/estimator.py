@@ -546,8 +546,14 @@ class BodyEstimator:
         if ticks.shape[1] != N_SENSOR_FIELDS:
             raise ValueError(f"ticks must have {N_SENSOR_FIELDS} columns, got {ticks.shape}")
         out = np.empty((ticks.shape[0], N_OUTPUT))
-        _run(ticks, self._X, self._P, self._aux, self._k, self._initial, out)
+        _run(ticks, *self.kernel_arguments(), out)
         return out
+
+    def kernel_arguments(self) -> tuple[np.ndarray, ...]:
+        """``(X, P, aux, k, initial)``: the arguments of the estimator kernel after the ticks
+        and before the output, views of this estimator's state (for a compiled caller such
+        as :func:`monopod_control.tick_loop.process`; :meth:`update` is the same call)."""
+        return self._X, self._P, self._aux, self._k, self._initial
 
     @property
     def state(self) -> StateEstimate:

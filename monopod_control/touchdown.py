@@ -7,6 +7,10 @@ desired apex height of the next stride is the commanded clearance above the pred
 touchdown point (eq 24).
 
 Point states are ``(4,)`` float arrays ``[x, y, vx, vy]`` in the world frame (x forward, y up).
+
+Each equation is one numba kernel on plain floats (``*_kernel``, the single definition the
+compiled controller loop :mod:`monopod_control.tick_loop` calls); the functions with named
+types around them are for Python callers.
 """
 from __future__ import annotations
 
@@ -14,6 +18,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from monopod_msgs_py.robot import RobotParams
 
@@ -58,8 +63,15 @@ def ground_point(x_body: float, y_body: float, leg_length: float,
     leg_length, leg_angle : float
         Encoder leg length l_td [m] and leg angle gamma_td [rad] at that tick.
     """
-    return GroundPoint(x_body + leg_length * math.sin(leg_angle),
-                       y_body - leg_length * math.cos(leg_angle))
+    return GroundPoint(*ground_point_kernel(float(x_body), float(y_body), float(leg_length),
+                                            float(leg_angle)))
+
+
+@njit(cache=True)
+def ground_point_kernel(x_body, y_body, leg_length, leg_angle):
+    """:func:`ground_point` as ``(x, y)``."""
+    return (x_body + leg_length * math.sin(leg_angle),
+            y_body - leg_length * math.cos(leg_angle))
 
 
 def slope_estimate(previous: GroundPoint | None, last: GroundPoint | None,
@@ -74,18 +86,33 @@ def slope_estimate(previous: GroundPoint | None, last: GroundPoint | None,
     """
     if previous is None or last is None:
         return 0.0
-    dx = last.x - previous.x
+    return chord_slope_kernel(previous.x, previous.y, last.x, last.y, min_dx_m, max_slope_rad)
+
+
+@njit(cache=True)
+def chord_slope_kernel(x_prev, y_prev, x_last, y_last, min_dx_m, max_slope_rad):
+    """:func:`slope_estimate` of two points that exist."""
+    dx = x_last - x_prev
     if abs(dx) < min_dx_m:
         return 0.0
-    phi = math.atan((last.y - previous.y) / dx)
+    phi = math.atan((y_last - y_prev) / dx)
     return min(max(phi, -max_slope_rad), max_slope_rad)
 
 
 def center_of_mass(body: np.ndarray, foot: np.ndarray, robot: RobotParams) -> np.ndarray:
     """CoM state ``[x, y, vx, vy]`` of body + foot; it is exactly ballistic in flight."""
-    mass_m, mass_f = robot.body_mass_kg, robot.foot_mass_kg
-    return (mass_m * np.asarray(body, dtype=np.float64)
-            + mass_f * np.asarray(foot, dtype=np.float64)) / (mass_m + mass_f)
+    return center_of_mass_kernel(np.asarray(body, dtype=np.float64),
+                                 np.asarray(foot, dtype=np.float64), robot.body_mass_kg,
+                                 robot.foot_mass_kg)
+
+
+@njit(cache=True)
+def center_of_mass_kernel(body, foot, mass_m, mass_f):
+    """:func:`center_of_mass` of two ``(4,)`` arrays and the two masses."""
+    out = np.empty(4)
+    for i in range(4):
+        out[i] = (mass_m * body[i] + mass_f * foot[i]) / (mass_m + mass_f)
+    return out
 
 
 def com_leg_length(robot: RobotParams) -> float:
@@ -123,11 +150,21 @@ def predict_touchdown(com: np.ndarray, leg_angle: float, ground: GroundPoint,
         g [m/s^2].
     """
     x, y, vx, vy = (float(v) for v in com)
+    x_td, y_td, t_flight, flagged = touchdown_kernel(
+        x, y, vx, vy, float(leg_angle), float(ground.x), float(ground.y), float(slope_rad),
+        float(leg_length_com), float(gravity_mps2))
+    return TouchdownPrediction(x_td, y_td, t_flight, flagged)
+
+
+@njit(cache=True)
+def touchdown_kernel(x, y, vx, vy, leg_angle, ground_x, ground_y, slope_rad, leg_length_com,
+                     gravity_mps2):
+    """:func:`predict_touchdown` as ``(x_td, y_td, flight_time, flagged)``."""
     s = math.tan(slope_rad)
     dx_foot = leg_length_com * math.sin(leg_angle)
     dy_foot = leg_length_com * math.cos(leg_angle)
     b_coef = vy - s * vx
-    c0 = y - dy_foot - ground.y - s * (x + dx_foot - ground.x)
+    c0 = y - dy_foot - ground_y - s * (x + dx_foot - ground_x)
     disc = b_coef * b_coef + 2.0 * gravity_mps2 * c0
     flagged = disc < 0.0
     if flagged:
@@ -135,8 +172,8 @@ def predict_touchdown(com: np.ndarray, leg_angle: float, ground: GroundPoint,
     else:
         t_flight = (b_coef + math.sqrt(disc)) / gravity_mps2
     x_td = x + vx * t_flight + dx_foot                      # eq 22
-    y_td = ground.y + s * (x_td - ground.x)                 # eq 23
-    return TouchdownPrediction(x_td, y_td, t_flight, flagged)
+    y_td = ground_y + s * (x_td - ground_x)                 # eq 23
+    return x_td, y_td, t_flight, flagged
 
 
 def apex_from_liftoff(com: np.ndarray, robot: RobotParams,
@@ -145,12 +182,19 @@ def apex_from_liftoff(com: np.ndarray, robot: RobotParams,
 
     ``h = y_cm + max(vy_cm, 0)^2 / (2 g) + m L / (M + m)``, ``v = vx_cm``.
     """
-    vy = max(float(com[3]), 0.0)
-    return (float(com[1]) + vy * vy / (2.0 * gravity_mps2)
-            + robot.foot_mass_kg * robot.leg_rest_length_m / robot.total_mass_kg,
-            float(com[2]))
+    return apex_kernel(float(com[1]), float(com[2]), float(com[3]), robot.foot_mass_kg,
+                       robot.leg_rest_length_m, robot.total_mass_kg, float(gravity_mps2))
 
 
+@njit(cache=True)
+def apex_kernel(com_y, com_vx, com_vy, foot_mass, rest_length, total_mass, gravity_mps2):
+    """:func:`apex_from_liftoff` of the CoM's y, vx, vy."""
+    vy = max(com_vy, 0.0)
+    return (com_y + vy * vy / (2.0 * gravity_mps2) + foot_mass * rest_length / total_mass,
+            com_vx)
+
+
+@njit(cache=True)
 def desired_apex_height(clearance_m: float, ground_y: float) -> float:
     """Desired body apex height h_des = dh_cl,des + y_gnd,td^j (eq 24) [m]."""
     return clearance_m + ground_y

@@ -13,16 +13,18 @@ microseconds.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from numba import njit
 
 from monopod_control.decision import StrideContext, StrideDecision
-from monopod_control.equivalent import (EquivalentModel, IdentificationOptions, StrideOptions,
-                                        identify, nominal_model, stride)
-from monopod_control.touchdown import (apex_from_liftoff, center_of_mass, com_leg_length,
-                                       desired_apex_height, predict_touchdown, slope_estimate)
+from monopod_control.equivalent import (IdentificationOptions, StrideOptions, identify_kernel,
+                                        stride)
+from monopod_control.stance_log import N_COLUMNS
+from monopod_control.touchdown import (apex_kernel, center_of_mass_kernel, chord_slope_kernel,
+                                       com_leg_length, desired_apex_height, touchdown_kernel)
 from monopod_msgs_py.robot import RobotParams
 
 # Exit codes of the shooting solver.
@@ -292,19 +294,313 @@ def solve_shooting(gamma0, tau0, gamma_min, gamma_max, tau_max, h_target, v_targ
     return g, t, math.sqrt(cost), it, code
 
 
-@dataclass(frozen=True)
-class _Decision:
-    """What the next decision needs to know about this one."""
+# The policy's state between decisions: one flat float64 array (slots below), so the compiled
+# controller loop (monopod_control.tick_loop) decides in place and a copy is an array copy.
+(S_BIAS_H, S_BIAS_V, S_HAS_PREV, S_PREV_GAMMA, S_PREV_TAU, S_PREV_COM_X, S_PREV_COM_Y,
+ S_PREV_COM_VX, S_PREV_COM_VY, S_PREV_H_DES, S_PREV_V_DES, S_HAS_MODEL, S_MODEL_K, S_MODEL_B,
+ S_SLOPE, S_SLOPE_VAR, S_HEIGHT_VAR, S_CHORD_MEAN, S_CHORD_VAR, S_CHORD_COV, S_HAS_CHORD_LAST,
+ S_CHORD_LAST) = range(22)
+N_STATE = 22
 
-    gamma: float
-    tau: float
-    com: np.ndarray        # CoM state the stride was predicted from
-    h_des: float           # eq 24 target (without bias)
-    v_des: float
+# Slots of the parameter vector (robot, gravity and XmpConfig; flags as 0/1; ``*_ON`` = 0 for
+# an option set to None).
+(P_M, P_MF, P_L, P_K, P_B, P_G, P_LC, P_TORQUE, P_GAMMA_MIN, P_GAMMA_MAX, P_BIAS_APEX_ERROR,
+ P_BIAS_GAIN, P_BIAS_LIM_H, P_BIAS_LIM_V, P_COM_REFINEMENT, P_SLOPE_MIN_DX, P_SLOPE_LIMIT,
+ P_DROP_ON, P_DROP, P_RATIO_ON, P_RATIO, P_SLOPE_FILTER, P_SLOPE_RATE_VAR, P_PERSISTENCE,
+ P_HEIGHT_VAR_MIN, P_GATE, P_OVER_APEX, P_H_SCALE, P_V_SCALE, P_MAX_ITER, P_TOL, P_FD_GAMMA,
+ P_FD_TAU, P_DAMPING, P_DAMPING_INC, P_STEP, P_MAX_STANCE, P_MIN_LEG, P_LIFTOFF_ITER,
+ P_MIN_SAMPLES, P_TWO) = range(41)
+N_PARAMS = 41
+
+# What a decision logs (StrideDecision.log), in this order; the kernel writes them as floats.
+LOG_FIELDS: tuple[str, ...] = (
+    "predicted_td_x", "predicted_td_y", "predicted_flight_time", "flagged", "slope_est",
+    "h_des", "h_aim", "h_target", "v_target", "bias_h", "bias_v", "apex_h_est", "apex_vx_est",
+    "k_eq", "b_eq", "E_leg_damping", "E_ground", "E_foot_arrest", "model_identified",
+    "solver_residual", "solver_iterations", "solver_status")
+N_LOG = len(LOG_FIELDS)
+(L_TD_X, L_TD_Y, L_FLIGHT, L_FLAGGED, L_SLOPE, L_H_DES, L_H_AIM, L_H_TARGET, L_V_TARGET,
+ L_BIAS_H, L_BIAS_V, L_APEX_H, L_APEX_V, L_K, L_B, L_E_LEG, L_E_GROUND, L_E_ARREST,
+ L_IDENTIFIED, L_RESIDUAL, L_ITERATIONS, L_STATUS) = range(N_LOG)
+_LOG_TYPES = {"flagged": bool, "model_identified": bool, "solver_iterations": int}
+
+
+def log_dict(row: np.ndarray) -> dict[str, Any]:
+    """A decision's log row as StrideDecision.log (booleans, counts and the status named)."""
+    out: dict[str, Any] = {}
+    for name, value in zip(LOG_FIELDS, row.tolist()):
+        out[name] = _LOG_TYPES.get(name, float)(value)
+    out["solver_status"] = SOLVER_STATUS[int(row[L_STATUS])]
+    return out
+
+
+def policy_params(config: XmpConfig, robot: RobotParams, gravity_mps2: float) -> np.ndarray:
+    """The parameter vector of :func:`decide_kernel`."""
+    cfg, so, st = config, config.solver, config.stride
+    p = np.zeros(N_PARAMS)
+    p[P_M], p[P_MF], p[P_L] = robot.body_mass_kg, robot.foot_mass_kg, robot.leg_rest_length_m
+    p[P_K], p[P_B] = robot.leg_stiffness_N_per_m, robot.leg_damping_Ns_per_m
+    p[P_G], p[P_LC] = gravity_mps2, com_leg_length(robot)
+    p[P_TORQUE] = cfg.torque_limit(robot)
+    p[P_GAMMA_MIN], p[P_GAMMA_MAX] = cfg.touchdown_angle_min_rad, cfg.touchdown_angle_max_rad
+    p[P_BIAS_APEX_ERROR] = cfg.bias_mode == "apex_error"
+    p[P_BIAS_GAIN] = cfg.bias_gain
+    p[P_BIAS_LIM_H], p[P_BIAS_LIM_V] = cfg.bias_limit_height_m, cfg.bias_limit_speed_mps
+    p[P_COM_REFINEMENT] = cfg.com_refinement
+    p[P_SLOPE_MIN_DX], p[P_SLOPE_LIMIT] = cfg.slope_min_dx_m, cfg.slope_limit_rad
+    p[P_DROP_ON] = cfg.max_apex_drop_m is not None
+    p[P_DROP] = cfg.max_apex_drop_m or 0.0
+    p[P_RATIO_ON] = cfg.model_max_ratio_step is not None
+    p[P_RATIO] = cfg.model_max_ratio_step or 0.0
+    p[P_SLOPE_FILTER], p[P_SLOPE_RATE_VAR] = cfg.slope_filter, cfg.slope_rate_var_per_m
+    p[P_PERSISTENCE] = cfg.slope_persistence
+    p[P_HEIGHT_VAR_MIN] = cfg.ground_height_sigma_m ** 2
+    p[P_GATE], p[P_OVER_APEX] = cfg.slope_gate_sigma, cfg.clearance_over_apex_ground
+    p[P_H_SCALE], p[P_V_SCALE] = so.height_scale_m, so.speed_scale_mps
+    p[P_MAX_ITER], p[P_TOL] = so.max_iterations, so.tolerance
+    p[P_FD_GAMMA], p[P_FD_TAU] = so.fd_step_angle_rad, so.fd_step_torque_Nm
+    p[P_DAMPING], p[P_DAMPING_INC] = so.initial_damping, so.max_damping_increases
+    p[P_STEP], p[P_MAX_STANCE], p[P_MIN_LEG] = st.step_s, st.max_stance_s, st.min_leg_fraction
+    p[P_LIFTOFF_ITER] = st.liftoff_iterations
+    p[P_MIN_SAMPLES] = cfg.identification.min_samples
+    # Python's x ** 2 is libm's pow, which is not always x * x: the kernel squares by pow
+    # with a run-time exponent (a literal 2 compiles to x * x)
+    p[P_TWO] = 2.0
+    return p
+
+
+def initial_state(config: XmpConfig) -> np.ndarray:
+    """The policy state before the first decision."""
+    s = np.zeros(N_STATE)
+    s[S_SLOPE_VAR] = config.slope_limit_rad ** 2
+    s[S_HEIGHT_VAR] = config.ground_height_sigma_m ** 2
+    s[S_CHORD_VAR] = (0.5 * config.slope_limit_rad) ** 2
+    s[S_CHORD_COV] = s[S_CHORD_VAR]
+    return s
+
+
+@njit(cache=True)
+def _clip(value, limit):
+    return min(max(value, -limit), limit)
+
+
+@njit(cache=True)
+def _chord_rho(s):
+    """Learnt correlation of successive chord slopes, in [0, 1]."""
+    return min(max(s[S_CHORD_COV] / s[S_CHORD_VAR], 0.0), 1.0)
+
+
+@njit(cache=True)
+def predicted_chord_slope(s, p):
+    """Slope of the coming chord from the current estimate [rad]."""
+    if p[P_PERSISTENCE] == 0.0:
+        return s[S_SLOPE]
+    return s[S_CHORD_MEAN] + _chord_rho(s) * (s[S_SLOPE] - s[S_CHORD_MEAN])
+
+
+@njit(cache=True)
+def _learn_chords(s, p, chord, noise_var):
+    """Running statistics of the measured chord slopes (see ``slope_persistence``)."""
+    rate = CHORD_LEARNING_RATE
+    s[S_CHORD_MEAN] += rate * (chord - s[S_CHORD_MEAN])
+    dev = chord - s[S_CHORD_MEAN]
+    s[S_CHORD_VAR] = max((1.0 - rate) * s[S_CHORD_VAR] + rate * (dev * dev - noise_var),
+                         p[P_HEIGHT_VAR_MIN])
+    if s[S_HAS_CHORD_LAST] != 0.0:
+        s[S_CHORD_COV] = ((1.0 - rate) * s[S_CHORD_COV]
+                          + rate * dev * (s[S_CHORD_LAST] - s[S_CHORD_MEAN]))
+    s[S_CHORD_LAST] = chord
+    s[S_HAS_CHORD_LAST] = 1.0
+
+
+@njit(cache=True)
+def _filtered_slope(s, p, points, n_points, fresh):
+    """Slope filter (see :class:`XmpConfig`), updated with the newest touchdown point
+    (``fresh``: a stance was logged and was not disturbed by a graze)."""
+    if not fresh or n_points < 2:
+        return s[S_SLOPE]
+    dx = points[1, 0] - points[0, 0]
+    if abs(dx) < p[P_SLOPE_MIN_DX]:
+        return s[S_SLOPE]
+    meas = math.atan((points[1, 1] - points[0, 1]) / dx)
+    meas_var = 2.0 * s[S_HEIGHT_VAR] / (dx * dx)
+    prior_var = s[S_SLOPE_VAR] + p[P_SLOPE_RATE_VAR] * abs(dx)
+    prior = s[S_SLOPE]
+    if p[P_PERSISTENCE] != 0.0:
+        rho = _chord_rho(s)
+        prior = predicted_chord_slope(s, p)
+        prior_var = rho * rho * s[S_SLOPE_VAR] + (1.0 - rho * rho) * s[S_CHORD_VAR] \
+            + p[P_SLOPE_RATE_VAR] * abs(dx)
+        _learn_chords(s, p, _clip(meas, p[P_SLOPE_LIMIT]), meas_var)
+    innov_var = prior_var + meas_var
+    innov = meas - prior
+    gate = p[P_GATE] * math.sqrt(innov_var)
+    # adapt the point-height variance to the height innovations (robustly clipped)
+    height_innov = min(abs(innov), gate) * abs(dx)
+    s[S_HEIGHT_VAR] = max(0.9 * s[S_HEIGHT_VAR] + 0.1 * 0.5 * height_innov ** p[P_TWO],
+                          p[P_HEIGHT_VAR_MIN])
+    gain = prior_var / innov_var
+    s[S_SLOPE] = _clip(prior + gain * _clip(innov, gate), p[P_SLOPE_LIMIT])
+    s[S_SLOPE_VAR] = (1.0 - gain) * prior_var
+    return s[S_SLOPE]
+
+
+@njit(cache=True)
+def _neutral_angle(p, stiffness, speed_mps):
+    """Touchdown angle of a symmetric spring-mass stance at this speed [rad]: the leg
+    sweeps ``v T_s`` in the half period ``T_s = pi sqrt(M / k')``, half of it ahead."""
+    half_period = math.pi * math.sqrt(p[P_M] / stiffness)
+    reach = 0.5 * speed_mps * half_period / p[P_L]
+    return math.asin(min(max(reach, -0.5), 0.5))
+
+
+@njit(cache=True)
+def _limited_model(s, p, k_id, b_id, grazes):
+    """The identified k', b' rate-limited (see ``model_max_ratio_step``)."""
+    if p[P_RATIO_ON] == 0.0:
+        return k_id, b_id
+    step = p[P_RATIO]
+    k_new = min(k_id, p[P_K])
+    b_new = b_id
+    if s[S_HAS_MODEL] != 0.0:
+        k0, b0 = s[S_MODEL_K], s[S_MODEL_B]
+        k_new = min(max(k_new, k0 / (1.0 + step)), k0 * (1.0 + step))
+        db = step * b0 + p[P_B]
+        b_new = min(max(b_new, b0 - db), b0 + db)
+        if grazes:
+            k_new, b_new = k0, b0
+    s[S_MODEL_K], s[S_MODEL_B], s[S_HAS_MODEL] = k_new, max(b_new, 0.0), 1.0
+    return s[S_MODEL_K], s[S_MODEL_B]
+
+
+@njit(cache=True)
+def _stride_params(p, com_y, com_vx, com_vy, ground_y, k_eq, b_eq):
+    """Argument pack of the stride kernel after (gamma, tau), see :func:`solve_shooting`."""
+    par = np.empty(13)
+    par[0], par[1], par[2], par[3] = com_y, com_vx, com_vy, ground_y
+    par[4], par[5], par[6], par[7] = k_eq, b_eq, p[P_M], p[P_MF]
+    par[8], par[9], par[10], par[11], par[12] = (p[P_L], p[P_G], p[P_STEP], p[P_MAX_STANCE],
+                                                 p[P_MIN_LEG])
+    return par
+
+
+@njit(cache=True)
+def _update_bias(s, p, fresh, ground_y, k_eq, b_eq, apex_h, apex_v):
+    """Bias correction (spec 4.4): the coming apex is the outcome of the previous command."""
+    if s[S_HAS_PREV] == 0.0:
+        return
+    if p[P_BIAS_APEX_ERROR] == 0.0:        # hindcast
+        if not fresh:
+            return
+        par = _stride_params(p, s[S_PREV_COM_Y], s[S_PREV_COM_VX], s[S_PREV_COM_VY], ground_y,
+                             k_eq, b_eq)
+        out = stride(s[S_PREV_GAMMA], s[S_PREV_TAU], par[0], par[1], par[2], par[3], par[4],
+                     par[5], par[6], par[7], par[8], par[9], par[10], par[11], par[12],
+                     int(p[P_LIFTOFF_ITER]))
+        step_h = (out[0] - apex_h) - s[S_BIAS_H]
+        step_v = (out[1] - apex_v) - s[S_BIAS_V]
+    else:
+        step_h, step_v = s[S_PREV_H_DES] - apex_h, s[S_PREV_V_DES] - apex_v
+    s[S_BIAS_H] = _clip(s[S_BIAS_H] + p[P_BIAS_GAIN] * step_h, p[P_BIAS_LIM_H])
+    s[S_BIAS_V] = _clip(s[S_BIAS_V] + p[P_BIAS_GAIN] * step_v, p[P_BIAS_LIM_V])
+
+
+@njit(cache=True)
+def decide_kernel(s, p, body, foot, speed_target, clearance_target, points, n_points,
+                  initial_ground_x, initial_ground_y, has_stance, rows, foot_velocity_td,
+                  grazes, log):
+    """gamma_td^j and tau_s^j (spec 4.6) on the policy state ``s`` (in place).
+
+    Inputs are :class:`~monopod_control.decision.StrideContext`'s: ``points`` the last
+    ``n_points`` (<= 2) touchdown points ``(x, y)`` oldest first, ``rows`` and
+    ``foot_velocity_td`` the stance log (used when ``has_stance``). Writes ``log``
+    (:data:`LOG_FIELDS`); returns ``(gamma_td, tau_s)``.
+    """
+    fresh = has_stance and grazes == 0
+    # equivalent model of the stance just ended (spec 4.1)
+    if not has_stance:
+        k_eq, b_eq, e_leg, e_ground, e_arrest, identified = p[P_K], p[P_B], 0.0, 0.0, 0.0, False
+    else:
+        k_id, b_id, e_leg, e_ground, e_arrest, identified = identify_kernel(
+            rows, points[n_points - 1, 0], points[n_points - 1, 1], p[P_K], p[P_B], p[P_L],
+            p[P_MF], foot_velocity_td, int(p[P_MIN_SAMPLES]))
+        k_eq, b_eq = _limited_model(s, p, k_id, b_id, grazes)
+    # next touchdown point (eqs 20-23)
+    if n_points > 0:
+        last_x, last_y = points[n_points - 1, 0], points[n_points - 1, 1]
+    else:
+        last_x, last_y = initial_ground_x, initial_ground_y
+    if p[P_SLOPE_FILTER] != 0.0:
+        slope = _filtered_slope(s, p, points, n_points, fresh)
+    elif n_points > 1:
+        slope = chord_slope_kernel(points[0, 0], points[0, 1], points[1, 0], points[1, 1],
+                                   p[P_SLOPE_MIN_DX], p[P_SLOPE_LIMIT])
+    else:
+        slope = 0.0
+    com = center_of_mass_kernel(body, foot, p[P_M], p[P_MF])
+    gamma_prev = s[S_PREV_GAMMA] if s[S_HAS_PREV] != 0.0 else 0.0
+    point, leg = (com, p[P_LC]) if p[P_COM_REFINEMENT] != 0.0 else (body, p[P_L])
+    if p[P_SLOPE_FILTER] != 0.0:
+        slope = predicted_chord_slope(s, p)
+    td_x, td_y, td_time, flagged = touchdown_kernel(point[0], point[1], point[2], point[3],
+                                                    gamma_prev, last_x, last_y, slope, leg,
+                                                    p[P_G])
+    apex_h, apex_v = apex_kernel(com[1], com[2], com[3], p[P_MF], p[P_L], p[P_M] + p[P_MF],
+                                 p[P_G])
+    ground_y = td_y
+    if p[P_OVER_APEX] != 0.0:
+        x_apex = com[0] + com[2] * max(com[3], 0.0) / p[P_G]
+        ground_y += math.tan(slope) * (td_x - x_apex)
+    h_des = desired_apex_height(clearance_target, ground_y)      # eq 24
+    _update_bias(s, p, fresh, points[n_points - 1, 1] if n_points > 0 else 0.0, k_eq, b_eq,
+                 apex_h, apex_v)
+    h_aim = h_des
+    if p[P_DROP_ON] != 0.0:
+        h_aim = max(h_des, apex_h - p[P_DROP])
+    h_target = h_aim + s[S_BIAS_H]
+    v_target = speed_target + s[S_BIAS_V]
+    # 2-D shooting (spec 4.3 A), warm-started from the previous stride; a warm start pinned
+    # at a bound after a disturbed stride can trap the solver in a vault (gamma at its lower
+    # bound) for many strides: a start at the spring-mass gait's neutral angle, no torque,
+    # is tried whenever the warm start does not converge
+    par = _stride_params(p, com[1], com[2], com[3], td_y, k_eq, b_eq)
+    neutral = _neutral_angle(p, k_eq, com[2])
+    has_prev = s[S_HAS_PREV] != 0.0
+    best_g, best_t, best_res, best_it, best_code = 0.0, 0.0, math.inf, 0, MAX_ITERATIONS
+    have_best = False
+    for attempt in range(2):
+        if attempt == 0 and not has_prev:
+            continue
+        gamma0, tau0 = (s[S_PREV_GAMMA], s[S_PREV_TAU]) if attempt == 0 else (neutral, 0.0)
+        g, t, res, it, code = solve_shooting(
+            gamma0, tau0, p[P_GAMMA_MIN], p[P_GAMMA_MAX], p[P_TORQUE], h_target, v_target,
+            p[P_H_SCALE], p[P_V_SCALE], par, int(p[P_LIFTOFF_ITER]), int(p[P_MAX_ITER]),
+            p[P_TOL], p[P_FD_GAMMA], p[P_FD_TAU], p[P_DAMPING], int(p[P_DAMPING_INC]))
+        if not have_best or res < best_res:
+            best_g, best_t, best_res, best_it, best_code = g, t, res, it, code
+            have_best = True
+        if code == CONVERGED:
+            break
+    s[S_PREV_GAMMA], s[S_PREV_TAU], s[S_HAS_PREV] = best_g, best_t, 1.0
+    s[S_PREV_COM_X], s[S_PREV_COM_Y], s[S_PREV_COM_VX], s[S_PREV_COM_VY] = (com[0], com[1],
+                                                                            com[2], com[3])
+    s[S_PREV_H_DES], s[S_PREV_V_DES] = h_des, speed_target
+    log[L_TD_X], log[L_TD_Y], log[L_FLIGHT] = td_x, td_y, td_time
+    log[L_FLAGGED], log[L_SLOPE], log[L_H_DES], log[L_H_AIM] = flagged, slope, h_des, h_aim
+    log[L_H_TARGET], log[L_V_TARGET] = h_target, v_target
+    log[L_BIAS_H], log[L_BIAS_V] = s[S_BIAS_H], s[S_BIAS_V]
+    log[L_APEX_H], log[L_APEX_V], log[L_K], log[L_B] = apex_h, apex_v, k_eq, b_eq
+    log[L_E_LEG], log[L_E_GROUND], log[L_E_ARREST] = e_leg, e_ground, e_arrest
+    log[L_IDENTIFIED], log[L_RESIDUAL] = identified, best_res
+    log[L_ITERATIONS], log[L_STATUS] = best_it, best_code
+    return best_g, best_t
 
 
 class XmpPolicy:
     """x-MP stride decisions for one run (keeps the warm start and the bias correction).
+
+    The decision is :func:`decide_kernel` on the flat :attr:`state`; the controller's compiled
+    loop calls that kernel on the same state.
 
     Parameters
     ----------
@@ -320,201 +616,31 @@ class XmpPolicy:
         self.config = config
         self.robot = robot
         self.gravity = gravity_mps2
-        self._bias_h = 0.0
-        self._bias_v = 0.0
-        self._previous: _Decision | None = None
-        self._model: EquivalentModel | None = None   # rate-limited equivalent model
-        self._slope = 0.0                          # slope filter: estimate [rad],
-        self._slope_var = config.slope_limit_rad ** 2   # its variance,
-        self._height_var = config.ground_height_sigma_m ** 2   # ground-point height variance
-        # chord statistics of this terrain (slope_persistence): mean, variance, lag-1
-        # covariance, and the previous chord
-        self._chord_mean = 0.0
-        self._chord_var = (0.5 * config.slope_limit_rad) ** 2
-        self._chord_cov = self._chord_var
-        self._chord_last: float | None = None
-
-    def _filtered_slope(self, ctx: StrideContext) -> float:
-        """Slope filter (see :class:`XmpConfig`), updated with the newest touchdown point."""
-        cfg, points = self.config, ctx.ground_points
-        if ctx.stance is None or ctx.grazes or len(points) < 2:
-            return self._slope
-        previous, last = points[-2], points[-1]
-        dx = last.x - previous.x
-        if abs(dx) < cfg.slope_min_dx_m:
-            return self._slope
-        meas = math.atan((last.y - previous.y) / dx)
-        meas_var = 2.0 * self._height_var / (dx * dx)
-        prior_var = self._slope_var + cfg.slope_rate_var_per_m * abs(dx)
-        prior = self._slope
-        if cfg.slope_persistence:
-            rho = self._chord_rho()
-            prior = self.predicted_chord_slope()
-            prior_var = rho * rho * self._slope_var + (1.0 - rho * rho) * self._chord_var \
-                + cfg.slope_rate_var_per_m * abs(dx)
-            self._learn_chords(_clip(meas, cfg.slope_limit_rad), meas_var)
-        innov_var = prior_var + meas_var
-        innov = meas - prior
-        gate = cfg.slope_gate_sigma * math.sqrt(innov_var)
-        # adapt the point-height variance to the height innovations (robustly clipped)
-        height_innov = min(abs(innov), gate) * abs(dx)
-        self._height_var = max(0.9 * self._height_var + 0.1 * 0.5 * height_innov ** 2,
-                               cfg.ground_height_sigma_m ** 2)
-        gain = prior_var / innov_var
-        self._slope = _clip(prior + gain * _clip(innov, gate), cfg.slope_limit_rad)
-        self._slope_var = (1.0 - gain) * prior_var
-        return self._slope
-
-    def _learn_chords(self, chord: float, noise_var: float) -> None:
-        """Running statistics of the measured chord slopes (see ``slope_persistence``)."""
-        rate = CHORD_LEARNING_RATE
-        self._chord_mean += rate * (chord - self._chord_mean)
-        dev = chord - self._chord_mean
-        floor = self.config.ground_height_sigma_m ** 2
-        self._chord_var = max((1.0 - rate) * self._chord_var + rate * (dev * dev - noise_var),
-                              floor)
-        if self._chord_last is not None:
-            self._chord_cov = ((1.0 - rate) * self._chord_cov
-                               + rate * dev * (self._chord_last - self._chord_mean))
-        self._chord_last = chord
-
-    def predicted_chord_slope(self) -> float:
-        """Slope of the coming chord from the current estimate [rad]."""
-        if not self.config.slope_persistence:
-            return self._slope
-        return self._chord_mean + self._chord_rho() * (self._slope - self._chord_mean)
-
-    def _chord_rho(self) -> float:
-        """Learnt correlation of successive chord slopes, in [0, 1]."""
-        return min(max(self._chord_cov / self._chord_var, 0.0), 1.0)
-
-    def _neutral_angle(self, model: EquivalentModel, speed_mps: float) -> float:
-        """Touchdown angle of a symmetric spring-mass stance at this speed [rad]: the leg
-        sweeps ``v T_s`` in the half period ``T_s = pi sqrt(M / k')``, half of it ahead."""
-        half_period = math.pi * math.sqrt(self.robot.body_mass_kg / model.stiffness_N_per_m)
-        reach = 0.5 * speed_mps * half_period / self.robot.leg_rest_length_m
-        return math.asin(min(max(reach, -0.5), 0.5))
-
-    def _limited_model(self, model: EquivalentModel, ctx: StrideContext) -> EquivalentModel:
-        """The identified model with k', b' rate-limited (see ``model_max_ratio_step``)."""
-        step, robot = self.config.model_max_ratio_step, self.robot
-        if step is None:
-            return model
-        k_max = robot.leg_stiffness_N_per_m
-        k_new = min(model.stiffness_N_per_m, k_max)
-        b_new = model.damping_Ns_per_m
-        prev = self._model
-        if prev is not None:
-            k0, b0 = prev.stiffness_N_per_m, prev.damping_Ns_per_m
-            k_new = min(max(k_new, k0 / (1.0 + step)), k0 * (1.0 + step))
-            db = step * b0 + robot.leg_damping_Ns_per_m
-            b_new = min(max(b_new, b0 - db), b0 + db)
-        if ctx.grazes and prev is not None:
-            k_new, b_new = prev.stiffness_N_per_m, prev.damping_Ns_per_m
-        self._model = replace(model, stiffness_N_per_m=k_new, damping_Ns_per_m=max(b_new, 0.0))
-        return self._model
-
-    def _params(self, com: np.ndarray, ground_y: float, model: EquivalentModel) -> np.ndarray:
-        """Argument pack of the stride kernel after (gamma, tau), see :func:`solve_shooting`."""
-        robot, st = self.robot, self.config.stride
-        return np.array([com[1], com[2], com[3], ground_y, model.stiffness_N_per_m,
-                         model.damping_Ns_per_m, robot.body_mass_kg, robot.foot_mass_kg,
-                         robot.leg_rest_length_m, self.gravity, st.step_s, st.max_stance_s,
-                         st.min_leg_fraction])
-
-    def _update_bias(self, ctx: StrideContext, com: np.ndarray, model: EquivalentModel,
-                     apex_h: float, apex_v: float) -> None:
-        """Bias correction (spec 4.4): the coming apex is the outcome of the previous command."""
-        cfg, prev = self.config, self._previous
-        if prev is None:
-            return
-        if cfg.bias_mode == "hindcast":
-            if ctx.stance is None or ctx.grazes:
-                return
-            out = stride(prev.gamma, prev.tau,
-                         *self._params(prev.com, ctx.ground_points[-1].y, model),
-                         cfg.stride.liftoff_iterations)
-            step_h = (out[0] - apex_h) - self._bias_h
-            step_v = (out[1] - apex_v) - self._bias_v
-        else:
-            step_h, step_v = prev.h_des - apex_h, prev.v_des - apex_v
-        self._bias_h = _clip(self._bias_h + cfg.bias_gain * step_h, cfg.bias_limit_height_m)
-        self._bias_v = _clip(self._bias_v + cfg.bias_gain * step_v, cfg.bias_limit_speed_mps)
+        self.params = policy_params(config, robot, gravity_mps2)
+        self.state = initial_state(config)
 
     def decide(self, ctx: StrideContext) -> StrideDecision:
         """gamma_td^j and tau_s^j for stride ``ctx.stride`` (spec 4.6)."""
-        cfg, robot, g = self.config, self.robot, self.gravity
-        # equivalent model of the stance just ended (spec 4.1)
-        points = ctx.ground_points
-        if ctx.stance is None:
-            model = nominal_model(robot)
-        else:
-            model = self._limited_model(
-                identify(ctx.stance, points[-1], robot, cfg.identification), ctx)
-        # next touchdown point (eqs 20-23)
-        last = points[-1] if points else ctx.initial_ground
-        if cfg.slope_filter:
-            slope = self._filtered_slope(ctx)
-        else:
-            slope = slope_estimate(points[-2] if len(points) > 1 else None,
-                                   points[-1] if points else None,
-                                   cfg.slope_min_dx_m, cfg.slope_limit_rad)
-        com = center_of_mass(ctx.body, ctx.foot, robot)
-        gamma_prev = self._previous.gamma if self._previous is not None else 0.0
-        point, leg = ((com, com_leg_length(robot)) if cfg.com_refinement else
-                      (np.asarray(ctx.body, dtype=np.float64), robot.leg_rest_length_m))
-        if cfg.slope_filter:
-            slope = self.predicted_chord_slope()
-        td = predict_touchdown(point, gamma_prev, last, slope, leg, g)
-        apex_h, apex_v = apex_from_liftoff(com, robot, g)
-        ground_y = td.y
-        if cfg.clearance_over_apex_ground:
-            x_apex = float(com[0]) + float(com[2]) * max(float(com[3]), 0.0) / g
-            ground_y += math.tan(slope) * (td.x - x_apex)
-        h_des = desired_apex_height(ctx.targets.clearance_m, ground_y)      # eq 24
-        self._update_bias(ctx, com, model, apex_h, apex_v)
-        h_aim = h_des
-        if cfg.max_apex_drop_m is not None:
-            h_aim = max(h_des, apex_h - cfg.max_apex_drop_m)
-        h_target = h_aim + self._bias_h
-        v_target = ctx.targets.speed_mps + self._bias_v
-        # 2-D shooting (spec 4.3 A), warm-started from the previous stride
-        prev = self._previous
-        starts = [(prev.gamma, prev.tau)] if prev is not None else []
-        # a warm start pinned at a bound after a disturbed stride can trap the solver in a
-        # vault (gamma at its lower bound) for many strides: a start at the spring-mass
-        # gait's neutral angle, no torque, is tried whenever the warm start does not converge
-        starts.append((self._neutral_angle(model, com[2]), 0.0))
-        so, st = cfg.solver, cfg.stride
-        par = self._params(com, td.y, model)
-        best = None
-        for gamma0, tau0 in starts:
-            out = solve_shooting(
-                gamma0, tau0, cfg.touchdown_angle_min_rad, cfg.touchdown_angle_max_rad,
-                cfg.torque_limit(robot), h_target, v_target, so.height_scale_m,
-                so.speed_scale_mps, par, st.liftoff_iterations, so.max_iterations,
-                so.tolerance, so.fd_step_angle_rad, so.fd_step_torque_Nm, so.initial_damping,
-                so.max_damping_increases)
-            if best is None or out[2] < best[2]:
-                best = out
-            if out[4] == CONVERGED:
-                break
-        gamma, tau, res, iters, code = best
-        self._previous = _Decision(gamma, tau, com, h_des, ctx.targets.speed_mps)
-        return StrideDecision(gamma, tau, {
-            "predicted_td_x": td.x, "predicted_td_y": td.y,
-            "predicted_flight_time": td.flight_time, "flagged": td.flagged,
-            "slope_est": slope, "h_des": h_des, "h_aim": h_aim, "h_target": h_target, "v_target": v_target,
-            "bias_h": self._bias_h, "bias_v": self._bias_v,
-            "apex_h_est": apex_h, "apex_vx_est": apex_v,
-            "k_eq": model.stiffness_N_per_m, "b_eq": model.damping_Ns_per_m,
-            "E_leg_damping": model.leg_damping_loss_J, "E_ground": model.ground_loss_J,
-            "E_foot_arrest": model.foot_arrest_loss_J, "model_identified": model.identified,
-            "solver_residual": res, "solver_iterations": iters,
-            "solver_status": SOLVER_STATUS[code],
-        })
+        if ctx.stance is not None and not ctx.ground_points:
+            raise ValueError("a stance log needs its touchdown point in ground_points")
+        points = np.zeros((2, 2))
+        kept = ctx.ground_points[-2:]
+        for i, point in enumerate(kept):
+            points[i] = point.x, point.y
+        stance = ctx.stance
+        rows = (np.ascontiguousarray(stance.rows, dtype=np.float64) if stance is not None
+                else np.empty((0, N_COLUMNS)))
+        foot_velocity = (np.ascontiguousarray(stance.foot_velocity_td, dtype=np.float64)
+                         if stance is not None else np.zeros(2))
+        log = np.empty(N_LOG)
+        gamma, tau = decide_kernel(
+            self.state, self.params, np.asarray(ctx.body, dtype=np.float64),
+            np.asarray(ctx.foot, dtype=np.float64), float(ctx.targets.speed_mps),
+            float(ctx.targets.clearance_m), points, len(kept), float(ctx.initial_ground.x),
+            float(ctx.initial_ground.y), stance is not None, rows, foot_velocity,
+            int(ctx.grazes), log)
+        return StrideDecision(gamma, tau, log_dict(log))
 
-
-def _clip(value: float, limit: float) -> float:
-    return min(max(value, -limit), limit)
-
+    def predicted_chord_slope(self) -> float:
+        """Slope of the coming chord from the current estimate [rad]."""
+        return predicted_chord_slope(self.state, self.params)
