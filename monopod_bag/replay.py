@@ -8,27 +8,21 @@ feed it the bag's ticks (:func:`sensor_ticks`) and the commands must equal the r
 """
 from __future__ import annotations
 
-import struct
 from pathlib import Path
 
 import numpy as np
 
-from monopod_bag import BagError, BagReader, cdr
+from monopod_bag import BagError, BagReader
 from monopod_bringup.setups import controller_setup
 from monopod_control.params import ControllerSetup, TargetSchedule
-from monopod_msgs_py import convert, topics
+from monopod_msgs_py import convert, sensor_registry, topics
 from monopod_msgs_py.samples import COL, N_SENSOR_FIELDS, StrideCommand
 from monopod_sim import scenario as scenario_mod
 
-SENSOR_NAMES = tuple(t.name for t in topics.SENSOR_TOPICS)
-# Sensor-tick columns each topic's CDR reader fills, in the order it returns them after the stamp.
-_COLUMNS = {
-    topics.FOOT_FORCE.name: (cdr.wrench, ("force_axial", "force_lateral")),
-    topics.JOINT_STATES.name: (cdr.joint_states, ("leg_angle", "leg_length", "leg_angle_rate",
-                                                  "leg_length_rate")),
-    topics.IMU.name: (cdr.imu, ("accel_x", "accel_z", "gyro_y")),
-}
-_SLOT = {name: i for i, name in enumerate(SENSOR_NAMES)}
+SENSOR_NAMES = tuple(s.topic.name for s in sensor_registry.SENSORS)
+# Per sensor topic: its registry entry, its fixed-layout decoder and its bit in a tick's mask.
+_SENSORS = {s.topic.name: (s, decoder, 1 << i) for i, (s, decoder) in enumerate(
+    zip(sensor_registry.SENSORS, sensor_registry.DECODERS))}
 
 
 def scenario_path(bag: str | Path) -> Path | None:
@@ -44,33 +38,37 @@ def scenario_path(bag: str | Path) -> Path | None:
 def sensor_ticks(reader: BagReader) -> np.ndarray:
     """Every complete sensor tick of a bag as rows of ``SENSOR_FIELDS``, in stamp order.
 
-    A tick missing one of its three messages raises BagError (the controller would see a
+    A tick missing one of its messages (one per registry sensor) raises BagError (the controller would see a
     different stream than the recorded one), except at the end of the bag, where a recorder
     stopped mid-tick: those ticks are dropped.
     """
     rows: dict[int, np.ndarray] = {}
     seen: dict[int, int] = {}
-    try:
-        # Rows are keyed by stamp, so file order will do.
-        for m in reader.raw_messages(SENSOR_NAMES, log_time_order=False):
-            decode, columns = _COLUMNS[m.topic]
-            ns, *values = decode(m.data)
-            row = rows.get(ns)
-            if row is None:
-                row = rows[ns] = np.empty(N_SENSOR_FIELDS)
-                row[COL["t"]] = ns / convert.NS_PER_S    # as convert.msgs_to_tick dates it
-            for name, value in zip(columns, values):
-                row[COL[name]] = value
-            seen[ns] = seen.get(ns, 0) | 1 << _SLOT[m.topic]
-    except (cdr.CdrError, struct.error) as exc:
-        raise BagError(f"{reader.path}: malformed sensor message ({exc})") from None
+    # Rows are keyed by stamp, so file order will do.
+    for m in reader.raw_messages(SENSOR_NAMES, log_time_order=False):
+        sensor, decoder, bit = _SENSORS[m.topic]
+        decoded = decoder.decode(m.data)
+        if decoded is None:            # not the contract's fixed layout: decode it in full
+            try:
+                decoded = convert.sensor_values(sensor, reader.decode(m))
+            except ValueError as exc:
+                raise BagError(f"{reader.path}: malformed sensor message ({exc})") from None
+        ns, values = decoded
+        row = rows.get(ns)
+        if row is None:
+            row = rows[ns] = np.empty(N_SENSOR_FIELDS)
+            row[COL["t"]] = ns / convert.NS_PER_S    # as convert.msgs_to_tick dates it
+        for name, value in zip(sensor.column_names, values):
+            row[COL[name]] = value
+        seen[ns] = seen.get(ns, 0) | bit
     stamps = sorted(rows)
-    complete = [ns for ns in stamps if seen[ns] == 0b111]
+    whole = sensor_registry.COMPLETE_MASK
+    complete = [ns for ns in stamps if seen[ns] == whole]
     if not complete:
         raise BagError(f"{reader.path}: no complete sensor tick (needs {', '.join(SENSOR_NAMES)})")
-    holes = [ns for ns in stamps if ns < complete[-1] and seen[ns] != 0b111]
+    holes = [ns for ns in stamps if ns < complete[-1] and seen[ns] != whole]
     if holes:
-        missing = [name for name in SENSOR_NAMES if not seen[holes[0]] >> _SLOT[name] & 1]
+        missing = [name for name, (_, _, bit) in _SENSORS.items() if not seen[holes[0]] & bit]
         raise BagError(f"{reader.path}: {len(holes)} incomplete sensor ticks, the first at "
                        f"t={holes[0] / 1e9:.3f} s (no {', '.join(missing)})")
     return np.array([rows[ns] for ns in complete])

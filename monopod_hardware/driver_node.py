@@ -39,26 +39,23 @@ import time
 from pathlib import Path
 from typing import Any, Callable
 
-import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
 from rclpy.executors import Executor
 from rclpy.node import Node
-from geometry_msgs.msg import WrenchStamped
-from sensor_msgs.msg import Imu, JointState
 
 from monopod_hardware.interface import HardwareInterface, Reading
 from monopod_hardware.mock_hopper import MockHopper, MockHopperParams
-from monopod_msgs_py import convert, topics
+from monopod_msgs_py import convert, sensor_registry, topics
 from monopod_msgs_py.contact_rule import ContactThresholds
 from monopod_msgs_py.diagnostics import DIAGNOSTICS_PERIOD_S, Level, RateMeter, Status
 from monopod_msgs_py.driver import COMMAND_TIMEOUT_S, DriverLoop, DriverParams
 from monopod_msgs_py.node_main import EXIT_OK, run_node, running, spin_until
 from monopod_msgs_py.node_params import ParamError, console_main, declare
 from monopod_msgs_py.robot import RobotParams
-from monopod_msgs_py.samples import COL, N_SENSOR_FIELDS
+from monopod_msgs_py.samples import COL, N_SENSOR_FIELDS, SENSOR_FIELDS
 from monopod_msgs_py.sensors import SensorNoise
 
 NODE_NAME = "monopod_driver"
@@ -178,11 +175,15 @@ class DriverNode(Node):
         self.law = DriverLoop(gains, thresholds, robot.torque_limit_Nm, timeout)
         self._rng = random.Random(seed + 1)
         self.period_ns = round(1e9 / noise.rate_hz)
+        # Serialized publications of the registry's fixed layouts (no message objects).
         self._pubs = [self.create_publisher(
-            cls, t.name, dataclasses.replace(t.qos, depth=topics.SENSOR_WRITER_DEPTH).profile())
-            for cls, t in zip((WrenchStamped, JointState, Imu), topics.SENSOR_TOPICS)]
-        self.create_subscription(JointState, topics.STRIDE_COMMAND.name, self._on_command,
-                                 topics.STRIDE_COMMAND.qos.profile())
+            s.topic.msg_class(), s.topic.name,
+            dataclasses.replace(s.topic.qos, depth=topics.SENSOR_WRITER_DEPTH).profile())
+            for s in sensor_registry.SENSORS]
+        self._encoder = sensor_registry.TickEncoder()
+        self._late_slot = len(self._pubs) - 1      # the injected late message: the last one
+        self.create_subscription(topics.STRIDE_COMMAND.msg_class(), topics.STRIDE_COMMAND.name,
+                                 self._on_command, topics.STRIDE_COMMAND.qos.profile())
         self._diag_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS.name,
                                                topics.DIAGNOSTICS.qos.profile())
         self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics,
@@ -190,7 +191,7 @@ class DriverNode(Node):
         self._rate = RateMeter(time.monotonic())
         self._origin_ns = 0
         self._tick = -1
-        self._row = np.zeros(N_SENSOR_FIELDS)
+        self._row = [0.0] * N_SENSOR_FIELDS
         self._torque = 0.0
         self._held: Any = None
         self.commands_received = 0
@@ -214,7 +215,7 @@ class DriverNode(Node):
         return declare(self, name, default, description, kind, check, accepted)
 
     # --- commands ----------------------------------------------------------------------
-    def _on_command(self, msg: JointState) -> None:
+    def _on_command(self, msg: Any) -> None:
         try:
             cmd = convert.msg_to_command(msg)
         except ValueError as exc:
@@ -296,24 +297,24 @@ class DriverNode(Node):
             self.dropped += 1
             return
         row = self._row
-        row[COL["t"]] = 0.0
-        for name in ("force_axial", "force_lateral", "leg_angle", "leg_length",
-                     "leg_angle_rate", "leg_length_rate", "accel_x", "accel_z", "gyro_y"):
+        for name in SENSOR_FIELDS[1:]:
             row[COL[name]] = getattr(reading, name)
-        msgs = convert.tick_to_msgs(row, (torque_before, reading.spring_force))
-        for msg in msgs:
-            msg.header.stamp = convert.ns_to_time(stamp)
+        extras = {"hip_torque": torque_before, **{
+            name: getattr(reading, name) for name in sensor_registry.HARDWARE_VALUES
+            if name in sensor_registry.EXTRAS}}
+        msgs = self._encoder.encode(row, tuple(extras[n] for n in sensor_registry.EXTRAS),
+                                    stamp_ns=stamp)
         self._rate.add()
         held, self._held = self._held, None
         late = self._rng.random() < self.late_probability
         for i, (pub, msg) in enumerate(zip(self._pubs, msgs)):
-            if late and i == 2:
+            if late and i == self._late_slot:
                 self._held = msg        # this tick's IMU goes out after the next tick's
                 self.late_sent += 1
             else:
                 pub.publish(msg)
         if held is not None:
-            self._pubs[2].publish(held)
+            self._pubs[self._late_slot].publish(held)
 
     # --- diagnostics -------------------------------------------------------------------
     def diagnostics(self) -> list[Status]:

@@ -2,39 +2,29 @@
 ``SystemInterface`` reduced to this robot's one actuator and its sensors)."""
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import make_dataclass
 from typing import Protocol
 
+from monopod_msgs_py import sensor_registry
 
-@dataclass(frozen=True)
-class Reading:
-    """One tick of the robot's measurements, in the contract's frames and units
-    (:mod:`monopod_msgs_py.samples`).
 
-    Attributes
-    ----------
-    force_axial, force_lateral : float
-        Ground force on the foot in the ``foot_sensor`` frame [N] (compressive > 0). A leg
-        load cell must be corrected for the foot's own inertia and weight first, so that the
-        value reads 0 (plus noise) in flight (docs/contract.md, "Foot force").
-    leg_angle, leg_length, leg_angle_rate, leg_length_rate : float
-        Encoders [rad, m, rad/s, m/s].
-    accel_x, accel_z, gyro_y : float
-        IMU specific force [m/s^2] and pitch rate [rad/s] in ``base_link``.
-    spring_force : float
-        Leg spring force [N] (compression > 0), for ``joint_states.effort[1]``.
-    """
+Reading = make_dataclass("Reading", [(name, float) for name in sensor_registry.HARDWARE_VALUES],
+                         frozen=True)
+Reading.__module__ = __name__
+Reading.__doc__ = """One tick of the robot's measurements, in the contract's frames and units
+(:mod:`monopod_msgs_py.samples`): one float field per entry of
+:data:`monopod_msgs_py.sensor_registry.HARDWARE_VALUES` (the sensor-tick columns but ``t``,
+then the sensor extras the robot measures), so that a sensor added to the registry is a field
+here.
 
-    force_axial: float
-    force_lateral: float
-    leg_angle: float
-    leg_length: float
-    leg_angle_rate: float
-    leg_length_rate: float
-    accel_x: float
-    accel_z: float
-    gyro_y: float
-    spring_force: float
+Fields (today): ``force_axial``, ``force_lateral`` -- ground force on the foot in the
+``foot_sensor`` frame [N] (compressive > 0); a leg load cell must be corrected for the foot's
+own inertia and weight first, so that the value reads 0 (plus noise) in flight
+(docs/contract.md, "Foot force"). ``leg_angle``, ``leg_length``, ``leg_angle_rate``,
+``leg_length_rate`` -- encoders [rad, m, rad/s, m/s]. ``accel_x``, ``accel_z``, ``gyro_y`` --
+IMU specific force [m/s^2] and pitch rate [rad/s] in ``base_link``. ``spring_force`` -- leg
+spring force [N] (compression > 0), for ``joint_states.effort[1]``.
+"""
 
 
 class HardwareInterface(Protocol):

@@ -39,18 +39,19 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import Vector3Stamped, WrenchStamped
+from geometry_msgs.msg import Vector3Stamped
 from nav_msgs.msg import Odometry
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState
 
-from monopod_msgs_py import topics
+from monopod_msgs_py import sensor_registry, topics
 from monopod_msgs_py.diagnostics import Status
-from monopod_msgs_py.samples import (COL, N_SENSOR_FIELDS, StateEstimate,
+from monopod_msgs_py.samples import (COL, N_SENSOR_FIELDS, SENSOR_FIELDS, StateEstimate,
                                      StrideCommand)
 
 NS_PER_S = 1_000_000_000
@@ -126,23 +127,75 @@ class ImuCovariance:
         object.__setattr__(self, "_accel", np.diag(np.asarray(self.accel_variance, float)).ravel())
         object.__setattr__(self, "_gyro", np.diag(np.asarray(self.gyro_variance, float)).ravel())
 
+    def layout_constants(self) -> dict[str, float]:
+        """The covariance fields of a ``sensor_msgs/Imu`` as :mod:`sensor_registry` values."""
+        return {f"{name}[{i}]": float(v) for name, cov in (
+            ("angular_velocity_covariance", self._gyro),
+            ("linear_acceleration_covariance", self._accel)) for i, v in enumerate(cov)}
+
 
 _NO_IMU_COVARIANCE = ImuCovariance()
 _ORIENTATION_UNKNOWN = np.zeros(9)
 _ORIENTATION_UNKNOWN[0] = -1.0
 
 
+def _set_field(msg: Any, path: str, value: float) -> None:
+    """Set a registry field (``wrench.force.z``; arrays are set by the caller)."""
+    *parents, last = path.split(".")
+    for p in parents:
+        msg = getattr(msg, p)
+    setattr(msg, last, value)
+
+
+def _get_field(msg: Any, path: str) -> float:
+    """A registry field of a message; ``position[leg_angle]`` looks the entry up by name."""
+    if path.endswith("]"):
+        array, _, name = path[:-1].partition("[")
+        if array in ("position", "velocity", "effort"):       # JointState, by entry name
+            try:
+                return getattr(msg, array)[msg.name.index(name)]
+            except ValueError:
+                raise ValueError(f"joint_states needs joints {_JOINT_NAMES}, got "
+                                 f"{list(msg.name)}") from None
+        return getattr(msg, array)[int(name)]
+    for p in path.split("."):
+        msg = getattr(msg, p)
+    return msg
+
+
+def _sensor_msg(sensor: sensor_registry.Sensor, ns: int, values: dict[str, float]) -> Any:
+    msg = sensor.topic.msg_class()()
+    msg.header.stamp = ns_to_time(ns)
+    msg.header.frame_id = sensor.topic.frame_id
+    if sensor.names:                      # JointState: one entry per name in each array
+        msg.name = list(sensor.names)
+        arrays = {a: [0.0] * len(sensor.names) for a in ("position", "velocity", "effort")}
+        for c in (*sensor.columns, *sensor.extras):
+            array, _, name = c.field[:-1].partition("[")
+            arrays[array][sensor.names.index(name)] = values[c.name]
+        for array, entries in arrays.items():
+            setattr(msg, array, entries)
+    else:
+        for c in (*sensor.columns, *sensor.extras):
+            _set_field(msg, c.field, values[c.name])
+    return msg
+
+
 def tick_to_msgs(row: np.ndarray, effort: tuple[float, float],
-                 imu_covariance: ImuCovariance = _NO_IMU_COVARIANCE,
-                 ) -> tuple[WrenchStamped, JointState, Imu]:
-    """The three sensor messages of one tick.
+                 imu_covariance: ImuCovariance = _NO_IMU_COVARIANCE) -> tuple[Any, ...]:
+    """The sensor messages of one tick, one per :data:`sensor_registry.SENSORS` entry.
+
+    The message-object path (tests, tools, a reference for the raw encoders): the nodes
+    publish :class:`sensor_registry.TickEncoder`'s bytes, which deserialize to the same
+    messages.
 
     Parameters
     ----------
     row : numpy.ndarray
         One sensor tick, columns :data:`~monopod_msgs_py.samples.SENSOR_FIELDS`.
     effort : tuple of float
-        (applied hip torque [N*m], leg spring force [N]) for ``JointState.effort``.
+        The :data:`sensor_registry.EXTRAS` values: (applied hip torque [N*m], leg spring
+        force [N]) for ``JointState.effort``.
     imu_covariance : ImuCovariance
         Noise variances for the IMU covariance fields.
 
@@ -153,51 +206,36 @@ def tick_to_msgs(row: np.ndarray, effort: tuple[float, float],
     """
     if row.shape[-1] < N_SENSOR_FIELDS:
         raise ValueError(f"sensor tick needs {N_SENSOR_FIELDS} columns, got shape {row.shape}")
-    t, fa, fl, g, ln, gd, ld, ax, az, wy = row[:N_SENSOR_FIELDS].tolist()
-    ns = seconds_to_ns(t)
-
-    wrench = WrenchStamped()
-    wrench.header.stamp = ns_to_time(ns)
-    wrench.header.frame_id = topics.FRAME_FOOT_SENSOR
-    wrench.wrench.force.x = fl
-    wrench.wrench.force.z = fa
-
-    joints = JointState()
-    joints.header.stamp = ns_to_time(ns)
-    joints.name = _JOINT_NAMES
-    joints.position = [g, ln]
-    joints.velocity = [gd, ld]
-    joints.effort = [float(effort[0]), float(effort[1])]
-
-    imu = Imu()
-    imu.header.stamp = ns_to_time(ns)
-    imu.header.frame_id = topics.FRAME_BASE
-    imu.orientation_covariance = _ORIENTATION_UNKNOWN.copy()
-    imu.angular_velocity.y = wy
-    imu.angular_velocity_covariance = imu_covariance._gyro.copy()
-    imu.linear_acceleration.x = ax
-    imu.linear_acceleration.z = az
-    imu.linear_acceleration_covariance = imu_covariance._accel.copy()
-    return wrench, joints, imu
+    values = dict(zip(SENSOR_FIELDS, row[:N_SENSOR_FIELDS].tolist()))
+    values.update(zip(sensor_registry.EXTRAS, (float(e) for e in effort)))
+    ns = seconds_to_ns(values["t"])
+    msgs = tuple(_sensor_msg(s, ns, values) for s in sensor_registry.SENSORS)
+    for msg in msgs:
+        if isinstance(msg, Imu):
+            msg.orientation_covariance = _ORIENTATION_UNKNOWN.copy()
+            msg.angular_velocity_covariance = imu_covariance._gyro.copy()
+            msg.linear_acceleration_covariance = imu_covariance._accel.copy()
+    return msgs
 
 
-def _joint_indices(names: list[str]) -> tuple[int, int]:
-    if names == _JOINT_NAMES:
-        return 0, 1
-    try:
-        return names.index(_JOINT_NAMES[0]), names.index(_JOINT_NAMES[1])
-    except ValueError:
-        raise ValueError(f"joint_states needs joints {_JOINT_NAMES}, got {names}") from None
+def sensor_values(sensor: sensor_registry.Sensor, msg: Any) -> tuple[int, tuple[float, ...]]:
+    """(stamp [ns], the sensor's column values in registry order) of one sensor message of
+    any layout (joints looked up by name); ValueError if malformed."""
+    if sensor.names:
+        n = len(msg.name)
+        if len(msg.position) != n or len(msg.velocity) != n:
+            raise ValueError("joint_states needs one position and one velocity per joint name")
+    return time_to_ns(msg.header.stamp), tuple(float(_get_field(msg, f)) for f in sensor.fields)
 
 
-def msgs_to_tick(wrench: WrenchStamped, joints: JointState, imu: Imu,
-                 out: np.ndarray | None = None) -> np.ndarray:
-    """One sensor tick row from the three messages of a tick (inverse of :func:`tick_to_msgs`).
+def msgs_to_tick(*msgs: Any, out: np.ndarray | None = None) -> np.ndarray:
+    """One sensor tick row from the messages of a tick (inverse of :func:`tick_to_msgs`).
 
     Parameters
     ----------
-    wrench, joints, imu : messages
-        Messages of one tick; their stamps must be identical.
+    *msgs : messages
+        One per :data:`sensor_registry.SENSORS` entry, in its order; their stamps must be
+        identical.
     out : numpy.ndarray, optional
         Row to fill in place (avoids an allocation per tick).
 
@@ -206,26 +244,19 @@ def msgs_to_tick(wrench: WrenchStamped, joints: JointState, imu: Imu,
     numpy.ndarray
         The filled row, shape ``(N_SENSOR_FIELDS,)``.
     """
-    ns = time_to_ns(wrench.header.stamp)
-    if time_to_ns(joints.header.stamp) != ns or time_to_ns(imu.header.stamp) != ns:
-        raise ValueError(
-            "sensor messages of one tick must share a stamp, got foot_force "
-            f"{ns} ns, joint_states {time_to_ns(joints.header.stamp)} ns, "
-            f"imu {time_to_ns(imu.header.stamp)} ns")
-    ia, il = _joint_indices(joints.name)
-    if len(joints.position) != len(joints.name) or len(joints.velocity) != len(joints.name):
-        raise ValueError("joint_states needs one position and one velocity per joint name")
+    if len(msgs) != len(sensor_registry.SENSORS):
+        raise ValueError(f"a sensor tick has {len(sensor_registry.SENSORS)} messages, got "
+                         f"{len(msgs)}")
+    decoded = [sensor_values(s, m) for s, m in zip(sensor_registry.SENSORS, msgs)]
+    ns = decoded[0][0]
+    if any(d[0] != ns for d in decoded):
+        raise ValueError("sensor messages of one tick must share a stamp, got " + ", ".join(
+            f"{s.key} {d[0]} ns" for s, d in zip(sensor_registry.SENSORS, decoded)))
     row = np.empty(N_SENSOR_FIELDS) if out is None else out
     row[COL["t"]] = ns / NS_PER_S
-    row[COL["force_axial"]] = wrench.wrench.force.z
-    row[COL["force_lateral"]] = wrench.wrench.force.x
-    row[COL["leg_angle"]] = joints.position[ia]
-    row[COL["leg_length"]] = joints.position[il]
-    row[COL["leg_angle_rate"]] = joints.velocity[ia]
-    row[COL["leg_length_rate"]] = joints.velocity[il]
-    row[COL["accel_x"]] = imu.linear_acceleration.x
-    row[COL["accel_z"]] = imu.linear_acceleration.z
-    row[COL["gyro_y"]] = imu.angular_velocity.y
+    for s, (_, values) in zip(sensor_registry.SENSORS, decoded):
+        for name, value in zip(s.column_names, values):
+            row[COL[name]] = value
     return row
 
 

@@ -21,20 +21,14 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from monopod_msgs_py import sensor_registry
 from monopod_msgs_py.ranges import bounded, check
 
-SENSOR_FIELDS: tuple[str, ...] = (
-    "t",                # s, sample time
-    "force_axial",      # N, foot force along the leg (sensor +z), compressive > 0
-    "force_lateral",    # N, foot force perpendicular to the leg (sensor +x)
-    "leg_angle",        # rad, gamma
-    "leg_length",       # m, l
-    "leg_angle_rate",   # rad/s, d gamma / dt
-    "leg_length_rate",  # m/s, dl/dt
-    "accel_x",          # m/s^2, IMU specific force, forward
-    "accel_z",          # m/s^2, IMU specific force, up
-    "gyro_y",           # rad/s, IMU pitch rate
-)
+SENSOR_FIELDS: tuple[str, ...] = sensor_registry.TICK_COLUMNS
+"""Columns of a sensor tick: ``t`` [s] (the stamp), then every sensor's columns in registry
+order (:data:`monopod_msgs_py.sensor_registry.SENSORS`: names, units, message fields):
+force_axial, force_lateral [N]; leg_angle [rad], leg_length [m], their rates [rad/s, m/s];
+accel_x, accel_z [m/s^2], gyro_y [rad/s]."""
 N_SENSOR_FIELDS = len(SENSOR_FIELDS)
 COL = {name: i for i, name in enumerate(SENSOR_FIELDS)}
 """Column index of each field in a sensor-tick array."""
