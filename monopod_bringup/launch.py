@@ -183,7 +183,8 @@ class Graph:
                          f"status_file:={f.sim_status.resolve()}") if self.hardware == "sim"
             else node_command(DRIVER_MODULE, "--params-file", str(f.driver_params), "-p",
                               f"wait_for_subscribers:="
-                              f"{sensor_subscribers(record, foxglove_port is not None)}"))
+                              f"{sensor_subscribers(record, foxglove_port is not None)}",
+                              "-p", f"report_file:={driver_report(f).resolve()}"))
         for name, cmd in commands.items():
             # Own session: a terminal's Ctrl-C reaches only us, and we stop the nodes in order.
             self.processes[name] = subprocess.Popen(cmd, env=self.env, start_new_session=True,
@@ -235,6 +236,12 @@ class Graph:
         return codes
 
 
+def driver_report(files: GraphFiles) -> Path:
+    """The mock driver's report (``report_file``): its first tick's stamp and tick count
+    date the run for the bag check, as the simulator's status file does."""
+    return files.log_dir / f"{DRIVER_NODE}.report.json"
+
+
 def _terminate(signum: int, frame: object) -> None:
     # SIGTERM to launch (systemd, ros2 launch, a CI timeout) stops the graph as Ctrl-C does;
     # the default action would orphan the nodes, which run in their own sessions.
@@ -245,15 +252,22 @@ def conclude(graph: Graph, problem: str | None, codes: dict[str, int],
              record: bool) -> supervisor.Outcome:
     """The run's outcome; a recorded bag is checked for every tick the simulator published."""
     status = supervisor.sim_status(graph.files.sim_status)
+    period = round(1e9 / graph.sensor_rate_hz)
+    first: int | None = 0                  # the simulator stamps tick 0 with 0
     if graph.hardware != "sim" and not status and codes.get("simulator") in (0, 1):
-        # The mock driver writes no status file: its exit code is all there is.
+        # The mock driver writes no status file: its exit code and its report (epoch stamps:
+        # tick 0 is the release's wall clock) are all there is.
         status = {"status": "driver finished" if codes["simulator"] == 0 else "driver failed"}
+        report = supervisor.sim_status(driver_report(graph.files))
+        first = None                       # without a report: the bag's earliest stamp
+        if report.get("ticks", 0) > 0:
+            first = int(report["origin_ns"])
+            status["last_stamp_ns"] = first + (int(report["ticks"]) - 1) * period
     gaps = None
     if record and problem is None and codes.get("recorder") == 0 and status:
         from monopod_bag.completeness import sensor_gaps
-        period = round(1e9 / graph.sensor_rate_hz)
         last = status.get("last_stamp_ns", -1)
-        gaps = sensor_gaps(graph.files.bag, period, 0, last if last >= 0 else None)
+        gaps = sensor_gaps(graph.files.bag, period, first, last if last >= 0 else None)
     return supervisor.conclude(problem, codes, status, gaps)
 
 
@@ -271,7 +285,9 @@ def launch(sc: scenario_mod.Scenario, out: str | Path, mode: str = "lockstep",
     """
     if hardware not in HARDWARE:
         raise ValueError(f"hardware must be one of {HARDWARE}, got {hardware!r}")
-    files = write_params(sc, out, mode, record, foxglove_port is not None)
+    # The mock driver runs in real time: its controller gets the realtime mode's scheduling.
+    files = write_params(sc, out, "realtime" if hardware == "mock" else mode, record,
+                         foxglove_port is not None)
     domain = domain_id if domain_id is not None else random.randint(*DOMAIN_RANGE)
     graph = Graph(files, graph_env(domain, files.log_dir, files.heartbeat_dir),
                   hardware=hardware, sensor_rate_hz=sc.sensors.rate_hz)

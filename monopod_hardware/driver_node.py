@@ -7,13 +7,17 @@ is the contract and stays:
 1. **Handshake.** Wait until every sensor topic has ``wait_for_subscribers`` subscribers and
    the stride-1 command has arrived (transient local: it may have been sent before we
    started). Then release the robot: that tick is tick 0, the run's start.
-2. **Tick loop** on the wall clock at ``sensors.rate_hz``: ``read`` the hardware, stamp the
-   tick (the stamp is the sampling time on the driver's clock; here the epoch clock of the
-   release plus k periods, plus optional injected jitter), run the driver law
-   (:class:`monopod_msgs_py.driver.DriverLoop`: contact rule, decision ticks, command
-   matching, safe hold), ``write`` the torque, publish the three sensor messages with one stamp.
-3. **Commands** apply when they arrive (from the next tick), matched by stride index; the
-   safe command after ``command_timeout_s`` without one.
+2. **Tick loop** on the wall clock at ``sensors.rate_hz``, in a thread of its own: ``read``
+   the hardware, stamp the tick (the stamp is the sampling time on the driver's clock; here
+   the epoch clock of the release plus k periods, plus optional injected jitter), run the
+   driver law (:class:`monopod_msgs_py.driver.DriverLoop`: contact rule, decision ticks,
+   command matching, safe hold), ``write`` the torque, publish the three sensor messages
+   with one stamp. Ticks are due on absolute deadlines, the process runs in SCHED_FIFO
+   where permitted (``realtime_priority``, :mod:`monopod_msgs_py.rt_sched`).
+3. **Commands** are taken by the executor in the main thread (so a slow command callback or
+   diagnostics never delays a tick), dated on arrival with the driver's clock and handed to
+   the tick thread through a queue; they apply from the next tick, matched by stride index;
+   the safe command after ``command_timeout_s`` of tick stamps without one.
 4. ``/diagnostics`` at 1 Hz: tick rate, late ticks, dropped ticks (injected), commands
    received, late and unanswered, safe holds, command latency.
 
@@ -30,11 +34,14 @@ if __name__ == "__main__":
     from monopod_msgs_py import stop_signals
     stop_signals.install()
 
+import collections
 import dataclasses
+import gc
 import json
 import random
 import statistics
 import sys
+import threading
 import time
 from pathlib import Path
 from typing import Any, Callable
@@ -58,12 +65,19 @@ from monopod_msgs_py.driver import COMMAND_TIMEOUT_S, DriverLoop, DriverParams
 from monopod_msgs_py.node_main import EXIT_OK, run_node, running, spin_until
 from monopod_msgs_py.node_params import ParamError, console_main, declare
 from monopod_msgs_py.robot import RobotParams
+from monopod_msgs_py.rt_sched import (DEFAULT_PRIORITY, no_full_collections,
+                                      set_realtime_priority, wait_until)
 from monopod_msgs_py.samples import COL, N_SENSOR_FIELDS
 from monopod_msgs_py.sensors import SensorNoise
 
 NODE_NAME = "monopod_driver"
 EXIT_ROBOT_FAILED = 1
 ACK_TIMEOUT_S = 2.0
+GC_EVERY_TICKS = 100          # young-generation collections (rt_sched.no_full_collections)
+SWITCH_INTERVAL_S = 2e-4
+"""The interpreter's thread switch interval in the driver: how long the tick thread, woken
+for its deadline, waits at most for the executor thread to let go of the GIL (Python's
+default, 5 ms, is five ticks)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -99,8 +113,10 @@ class DriverNode(Node):
     sensors.* : float
         Tick rate and noise model (the mock's noise; the contact rule's noise floor).
     command_timeout_s, startup_timeout_s, wait_for_subscribers, duration_s
-        Safe hold after a decision tick; handshake wait [s, wall]; sensor subscribers needed
-        before tick 0; run length (0: until Ctrl-C).
+        Safe hold after a decision tick [s of tick stamps]; handshake wait [s, wall]; sensor
+        subscribers needed before tick 0; run length (0: until Ctrl-C).
+    realtime_priority : int
+        SCHED_FIFO priority of the driver process where permitted (0: normal scheduling).
     stamps.origin : str
         ``epoch`` (wall clock at the release) or ``zero``.
     stamps.jitter_s, stamps.drop_probability, stamps.late_probability : float
@@ -139,6 +155,9 @@ class DriverNode(Node):
                                       lambda v: v >= 0, ">= 0")
         self.duration_s = p("duration_s", 0.0, "run length [s] (0: until Ctrl-C)", float,
                             lambda v: v >= 0, ">= 0")
+        self.realtime_priority = p("realtime_priority", DEFAULT_PRIORITY,
+                                   "SCHED_FIFO priority where permitted (0: normal "
+                                   "scheduling)", int, lambda v: 0 <= v <= 99, "in [0, 99]")
         self.origin = p("stamps.origin", "epoch", "stamp clock: epoch or zero", str,
                         lambda v: v in ("epoch", "zero"), "(epoch or zero)")
         probability = (lambda v: 0.0 <= v < 1.0, "in [0, 1)")
@@ -188,6 +207,10 @@ class DriverNode(Node):
         self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics,
                           clock=Clock(clock_type=ClockType.STEADY_TIME))
         self._rate = RateMeter(time.monotonic())
+        self._published = self._published_read = 0
+        # Commands from the executor (main thread) to the tick thread: (command, stamp,
+        # arrival on the driver's clock). A deque's append and popleft are atomic.
+        self._inbox: collections.deque = collections.deque()
         self._origin_ns = 0
         self._tick = -1
         self._row = np.zeros(N_SENSOR_FIELDS)
@@ -215,6 +238,7 @@ class DriverNode(Node):
 
     # --- commands ----------------------------------------------------------------------
     def _on_command(self, msg: JointState) -> None:
+        """Executor thread: decode, date on arrival, hand over to the tick thread."""
         try:
             cmd = convert.msg_to_command(msg)
         except ValueError as exc:
@@ -222,52 +246,63 @@ class DriverNode(Node):
             self.get_logger().error(f"ignoring malformed stride command: {exc}")
             return
         self.commands_received += 1
-        now = self._now_ns()
-        if self.law.on_command(cmd.stride, convert.time_to_ns(msg.header.stamp),
-                               cmd.touchdown_angle, cmd.stance_torque, now):
-            self.get_logger().debug(f"stride {cmd.stride} in force")
+        self._inbox.append((cmd, convert.time_to_ns(msg.header.stamp), self._now_ns()))
+
+    def _take_commands(self) -> None:
+        """Tick thread (the main thread before tick 0): apply what arrived, in order."""
+        while self._inbox:
+            cmd, stamp_ns, arrived_ns = self._inbox.popleft()
+            if self.law.on_command(cmd.stride, stamp_ns, cmd.touchdown_angle,
+                                   cmd.stance_torque, arrived_ns):
+                self.get_logger().debug(f"stride {cmd.stride} in force")
+
+    def _has_stride1(self) -> bool:
+        """Handshake (main thread, no ticks yet): whether a command is in force."""
+        self._take_commands()
+        return self.law.selector.stride is not None
 
     def _now_ns(self) -> int:
         """The robot's time: the nominal stamp of the latest tick (a command taken now
-        applies from the next one). When the loop lags the wall clock, this is what the robot
-        experiences; on hardware it is the clock now."""
+        applies from the next one). When the tick loop lags the wall clock, this is what the
+        robot experiences, so the driver's own delays never count as the controller's; on
+        hardware it is the clock now."""
         if self._tick < 0:
             return 0
         return self._origin_ns + self._tick * self.period_ns
 
     # --- the run -----------------------------------------------------------------------
     def run(self, executor: Executor) -> int:
-        """Handshake, then the tick loop until ``duration_s`` or Ctrl-C; exit code."""
+        """Handshake, then the tick loop until ``duration_s`` or Ctrl-C; exit code.
+
+        The main thread spins the executor (commands, diagnostics, heartbeat) while a thread
+        of its own runs the ticks: rclpy's executors are not thread-safe across one node, so
+        the tick thread only reads and writes the hardware and publishes.
+        """
         if not spin_until(executor, lambda: min(
                 p.get_subscription_count() for p in self._pubs) >= self.wait_for_subscribers,
                 self.startup_timeout_s):
             self.get_logger().warning("starting with too few sensor subscribers")
-        if not spin_until(executor, lambda: self.law.selector.stride is not None,
-                                self.startup_timeout_s):
+        if not spin_until(executor, self._has_stride1, self.startup_timeout_s):
             self.get_logger().warning(f"no stride-1 command within {self.startup_timeout_s:g} "
                                       f"s; starting on the safe command")
-        self._start_mono = time.monotonic_ns()
-        self._origin_ns = time.time_ns() if self.origin == "epoch" else 0
-        self.status = "running"
-        self.get_logger().info(f"released: tick 0 stamped {self._origin_ns} ns")
+        self.get_logger().info(f"scheduling: {set_realtime_priority(self.realtime_priority)}")
+        sys.setswitchinterval(SWITCH_INTERVAL_S)
         n_ticks = round(self.duration_s * 1e9 / self.period_ns) + 1 if self.duration_s else None
-        k = 0
-        failure = None
-        while running() and (n_ticks is None or k < n_ticks):
-            due = self._start_mono + k * self.period_ns
-            # Commands are taken every tick, also when catching up after a stall (a command
-            # that waits behind a burst of ticks would be late in the robot's time).
-            executor.spin_once(timeout_sec=0)
-            while (wait := due - time.monotonic_ns()) > 0:
-                executor.spin_once(timeout_sec=wait / 1e9)
-            if time.monotonic_ns() - due > self.period_ns:
-                self.late_wall_ticks += 1
-            self._tick = k
-            self._on_tick(k)
-            failure = self.hardware.failed()
-            if failure:
-                break
-            k += 1
+        outcome: dict[str, Any] = {}
+        with no_full_collections():
+            self._start_mono = time.monotonic_ns()
+            self._origin_ns = time.time_ns() if self.origin == "epoch" else 0
+            self.status = "running"
+            self.get_logger().info(f"released: tick 0 stamped {self._origin_ns} ns")
+            ticks = threading.Thread(target=self._tick_thread, args=(n_ticks, outcome),
+                                     name="monopod_driver ticks", daemon=True)
+            ticks.start()
+            while ticks.is_alive():
+                executor.spin_once(timeout_sec=0.05)
+            ticks.join()
+        if "error" in outcome:
+            raise outcome["error"]
+        k, failure = outcome["ticks"], outcome["failure"]
         for pub in self._pubs:
             pub.wait_for_all_acked(Duration(seconds=ACK_TIMEOUT_S))
         self.status = failure or "done"
@@ -281,6 +316,31 @@ class DriverNode(Node):
             return EXIT_ROBOT_FAILED
         self.get_logger().info(f"finished: {summary}")
         return EXIT_OK
+
+    def _tick_thread(self, n_ticks: int | None, outcome: dict[str, Any]) -> None:
+        """The tick loop (its own thread): ``outcome`` gets the ticks run and the hardware's
+        failure, or the exception that ended it."""
+        k, failure = 0, None
+        try:
+            while running() and (n_ticks is None or k < n_ticks):
+                if k % GC_EVERY_TICKS == 0:
+                    gc.collect(0)
+                due = self._start_mono + k * self.period_ns
+                wait_until(due)
+                if time.monotonic_ns() - due > self.period_ns:
+                    self.late_wall_ticks += 1
+                # What arrived up to now applies from this tick, also when catching up after
+                # a stall (each command was dated when it arrived, not when taken here).
+                self._take_commands()
+                self._tick = k
+                self._on_tick(k)
+                failure = self.hardware.failed()
+                if failure:
+                    break
+                k += 1
+        except Exception as exc:     # re-raised by run() in the main thread
+            outcome["error"] = exc
+        outcome.update(ticks=k, failure=failure)
 
     def _on_tick(self, k: int) -> None:
         reading: Reading = self.hardware.read(k * self.period_ns / 1e9)
@@ -303,7 +363,7 @@ class DriverNode(Node):
         msgs = convert.tick_to_msgs(row, (torque_before, reading.spring_force))
         for msg in msgs:
             msg.header.stamp = convert.ns_to_time(stamp)
-        self._rate.add()
+        self._published += 1
         held, self._held = self._held, None
         late = self._rng.random() < self.late_probability
         for i, (pub, msg) in enumerate(zip(self._pubs, msgs)):
@@ -318,6 +378,10 @@ class DriverNode(Node):
     # --- diagnostics -------------------------------------------------------------------
     def diagnostics(self) -> list[Status]:
         """This node's health."""
+        # The tick thread only counts; the meter is the executor thread's own.
+        published = self._published
+        self._rate.add(published - self._published_read)
+        self._published_read = published
         law, rate = self.law, self._rate.read(time.monotonic())
         latency = sorted(law.latency_ns)
         level = Level.WARN if law.selector.safe and self.status == "running" else Level.OK

@@ -15,6 +15,9 @@ import math
 import random
 from dataclasses import dataclass, field
 
+import numba
+import numpy as np
+
 from monopod_hardware.interface import Reading
 from monopod_msgs_py.robot import RobotParams
 from monopod_msgs_py.sensors import NOMINAL, SensorNoise
@@ -70,6 +73,59 @@ class MockHopperParams:
             raise ValueError(f"mock.height_m must exceed the leg length, got {self.height_m!r}")
 
 
+# Slots of the model's state vector (one flat array inside the compiled step only).
+_BX, _BY, _BVX, _BVY, _FX, _FY, _FVX, _FVY, _GX, _GY, _ABX, _ABY, _VYCOM, _T = range(14)
+_N_STATE = 14
+
+
+@numba.njit(cache=True)
+def _advance(s: np.ndarray, apexes: np.ndarray, n: int, dt: float, tau: float, k_leg: float,
+             l0: float, c_leg: float, k_ground: float, c_ground: float, mu: float,
+             c_friction: float, m_b: float, m_f: float, g: float) -> int:
+    """``n`` semi-implicit Euler steps of ``dt`` with the torque ``tau`` held, on the state
+    ``s`` (the slots above); the flight apexes found are written to the rows of ``apexes``
+    (t, x, vx_com, y); their number. Compiled: the model runs inside the driver's 1 kHz tick
+    (20 steps of it in Python took ~0.4 ms of a core)."""
+    found = 0
+    for _ in range(n):
+        rx, ry = s[_FX] - s[_BX], s[_FY] - s[_BY]
+        vx, vy = s[_FVX] - s[_BVX], s[_FVY] - s[_BVY]
+        l = math.hypot(rx, ry)
+        sg, cg = rx / l, -ry / l
+        ldot = (rx * vx + ry * vy) / l
+        spring = k_leg * (l0 - l) - c_leg * ldot
+        # leg on the foot: spring along the leg (hip -> foot is (sg, -cg)), torque across it
+        lx = spring * sg + tau / l * cg
+        ly = -spring * cg + tau / l * sg
+        depth = -s[_FY]
+        gx = gy = 0.0
+        if depth > 0.0:
+            gy = max(0.0, k_ground * depth - c_ground * s[_FVY])
+            cap = mu * gy
+            gx = max(-cap, min(cap, -c_friction * s[_FVX]))
+        abx, aby = -lx / m_b, -ly / m_b - g
+        afx, afy = (lx + gx) / m_f, (ly + gy) / m_f - g
+        s[_BVX] += abx * dt
+        s[_BVY] += aby * dt
+        s[_BX] += s[_BVX] * dt
+        s[_BY] += s[_BVY] * dt
+        s[_FVX] += afx * dt
+        s[_FVY] += afy * dt
+        s[_FX] += s[_FVX] * dt
+        s[_FY] += s[_FVY] * dt
+        s[_GX], s[_GY], s[_ABX], s[_ABY] = gx, gy, abx, aby
+        s[_T] += dt
+        vy_com = (m_b * s[_BVY] + m_f * s[_FVY]) / (m_b + m_f)
+        if s[_VYCOM] >= 0.0 > vy_com and depth <= 0.0 and found < apexes.shape[0]:
+            apexes[found, 0] = s[_T]
+            apexes[found, 1] = s[_BX]
+            apexes[found, 2] = (m_b * s[_BVX] + m_f * s[_FVX]) / (m_b + m_f)
+            apexes[found, 3] = s[_BY]
+            found += 1
+        s[_VYCOM] = vy_com
+    return found
+
+
 class MockHopper:
     """The mock robot (implements :class:`monopod_hardware.interface.HardwareInterface`).
 
@@ -84,56 +140,33 @@ class MockHopper:
     def __init__(self, params: MockHopperParams) -> None:
         self.p = params
         r = params.robot
-        self.t = 0.0
-        # body (x, y, vx, vy) and foot (x, y, vx, vy)
-        self.b = [0.0, params.height_m, params.speed_mps, 0.0]
-        self.f = [0.0, params.height_m - r.leg_rest_length_m, params.speed_mps, 0.0]
+        s = np.zeros(_N_STATE)
+        s[[_BY, _BVX, _FVX]] = params.height_m, params.speed_mps, params.speed_mps
+        s[_FY] = params.height_m - r.leg_rest_length_m
+        self._s = s
         self.torque = 0.0
         self._rng = random.Random(params.seed)
-        self._ground = (0.0, 0.0)
-        self._accel = (0.0, 0.0)
-        self._vy_com = 0.0
+        self._apex_rows = np.zeros((2, 4))
+        self._consts = (r.leg_stiffness_N_per_m, r.leg_rest_length_m, r.leg_damping_Ns_per_m,
+                        params.ground_stiffness_N_per_m, params.ground_damping_Ns_per_m,
+                        params.friction, params.friction_damping_Ns_per_m, r.body_mass_kg,
+                        r.foot_mass_kg, params.gravity_mps2)
         self.apexes: list[tuple[float, float, float, float]] = []
+
+    @property
+    def t(self) -> float:
+        """Model time [s]."""
+        return float(self._s[_T])
 
     # --- model ------------------------------------------------------------------------
     def _leg(self) -> tuple[float, float, float, float, float]:
         """(l, sin g, cos g, l dot, g dot) of the leg."""
-        rx, ry = self.f[0] - self.b[0], self.f[1] - self.b[1]
-        vx, vy = self.f[2] - self.b[2], self.f[3] - self.b[3]
+        s = self._s
+        rx, ry = float(s[_FX] - s[_BX]), float(s[_FY] - s[_BY])
+        vx, vy = float(s[_FVX] - s[_BVX]), float(s[_FVY] - s[_BVY])
         l = math.hypot(rx, ry)
         sg, cg = rx / l, -ry / l
         return l, sg, cg, (rx * vx + ry * vy) / l, (rx * vy - ry * vx) / (l * l)
-
-    def _step(self, dt: float) -> None:
-        p, r = self.p, self.p.robot
-        l, sg, cg, ldot, _ = self._leg()
-        spring = r.leg_stiffness_N_per_m * (r.leg_rest_length_m - l) - r.leg_damping_Ns_per_m * ldot
-        tau = self.torque
-        # leg on the foot: spring along the leg (hip -> foot is (sg, -cg)), torque across it
-        lx = spring * sg + tau / l * cg
-        ly = -spring * cg + tau / l * sg
-        depth = -self.f[1]
-        gx = gy = 0.0
-        if depth > 0.0:
-            gy = max(0.0, p.ground_stiffness_N_per_m * depth
-                     - p.ground_damping_Ns_per_m * self.f[3])
-            cap = p.friction * gy
-            gx = max(-cap, min(cap, -p.friction_damping_Ns_per_m * self.f[2]))
-        m_b, m_f, g = r.body_mass_kg, r.foot_mass_kg, p.gravity_mps2
-        ab = (-lx / m_b, -ly / m_b - g)
-        af = ((lx + gx) / m_f, (ly + gy) / m_f - g)
-        for state, acc in ((self.b, ab), (self.f, af)):
-            state[2] += acc[0] * dt
-            state[3] += acc[1] * dt
-            state[0] += state[2] * dt
-            state[1] += state[3] * dt
-        self._ground, self._accel = (gx, gy), ab
-        self.t += dt
-        vy_com = (m_b * self.b[3] + m_f * self.f[3]) / (m_b + m_f)
-        if self._vy_com >= 0.0 > vy_com and depth <= 0.0:
-            vx_com = (m_b * self.b[2] + m_f * self.f[2]) / (m_b + m_f)
-            self.apexes.append((self.t, self.b[0], vx_com, self.b[1]))
-        self._vy_com = vy_com
 
     # --- HardwareInterface --------------------------------------------------------------
     def read(self, t_s: float) -> Reading:
@@ -141,20 +174,19 @@ class MockHopper:
         n = self.p.substeps
         span = t_s - self.t
         if span > 0.0:
-            dt = span / n
-            for _ in range(n):
-                self._step(dt)
+            found = _advance(self._s, self._apex_rows, n, span / n, self.torque, *self._consts)
+            self.apexes.extend(tuple(map(float, row)) for row in self._apex_rows[:found])
         l, sg, cg, ldot, gdot = self._leg()
         r, s, gauss = self.p.robot, self.p.sensors, self._rng.gauss
-        gx, gy = self._ground
+        gx, gy = float(self._s[_GX]), float(self._s[_GY])
         return Reading(
             force_axial=-gx * sg + gy * cg + gauss(0.0, s.force_std_N),
             force_lateral=gx * cg + gy * sg + gauss(0.0, s.force_std_N),
             leg_angle=math.atan2(sg, cg), leg_length=l,
             leg_angle_rate=gdot + gauss(0.0, s.leg_angle_rate_std),
             leg_length_rate=ldot + gauss(0.0, s.leg_length_rate_std),
-            accel_x=self._accel[0] + gauss(0.0, s.accel_std_mps2),
-            accel_z=self._accel[1] + self.p.gravity_mps2 + gauss(0.0, s.accel_std_mps2),
+            accel_x=float(self._s[_ABX]) + gauss(0.0, s.accel_std_mps2),
+            accel_z=float(self._s[_ABY]) + self.p.gravity_mps2 + gauss(0.0, s.accel_std_mps2),
             gyro_y=gauss(0.0, s.gyro_std_radps),
             spring_force=r.leg_stiffness_N_per_m * (r.leg_rest_length_m - l))
 
@@ -166,6 +198,7 @@ class MockHopper:
     def failed(self) -> str | None:
         """A fall: the body below half the leg length over the ground, or the foot stuck
         deep in it."""
-        if self.b[1] < 0.5 * self.p.robot.leg_rest_length_m:
-            return f"fall: body at {self.b[1]:.3f} m at x={self.b[0]:.3f} m"
+        body_x, body_y = float(self._s[_BX]), float(self._s[_BY])
+        if body_y < 0.5 * self.p.robot.leg_rest_length_m:
+            return f"fall: body at {body_y:.3f} m at x={body_x:.3f} m"
         return None

@@ -5,17 +5,24 @@ a loaded machine no longer delays a 1 kHz tick by a time slice (several ms). It 
 every thread of the process (the DDS threads too), where permitted (root or CAP_SYS_NICE);
 the kernel's RT throttling (95 % of each second by default) keeps a runaway loop from locking
 a core. ``mlockall`` keeps page faults out of the tick (best effort). Used by the simulator
-(realtime mode) and the controller node, and by a hardware driver node.
+(realtime mode), the controller node and the template hardware driver; so are the pacing
+helpers below (:func:`wait_until` on absolute deadlines, :func:`no_full_collections`).
 """
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import ctypes.util
+import gc
 import os
+import time
+from typing import Callable, Iterator
 
 DEFAULT_PRIORITY = 50
 """SCHED_FIFO priority of a realtime driver or simulator (1..99; normal processes are 0)."""
 _MCL_CURRENT, _MCL_FUTURE = 1, 2
+SPIN_NS = 150_000
+"""The last part of a wait spent polling the clock instead of sleeping [ns]."""
 
 
 def set_realtime_priority(priority: int) -> str:
@@ -42,3 +49,37 @@ def set_realtime_priority(priority: int) -> str:
     except OSError:
         locked = "memory not locked"
     return f"SCHED_FIFO priority {priority}, {locked}"
+
+
+def wait_until(due_ns: int, spin: Callable[[float], None] = time.sleep,
+               spin_ns: int = SPIN_NS) -> None:
+    """Return at monotonic time ``due_ns``: ``spin(timeout_s)`` (an executor's
+    ``spin_once``, so messages are handled, or a plain sleep) until ``spin_ns`` before it,
+    then poll the clock: the last fraction of a millisecond is not left to the scheduler's
+    wake-up latency. Tick k due at ``start + k * period`` (absolute deadlines): a late tick
+    does not shift every later one."""
+    clock = time.monotonic_ns
+    while (wait := due_ns - clock()) > spin_ns:
+        spin((wait - spin_ns) / 1e9)
+    while clock() < due_ns:
+        pass
+
+
+@contextlib.contextmanager
+def no_full_collections() -> Iterator[None]:
+    """No collection of the old generations while the ticks run (one took tens of ms).
+
+    What exists before the loop is frozen (never scanned again); the per-tick messages die
+    by reference counting, so only the young generation is collected, by the caller, in
+    steps of well under a millisecond (:func:`gc.collect` ``(0)``).
+    """
+    gc.collect()
+    gc.freeze()
+    was_enabled = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if was_enabled:
+            gc.enable()
+        gc.unfreeze()

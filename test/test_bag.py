@@ -15,7 +15,7 @@ from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker, MarkerArray
 
 from monopod_msgs_py import convert, topics
-from monopod_msgs_py.samples import StateEstimate, StrideCommand
+from monopod_msgs_py.samples import N_SENSOR_FIELDS, StateEstimate, StrideCommand
 from monopod_bag import BagError, BagReader, BagWriter, recover
 from monopod_bag import msgdef
 from monopod_bag.info import bag_info, bag_info_main
@@ -433,3 +433,29 @@ def test_writer_unknown_topic(tmp_path):
     with BagWriter(tmp_path / "b") as writer, pytest.raises(BagError, match="not added"):
         writer.write("/nope", b"", 0)
     shutil.rmtree(tmp_path / "b")
+
+
+@pytest.mark.parametrize("origin_ns", [0, 1_765_000_000_123_456_789])
+def test_sensor_gaps_count_from_the_first_tick(tmp_path, origin_ns):
+    """Epoch stamps (a hardware driver's) are counted from the run's first tick (``monopod
+    launch --hardware mock`` once counted ~1.8e12 ticks from 0 and never ended)."""
+    from monopod_bag.completeness import sensor_gaps
+    period = 1_000_000
+    lost = {topics.IMU.name: {3, 7}, topics.JOINT_STATES.name: {0}}     # ticks not in the bag
+    with BagWriter(tmp_path / "b") as bag:
+        for t in topics.SENSOR_TOPICS:
+            bag.add_topic(t.name, t.ros_type, t.qos)
+        for k in range(20):
+            # +-0.3 ms of stamp jitter still dates each message to its tick
+            ns = origin_ns + k * period + (300_000 if k % 2 else -300_000) * (k > 0)
+            msgs = convert.tick_to_msgs(np.zeros(N_SENSOR_FIELDS), (0.0, 0.0))
+            for t, msg in zip(topics.SENSOR_TOPICS, msgs):
+                msg.header.stamp = convert.ns_to_time(ns)
+                if k not in lost.get(t.name, ()):
+                    bag.write_message(t.name, msg, k + 1, k + 1)
+    last = origin_ns + 21 * period             # two more ticks published, none recorded
+    assert sensor_gaps(tmp_path / "b", period, origin_ns, last) == {topics.FOOT_FORCE.name: 2, topics.IMU.name: 4,
+                    topics.JOINT_STATES.name: 3}
+    # Without the first stamp: from the earliest recorded (tick 0 of foot_force)
+    assert sensor_gaps(tmp_path / "b", period, None) == {topics.IMU.name: 2,
+                                                          topics.JOINT_STATES.name: 1}
