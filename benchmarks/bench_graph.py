@@ -1,17 +1,39 @@
-"""The node graph with 1 kHz sensors, simulator and controller in separate processes.
+"""The node graph at 1 kHz: lockstep speed, and real time measured as an integrator would.
 
-* lockstep: simulated seconds per wall second of fig4-mars-rough (target >= 1.5x real time);
-* realtime: a probe process receives the sensor ticks and measures the fraction of periods
-  kept (tick received within 1 ms of its slot's neighbour), dropped ticks (stamp gaps) and
-  the p99 period jitter (target >= 99.9 %, no drop, p99 < 1 ms);
+* **lockstep**: simulated seconds per wall second of fig4-mars-rough (target >= 1.5x real
+  time), with the EventsExecutor and the SingleThreadedExecutor in both nodes.
+* **realtime**: ``monopod launch crater-mars --mode realtime --duration 30`` exactly as a user
+  runs it (recorder and viz as launch starts them), and the same with ``--hardware mock``,
+  each under load (one busy-loop process per core) and without it, three runs each
+  (min / median / max). Who measures what:
 
-each with the EventsExecutor and the SingleThreadedExecutor in both nodes.
-Run: ``python benchmarks/bench_graph.py`` (domains 50..59; loopback DDS).
+  - *receiver* (an independent subscriber process of its own, ``bench_receiver``, in
+    SCHED_FIFO at the controller's priority as a time-critical consumer would run; not the
+    simulator's self-count): the arrival time of every sensor message, as its middleware
+    received it (``received_timestamp``). A tick is received when its three messages are; tick k is
+    on time when it arrives within 2 ms of its period, i.e. of ``t0 + k * period`` on the
+    receiver's clock, t0 its best (earliest) arrival relative to the grid. Share of the run's
+    ticks on time (missing ones count as late; target >= 99.9 % under load, >= 99.99 % quiet).
+    Tick -> command latency: arrival of each stride command minus the arrival of the liftoff
+    tick it is stamped with (p99 target < 5 ms).
+  - *launch* (its exit code): 0 = the run finished and the recorded bag has every tick.
+  - *truth* (the bag's ``/monopod/ground_truth`` for the simulator, the mock's apexes from its
+    report): apex forward speed (centre of mass) and clearance of every stride after stride
+    10 within the bands (+-0.05 m/s, +-0.02 m; the mock +-0.03 m/s).
+  - *sender* (for comparison only): the simulator's count of its own late ticks, the
+    driver's late wall ticks and its command latency on its own clock.
+
+Run: ``python benchmarks/bench_graph.py [--runs 3] [--duration 30] [--cases ...]``
+(domains from ``MONOPOD_BENCH_DOMAIN_BASE``, default 50; loopback DDS). On a machine shared
+with other work the figures are that machine's, loaded or not.
 """
 from __future__ import annotations
 
+import argparse
+import dataclasses
 import os
 import re
+import signal
 import subprocess
 import sys
 import tempfile
@@ -20,117 +42,316 @@ from pathlib import Path
 
 import numpy as np
 
+from monopod_bag.cdr import stamp_ns
+from monopod_bringup import launch, supervisor
 from monopod_msgs_py import topics
 from monopod_sim import scenario
-from monopod_bringup import launch
 
 LOCKSTEP_S = 10.0
-REALTIME_S = 10.0
+REALTIME_S = 30.0
+REALTIME_SCENARIO = "crater-mars"
+ON_TIME_NS = 2_000_000
+RECEIVER_PRIORITY = launch.CONTROL_RT_PRIORITY    # the seat of a time-critical consumer
+AFTER_STRIDE = 10
+SPEED_BAND_MPS, CLEARANCE_BAND_M, MOCK_SPEED_BAND_MPS = 0.05, 0.02, 0.03
 DOMAIN_BASE = int(os.environ.get("MONOPOD_BENCH_DOMAIN_BASE", "50"))
-PROBE = r'''
-import sys, time, dataclasses, numpy as np, rclpy
-from rclpy.experimental import EventsExecutor
-from rclpy.node import Node
-from sensor_msgs.msg import Imu
-from monopod_msgs_py import convert, topics
-if sys.argv[3] == "rt":   # the consumer's seat taken as a realtime controller would take it
-    from monopod_sim.realtime import set_realtime_priority
-    print("probe:", set_realtime_priority(40), file=sys.stderr)
-rclpy.init(args=[]); node = Node("bench_probe"); got = []
-qos = dataclasses.replace(topics.SENSOR_QOS, depth=1000).profile()
-node.create_subscription(Imu, topics.IMU.name,
-    lambda m: got.append((time.monotonic_ns(), convert.time_to_ns(m.header.stamp))), qos)
-# the simulator starts once every sensor topic has its subscribers: take part in all three
-from geometry_msgs.msg import WrenchStamped
-from sensor_msgs.msg import JointState
-node.create_subscription(WrenchStamped, topics.FOOT_FORCE.name, lambda m: None, qos)
-node.create_subscription(JointState, topics.JOINT_STATES.name, lambda m: None, qos)
-ex = EventsExecutor(); ex.add_node(node); end = time.monotonic() + float(sys.argv[1])
-while time.monotonic() < end: ex.spin_once(timeout_sec=0.05)
-np.save(sys.argv[2], np.array(got, dtype=np.int64))
-ex.shutdown(); node.destroy_node(); rclpy.try_shutdown()
-'''
+CASES = ("sim-loaded", "mock-loaded", "sim-quiet", "mock-quiet")
+READY = "receiver: ready"
+RECEIVER_DEPTH = 40_000
+RECEIVER_POLL_S = 0.005
 
 
-def _graph(tmp: Path, mode: str, duration: float, executor: str, domain: int,
-           probe_s: float = 0.0, probe_rt: bool = False) -> tuple[str, Path | None]:
-    sc = scenario.load("fig4-mars-rough").replace(duration_s=duration)
-    files = launch.write_params(sc, tmp, mode, record=False, executor=executor,
-                                wait_for_subscribers=2 if probe_s else 1)
-    text = files.control_params.read_text().replace("ros__parameters:\n",
-                                                    f"ros__parameters:\n    executor: {executor}\n")
-    files.control_params.write_text(text)
-    env = launch.graph_env(domain, tmp)
-    probe, out = None, tmp / "probe.npy"
-    if probe_s:
-        probe = subprocess.Popen([sys.executable, "-c", PROBE, str(probe_s), str(out),
-                                  "rt" if probe_rt else "normal"], env=env)
-    graph = launch.Graph(files, env)
-    log = tmp / "graph.log"
-    with log.open("w") as f:
-        graph.start(record=False, stdout=f, stderr=subprocess.STDOUT)
-    try:
-        graph.wait(duration * 10 + 120)
-    finally:
-        graph.stop()
-        if probe is not None:
-            probe.wait(probe_s + 60)
-    return log.read_text(), out if probe_s else None
+# --- the receiver (its own process: ``bench_graph.py --receiver OUT``) ---------------------
+def receiver(out: str) -> int:
+    """Record (arrival, stamp) of every sensor message and each stride command until SIGINT."""
+    import rclpy
+    from geometry_msgs.msg import WrenchStamped
+    from rclpy.node import Node
+    from rclpy.signals import SignalHandlerOptions
+    from sensor_msgs.msg import Imu, JointState
+    from monopod_msgs_py.rt_sched import set_realtime_priority
+
+    stop = []
+    signal.signal(signal.SIGINT, lambda *_: stop.append(1))
+    rclpy.init(args=[], signal_handler_options=SignalHandlerOptions.NO)
+    node = Node("bench_receiver")
+    # Room for the whole run: the arrival times are the middleware's, so the samples may wait
+    # in the reader's history until taken (and a full history would lose them).
+    qos = dataclasses.replace(topics.SENSOR_QOS, depth=RECEIVER_DEPTH).profile()
+    got: dict[str, list] = {t.name: [] for t in topics.SENSOR_TOPICS}
+    commands: list = []
+    subs = [(node.create_subscription(cls, t.name, lambda _: None, qos, raw=True), got[t.name])
+            for cls, t in zip((WrenchStamped, JointState, Imu), topics.SENSOR_TOPICS)]
+    subs.append((node.create_subscription(JointState, topics.STRIDE_COMMAND.name,
+                                          lambda _: None, topics.STRIDE_COMMAND.qos.profile(),
+                                          raw=True), commands))
+    print(f"receiver: {set_realtime_priority(RECEIVER_PRIORITY)}", file=sys.stderr, flush=True)
+    print(READY, flush=True)
+    # No executor: every few ms, take what arrived. Arrival = the middleware's reception time
+    # of the sample (``received_timestamp``, system clock), not when this loop takes it, so
+    # the receiver's own pace does not date the ticks. Raw: the stamp is read from the bytes.
+    while True:
+        last = bool(stop)
+        for sub, rows in subs:
+            with sub.handle:
+                while (taken := sub.handle.take_message(sub.msg_type, True)) is not None:
+                    data, info = taken
+                    rows.append((info["received_timestamp"], stamp_ns(data),
+                                 data if rows is commands else None))
+        if last:
+            break
+        time.sleep(RECEIVER_POLL_S)
+    from rclpy.serialization import deserialize_message
+    rows = []
+    for arrival, stamp, data in commands:
+        msg = deserialize_message(data, JointState)
+        rows.append((arrival, stamp, int(round(msg.position[1]))))
+    np.savez(out, commands=np.array(rows, dtype=np.int64).reshape(-1, 3),
+             **{f"t{i}": np.array([r[:2] for r in got[t.name]], dtype=np.int64).reshape(-1, 2)
+                for i, t in enumerate(topics.SENSOR_TOPICS)})
+    node.destroy_node()
+    rclpy.try_shutdown()
+    return 0
 
 
+# --- what the receiver saw -------------------------------------------------------------------
+def receiver_figures(rec: dict, first_ns: int, n_ticks: int, period_ns: int) -> dict:
+    """On-time share and tick -> command latency from the receiver's arrivals."""
+    never = np.iinfo(np.int64).max
+    arrival = np.zeros(n_ticks, dtype=np.int64)
+    for i in range(len(topics.SENSOR_TOPICS)):
+        rows = rec[f"t{i}"]
+        k = (rows[:, 1] - first_ns + period_ns // 2) // period_ns
+        keep = (k >= 0) & (k < n_ticks)
+        first = np.full(n_ticks, never, dtype=np.int64)
+        np.minimum.at(first, k[keep], rows[keep, 0])
+        arrival = np.maximum(arrival, first)            # a tick is in when all three are
+    received = arrival != never
+    grid = np.arange(n_ticks, dtype=np.int64) * period_ns
+    rel = arrival[received] - grid[received]
+    late = rel - rel.min() if rel.size else rel
+    on_time = int(np.count_nonzero(late <= ON_TIME_NS))
+    cmds = rec["commands"]
+    cmds = cmds[cmds[:, 2] >= 2]                 # stride 1 is sent before any tick
+    k = (cmds[:, 1] - first_ns + period_ns // 2) // period_ns
+    ok = (k >= 0) & (k < n_ticks)
+    ok[ok] &= received[k[ok]]
+    latency = (cmds[ok, 0] - arrival[k[ok]]) / 1e6
+    return {"on_time_pct": 100.0 * on_time / max(n_ticks, 1),
+            "received": int(received.sum()), "ticks": n_ticks,
+            "late_p99_ms": float(np.percentile(late, 99)) / 1e6 if late.size else float("nan"),
+            "late_max_ms": float(late.max()) / 1e6 if late.size else float("nan"),
+            "latency_p99_ms": float(np.percentile(latency, 99)) if latency.size else float("nan"),
+            "latency_median_ms": float(np.median(latency)) if latency.size else float("nan"),
+            "commands": int(latency.size)}
+
+
+# --- the robot's side, after the run ---------------------------------------------------------
+def sim_strides(bag: Path, sc: scenario.Scenario) -> list[tuple[float, float]]:
+    """(apex forward speed of the centre of mass, apex clearance) per flight, from the bag's
+    ground truth (body) and joint states (the leg, for the foot's share of the momentum)."""
+    from monopod_bag import BagReader
+    r = sc.robot
+    share = r.foot_mass_kg / (r.body_mass_kg + r.foot_mass_kg)
+    rule = sc.contact_thresholds
+    terrain = sc.build_terrain()
+    with BagReader(bag) as reader:
+        truth = {}
+        for m in reader.raw_messages([topics.GROUND_TRUTH.name]):
+            odo = reader.decode(m)
+            truth[stamp_ns(m.data)] = (odo.pose.pose.position.x, odo.pose.pose.position.z,
+                                       odo.twist.twist.linear.x)
+        leg = {}
+        for m in reader.raw_messages([topics.JOINT_STATES.name]):
+            if stamp_ns(m.data) in truth:
+                js = reader.decode(m)
+                leg[stamp_ns(m.data)] = (*js.position, *js.velocity)
+        force = sorted((stamp_ns(m.data), reader.decode(m).wrench.force.z)
+                       for m in reader.raw_messages([topics.FOOT_FORCE.name]))
+    # Flights by the contract's contact rule on the recorded force (as driver and controller).
+    flights, contact, start = [], True, None
+    for ns, f in force:
+        if contact and f < rule.liftoff_N:
+            contact, start = False, ns
+        elif not contact and f >= rule.touchdown_N:
+            contact = True
+            flights.append((start, ns))
+    out = []
+    for a, b in flights:
+        samples = [ns for ns in truth if a <= ns < b and ns in leg]
+        if not samples:
+            continue
+        k = max(samples, key=lambda ns: truth[ns][1])
+        x, y, vx = truth[k]
+        gamma, length, gamma_rate, length_rate = leg[k]
+        foot_vx = vx + length_rate * np.sin(gamma) + length * np.cos(gamma) * gamma_rate
+        out.append((vx + share * (foot_vx - vx), y - float(terrain.height(np.array([x]))[0])))
+    return out
+
+
+def bands(strides: list[tuple[float, float]], sc: scenario.Scenario, speed_band: float) -> dict:
+    """Largest errors after stride :data:`AFTER_STRIDE`, and whether they are in the bands."""
+    later = np.array(strides[AFTER_STRIDE:]).reshape(-1, 2)
+    if not later.size:
+        return {"strides": 0, "speed_err": float("nan"), "clearance_err": float("nan"),
+                "in_bands": False}
+    dv = float(np.abs(later[:, 0] - sc.controller["speed_mps"]).max())
+    dc = float(np.abs(later[:, 1] - sc.controller["clearance_m"]).max())
+    return {"strides": len(later), "speed_err": dv, "clearance_err": dc,
+            "in_bands": dv <= speed_band and dc <= CLEARANCE_BAND_M}
+
+
+# --- one run -----------------------------------------------------------------------------------
+def realtime_run(hardware: str, domain: int, duration: float) -> dict:
+    sc = scenario.load(REALTIME_SCENARIO).replace(duration_s=duration)
+    period = round(1e9 / sc.sensors.rate_hz)
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+        env = launch.graph_env(domain, tmp / "receiver-log")
+        rec_file = tmp / "receiver.npz"
+        recv = subprocess.Popen([sys.executable, __file__, "--receiver", str(rec_file)],
+                                env=env, stdout=subprocess.PIPE, text=True)
+        try:
+            assert recv.stdout.readline().strip() == READY, "receiver did not start"
+            out = tmp / "run"
+            cmd = [sys.executable, "-m", "monopod_tools.cli", "launch", REALTIME_SCENARIO,
+                   "--duration", str(duration), "--domain-id", str(domain), "--out", str(out)]
+            cmd += ["--mode", "realtime"] if hardware == "sim" else ["--hardware", "mock"]
+            with (tmp / "launch.log").open("w") as log:
+                code = subprocess.run(cmd, env=env, stdout=log, stderr=subprocess.STDOUT,
+                                      timeout=duration * 10 + 300).returncode
+        finally:
+            recv.send_signal(signal.SIGINT)
+            recv.wait(60)
+        text = (tmp / "launch.log").read_text()
+        rec = dict(np.load(rec_file))
+        if hardware == "sim":
+            status = supervisor.sim_status(out / "log" / "monopod_sim.status.json")
+            first, n = 0, int(status.get("ticks", 0))
+            if not status:
+                raise RuntimeError("the simulator wrote no status:\n" + text[-3000:])
+            sender = {"sender_late_ticks": status.get("late_ticks", -1)}
+            strides = sim_strides(out / "bag", sc) if (out / "bag").is_dir() else []
+            robot = bands(strides, sc, SPEED_BAND_MPS)
+        else:
+            report = supervisor.sim_status(out / "log" / "monopod_driver.report.json")
+            if not report:
+                raise RuntimeError("the driver wrote no report:\n" + text[-3000:])
+            first, n = int(report["origin_ns"]), int(report["ticks"])
+            lat = np.array(report["latency_ns"]) / 1e6
+            sender = {"sender_late_ticks": report["late_wall_ticks"],
+                      "sender_latency_p99_ms": float(np.percentile(lat, 99)) if lat.size
+                      else float("nan"), "safe_holds": report["safe_holds"]}
+            strides = [(a[2], a[3]) for a in report["apexes"][1:]]     # after the release
+            robot = bands(strides, sc, MOCK_SPEED_BAND_MPS)
+    if n == 0:
+        n = max((int(rec[f"t{i}"][:, 1].max() - first) // period + 1
+                 for i in range(3) if rec[f"t{i}"].size), default=0)
+    lines = [ln for ln in text.splitlines()
+             if ln.startswith("monopod launch: ") and "ROS_DOMAIN_ID" not in ln]
+    return {"exit": code, "outcome": lines[-1] if lines else "?",
+            **receiver_figures(rec, first, n, period), **sender, **robot}
+
+
+def busy_loops(n: int) -> list[subprocess.Popen]:
+    return [subprocess.Popen([sys.executable, "-c", "while 1: pass"]) for _ in range(n)]
+
+
+def realtime_case(case: str, runs: int, duration: float, domain: int) -> list[dict]:
+    hardware, load = case.split("-")
+    out = []
+    for r in range(runs):
+        loops = busy_loops(os.cpu_count() or 1) if load == "loaded" else []
+        try:
+            before = os.getloadavg()[0]
+            res = realtime_run(hardware, domain + r, duration)
+        finally:
+            for p in loops:
+                p.kill()
+                p.wait()
+        out.append(res)
+        print(f"realtime {case:11s} run {r + 1}: receiver: {res['on_time_pct']:.3f} % of "
+              f"{res['ticks']} ticks on time ({res['received']} received, late p99 "
+              f"{res['late_p99_ms']:.2f} ms, max {res['late_max_ms']:.1f} ms), tick->command "
+              f"p99 {res['latency_p99_ms']:.2f} ms (median {res['latency_median_ms']:.2f}, "
+              f"{res['commands']} commands); launch: exit {res['exit']}; truth: "
+              f"{res['strides']} strides after {AFTER_STRIDE}, speed err "
+              f"{res['speed_err']:.3f} m/s, clearance err {res['clearance_err']:.3f} m, "
+              f"in bands {res['in_bands']}; sender: {res['sender_late_ticks']} late ticks"
+              + (f", latency p99 {res['sender_latency_p99_ms']:.2f} ms, "
+                 f"{res['safe_holds']} safe holds" if hardware == "mock" else "")
+              + f" (load avg {before:.1f})", flush=True)
+        if res["exit"] != 0:
+            print(f"  {res['outcome']}", flush=True)
+    return out
+
+
+def summary(case: str, runs: list[dict]) -> None:
+    target = ">= 99.99" if case.endswith("quiet") else ">= 99.9"
+    for key, label, goal in (("on_time_pct", "ticks on time at the receiver [%]", target),
+                             ("latency_p99_ms", "p99 tick->command at the receiver [ms]", "< 5"),
+                             ("exit", "launch exit code (0 = bag complete)", "0"),
+                             ("speed_err", "truth: max speed error after stride 10 [m/s]",
+                              f"<= {MOCK_SPEED_BAND_MPS if case.startswith('mock') else SPEED_BAND_MPS}"),
+                             ("clearance_err", "truth: max clearance error [m]",
+                              f"<= {CLEARANCE_BAND_M}")):
+        v = np.sort([r[key] for r in runs])
+        print(f"realtime {case:11s} {label}: min {v[0]:.3f} / median {np.median(v):.3f} / "
+              f"max {v[-1]:.3f} (target {goal})")
+    print(f"realtime {case:11s} robot in the bands after stride {AFTER_STRIDE}: "
+          f"{sum(r['in_bands'] for r in runs)} of {len(runs)} runs")
+
+
+# --- lockstep ----------------------------------------------------------------------------------
 def lockstep(executor: str, domain: int) -> float:
     with tempfile.TemporaryDirectory() as tmp:
-        text, _ = _graph(Path(tmp), "lockstep", LOCKSTEP_S, executor, domain)
-    m = re.search(r"\(([\d.]+)x real time\)", text)
+        tmp = Path(tmp)
+        sc = scenario.load("fig4-mars-rough").replace(duration_s=LOCKSTEP_S)
+        files = launch.write_params(sc, tmp, "lockstep", record=False, executor=executor,
+                                    wait_for_subscribers=1)
+        text = files.control_params.read_text().replace(
+            "ros__parameters:\n", f"ros__parameters:\n    executor: {executor}\n")
+        files.control_params.write_text(text)
+        graph = launch.Graph(files, launch.graph_env(domain, tmp))
+        log = tmp / "graph.log"
+        with log.open("w") as f:
+            graph.start(record=False, stdout=f, stderr=subprocess.STDOUT)
+        try:
+            graph.wait(LOCKSTEP_S * 10 + 120)
+        finally:
+            graph.stop()
+        m = re.search(r"\(([\d.]+)x real time\)", log.read_text())
     return float(m.group(1)) if m else float("nan")
 
 
-def realtime(executor: str, domain: int, probe_rt: bool = False) -> dict:
-    with tempfile.TemporaryDirectory() as tmp:
-        text, out = _graph(Path(tmp), "realtime", REALTIME_S, executor, domain,
-                           probe_s=REALTIME_S + 15.0, probe_rt=probe_rt)
-        got = np.load(out).reshape(-1, 2)
-    if len(got) < 2:
-        return {"kept_pct": float("nan"), "dropped": -1, "received": len(got),
-                "p99_jitter_ms": float("nan"), "max_jitter_ms": float("nan")}
-    late = re.search(r"(\d+) of (\d+) ticks late", text)
-    recv, stamp = got[:, 0], got[:, 1]
-    period = round(1e9 / topics.SENSOR_RATE_HZ)
-    dropped = int(np.sum(np.diff(stamp) // period - 1))
-    jitter = np.abs(np.diff(recv) - period) / 1e6
-    return {"kept_pct": 100.0 * (1 - int(late.group(1)) / int(late.group(2))) if late else
-            float("nan"), "dropped": dropped, "received": len(got),
-            "p99_jitter_ms": float(np.percentile(jitter, 99)),
-            "max_jitter_ms": float(jitter.max())}
-
-
-REALTIME_REPEATS = 3
-
-
 def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--receiver", help=argparse.SUPPRESS)
+    ap.add_argument("--runs", type=int, default=3)
+    ap.add_argument("--duration", type=float, default=REALTIME_S)
+    ap.add_argument("--cases", nargs="*", choices=CASES, default=list(CASES))
+    ap.add_argument("--no-lockstep", action="store_true")
+    args = ap.parse_args()
+    if args.receiver:
+        return receiver(args.receiver)
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     print(f"load average before: {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
-    for i, executor in enumerate(("events", "single_threaded")):
-        speed = lockstep(executor, DOMAIN_BASE + 2 * i)
-        print(f"lockstep  {executor:16s} {speed:.2f}x real time (target >= 1.5)", flush=True)
-    # Realtime, several runs: the probe takes the consumer's seat as a realtime controller
-    # would (SCHED_FIFO); the figures are min / median / max over the runs.
-    runs = []
-    for r in range(REALTIME_REPEATS):
-        load = os.getloadavg()[0]
-        rt = realtime("events", DOMAIN_BASE + 4 + r, probe_rt=True)
-        runs.append(rt)
-        print(f"realtime  events run {r + 1}: periods kept {rt['kept_pct']:.2f}%, dropped "
-              f"{rt['dropped']} of {rt['received']}, jitter p99 {rt['p99_jitter_ms']:.3f} ms, "
-              f"max {rt['max_jitter_ms']:.2f} ms (load {load:.1f})", flush=True)
-    for key, label, target in (("kept_pct", "periods kept [%]", ">= 99.9"),
-                               ("p99_jitter_ms", "p99 jitter [ms]", "< 1")):
-        values = sorted(r[key] for r in runs)
-        print(f"realtime  events {label}: min {values[0]:.3f} / median "
-              f"{float(np.median(values)):.3f} / max {values[-1]:.3f} (target {target})")
-    rt = realtime("single_threaded", DOMAIN_BASE + 9, probe_rt=True)
-    print(f"realtime  single_threaded  periods kept {rt['kept_pct']:.2f}%, jitter p99 "
-          f"{rt['p99_jitter_ms']:.3f} ms", flush=True)
+    if not args.no_lockstep:
+        for i, executor in enumerate(("events", "single_threaded")):
+            speed = lockstep(executor, DOMAIN_BASE + i)
+            print(f"lockstep  {executor:16s} {speed:.2f}x real time (target >= 1.5)",
+                  flush=True)
+    print(f"realtime: {REALTIME_SCENARIO}, {args.duration:g} s, {args.runs} runs a case; "
+          f"'loaded' = one busy-loop process per core beside the graph. receiver = an "
+          f"independent subscriber (SCHED_FIFO {RECEIVER_PRIORITY}): arrival times; launch = "
+          f"its exit code (bag complete); truth = ground truth / the mock's apexes; sender = "
+          f"the robot side's own counts, for comparison", flush=True)
+    results = {}
+    for c, case in enumerate(args.cases):
+        results[case] = realtime_case(case, args.runs, args.duration,
+                                      DOMAIN_BASE + 10 + 10 * c)
+    for case, runs in results.items():
+        summary(case, runs)
     return 0
 
 
