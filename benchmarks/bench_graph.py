@@ -324,6 +324,16 @@ def lockstep(executor: str, domain: int) -> float:
     return float(m.group(1)) if m else float("nan")
 
 
+def headless_reference(duration: float) -> dict:
+    """The bands of the same scenario run headless (no graph, no timing): what the robot
+    does when every command is on time."""
+    from monopod_bringup import metrics, runner
+    sc = scenario.load(REALTIME_SCENARIO).replace(duration_s=duration)
+    rows = metrics.stride_table(runner.run(sc), sc.build_terrain())
+    return bands([(r["apex_forward_speed"], r["apex_clearance"]) for r in rows], sc,
+                 SPEED_BAND_MPS)
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--receiver", help=argparse.SUPPRESS)
@@ -346,6 +356,10 @@ def main() -> int:
           f"independent subscriber (SCHED_FIFO {RECEIVER_PRIORITY}): arrival times; launch = "
           f"its exit code (bag complete); truth = ground truth / the mock's apexes; sender = "
           f"the robot side's own counts, for comparison", flush=True)
+    ref = headless_reference(args.duration)
+    print(f"reference: the same run headless: speed err {ref['speed_err']:.3f} m/s, clearance "
+          f"err {ref['clearance_err']:.3f} m after stride {AFTER_STRIDE}, in bands "
+          f"{ref['in_bands']}", flush=True)
     results = {}
     for c, case in enumerate(args.cases):
         results[case] = realtime_case(case, args.runs, args.duration,

@@ -35,6 +35,7 @@ from rclpy.parameter import Parameter
 from monopod_msgs_py import topics as contract
 from monopod_bag import BagError, BagWriter
 from monopod_bag.completeness import StampSequence
+from monopod_msgs_py.rt_sched import set_realtime_priority
 from monopod_bag.writer import DEFAULT_CHUNK_DURATION_S, DEFAULT_CHUNK_SIZE
 from monopod_msgs_py.node_main import run_node
 from monopod_msgs_py.node_params import ParamError, console_main, declare
@@ -90,6 +91,10 @@ class BagRecorder(Node):
         rate = declare(self, "sensor_rate_hz", contract.SENSOR_RATE_HZ,
                        "sensor tick rate, to detect gaps in the stamps [Hz]", float,
                        lambda v: 0 < v <= 1e5, "in (0, 100000] Hz")
+        priority = declare(self, "realtime_priority", 0,
+                           "SCHED_FIFO priority where permitted (0 = normal scheduling; "
+                           "monopod launch sets it in real time)", int,
+                           lambda v: 0 <= v <= 99, "in [0, 99]")
         self._period_ns = round(1e9 / rate)
         unknown = [n for n in names if n not in contract.BY_NAME]
         if unknown:
@@ -117,6 +122,10 @@ class BagRecorder(Node):
         # The open chunk goes to disk once its first message is chunk_duration_s old, even if
         # nothing else arrives: a SIGKILL then loses at most that much (plus one period).
         self._flush_timer = self.create_timer(_FLUSH_PERIOD_S, self._flush_stale)
+        if priority:
+            # In real time nothing waits for the recorder: starved of CPU for longer than the
+            # writers' history (1 s of ticks), its DDS threads would lose ticks.
+            self.get_logger().info(f"scheduling: {set_realtime_priority(priority)}")
         self.get_logger().info(f"recording {len(names)} topics to {self.bag.path}")
 
     def _flush_stale(self) -> None:

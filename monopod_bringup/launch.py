@@ -45,6 +45,7 @@ VIZ_NODE = "monopod_viz"
 DOMAIN_RANGE = (100, 199)
 STOP_TIMEOUT_S = 15.0
 CONTROL_RT_PRIORITY = 45   # below the simulator's (monopod_sim.realtime.DEFAULT_PRIORITY)
+RECORD_RT_PRIORITY = 40    # below the controller's: in real time nothing waits for it
 STOP_GRACE_S = 1.0
 # The recorder writes a chunk within ~0.1 s of its newest message (stale-chunk flush), so a
 # file unchanged for 0.5 s means nothing is arriving any more.
@@ -150,6 +151,7 @@ class Graph:
     hardware: str = "sim"
     outcome: supervisor.Outcome | None = None
     sensor_rate_hz: float = 1000.0
+    recorder_priority: int = 0
 
     def start(self, record: bool, record_topics: Sequence[str] = (),
               foxglove_port: int | None = None, **popen: object) -> None:
@@ -166,7 +168,8 @@ class Graph:
                 if record_topics else ()
             commands["recorder"] = node_command(RECORD_MODULE, "-p", f"output:={f.bag}",
                                                 "-p", f"sensor_rate_hz:={self.sensor_rate_hz!r}",
-                                                *topic_args)
+                                                "-p", f"realtime_priority:="
+                                                      f"{self.recorder_priority}", *topic_args)
         f.heartbeat_dir.mkdir(parents=True, exist_ok=True)
         f.sim_status.unlink(missing_ok=True)
         commands["viz"] = node_command(VIZ_MODULE, "--params-file", str(f.viz_params))
@@ -285,12 +288,15 @@ def launch(sc: scenario_mod.Scenario, out: str | Path, mode: str = "lockstep",
     """
     if hardware not in HARDWARE:
         raise ValueError(f"hardware must be one of {HARDWARE}, got {hardware!r}")
-    # The mock driver runs in real time: its controller gets the realtime mode's scheduling.
-    files = write_params(sc, out, "realtime" if hardware == "mock" else mode, record,
+    # The mock driver runs in real time: controller and recorder get the realtime mode's
+    # scheduling (SCHED_FIFO below the robot's side).
+    realtime = mode == "realtime" or hardware == "mock"
+    files = write_params(sc, out, "realtime" if realtime else mode, record,
                          foxglove_port is not None)
     domain = domain_id if domain_id is not None else random.randint(*DOMAIN_RANGE)
     graph = Graph(files, graph_env(domain, files.log_dir, files.heartbeat_dir),
-                  hardware=hardware, sensor_rate_hz=sc.sensors.rate_hz)
+                  hardware=hardware, sensor_rate_hz=sc.sensors.rate_hz,
+                  recorder_priority=RECORD_RT_PRIORITY if realtime else 0)
     files.log_dir.mkdir(exist_ok=True)
     print(f"monopod launch: {sc.name} ({mode if hardware == 'sim' else 'mock hardware'}, "
           f"{sc.duration_s:g} s) in ROS_DOMAIN_ID={domain}, "
