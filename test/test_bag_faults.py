@@ -21,6 +21,7 @@ from monopod_tools import cli
 from monopod_bag import BagError, BagReader, recover
 from monopod_bag.info import bag_info_main
 from monopod_bag.scan import scan
+from monopod_bringup import launch
 
 REPO = Path(__file__).resolve().parents[1]
 GOLDEN = REPO / "bags" / "fig4-mars-rough"
@@ -136,7 +137,7 @@ _WALL_PUBLISHER = textwrap.dedent("""
     import rclpy
     from rclpy.experimental import EventsExecutor
     from monopod_msgs_py import convert, topics
-    seconds, kill_after = float(sys.argv[1]), float(sys.argv[2])
+    kill_after, seconds_after = int(sys.argv[1]), float(sys.argv[2])
     rclpy.init()
     node = rclpy.create_node("wall_publisher")
     pubs = [node.create_publisher(t.msg_class(), t.name, t.qos.profile())
@@ -147,18 +148,20 @@ _WALL_PUBLISHER = textwrap.dedent("""
         executor.spin_once(timeout_sec=0.01)
     stamps = []
     start = time.monotonic()
-    signalled = False
+    killed_at = None
     k = 0
-    while time.monotonic() - start < seconds:
+    # The kill after a number of ticks, not of seconds: a loaded machine slows the Python
+    # publisher below its 1 kHz schedule, and the test needs a second's worth of chunks.
+    while killed_at is None or time.monotonic() - killed_at < seconds_after:
         row = np.arange(10.0) + k
         row[0] = time.time()       # header stamp = wall clock: comparable with the kill time
         for p, m in zip(pubs, convert.tick_to_msgs(row, (1.0, 2.0))):
             p.publish(m)
         stamps.append(convert.seconds_to_ns(row[0]))
         k += 1
-        if not signalled and time.monotonic() - start > kill_after:
+        if killed_at is None and k >= kill_after:
             print("kill", flush=True)
-            signalled = True
+            killed_at = time.monotonic()
         time.sleep(max(0.0, start + k * 0.001 - time.monotonic()))  # 1 kHz
     print(" ".join(map(str, stamps)), flush=True)
     executor.shutdown()
@@ -172,26 +175,29 @@ def test_sigkill_of_recorder_node_loses_at_most_the_open_chunk(tmp_path):
     names = [t.name for t in topics.SENSOR_TOPICS]
     recorder = subprocess.Popen(
         [sys.executable, "-m", "monopod_bag.record_node", "--ros-args",
-         "-p", f"output:={tmp_path / 'rec'}", "-p", f"topics:={names!r}".replace("'", '"')],
+         "-p", f"output:={tmp_path / 'rec'}", "-p", f"topics:={names!r}".replace("'", '"'),
+         # as monopod launch runs it in real time: busy processes on the machine do not
+         # starve its receive and flush threads (what this test bounds is the recorder's
+         # own loss, the open chunk)
+         "-p", f"realtime_priority:={launch.RECORD_RT_PRIORITY}"],
         env=_ros_env(), cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    publisher = subprocess.Popen([sys.executable, "-c", _WALL_PUBLISHER, "4.0", "2.5"],
+    publisher = subprocess.Popen([sys.executable, "-c", _WALL_PUBLISHER, "2500", "1.5"],
                                  env=_ros_env(), stdout=subprocess.PIPE, text=True)
     try:
         assert publisher.stdout.readline().strip() == "kill"
         recorder.send_signal(signal.SIGKILL)
         kill_ns = time.time_ns()
-        recorder.wait(timeout=30)
-        out, _ = publisher.communicate(timeout=60)
+        recorder.wait(timeout=60)
+        out, _ = publisher.communicate(timeout=300)
     finally:
         recorder.kill()
         publisher.kill()
     assert recorder.returncode == -signal.SIGKILL
     published = [int(s) for s in out.split()]
     before_kill = [s for s in published if s < kill_ns]
-    # a precondition on the harness, not on the recorder: the Python publisher ran for at
-    # least a second of its 1 kHz stream before the kill (>= 12 chunks of 80 ms); on a loaded
-    # machine it falls behind its 2.5 s x 1 kHz schedule (1425 ticks seen at load 5)
-    assert len(before_kill) >= 1000
+    # a precondition on the harness, not on the recorder: the publisher sent 2500 ticks
+    # before the kill (>= 12 chunks of 80 ms at 1 kHz)
+    assert len(before_kill) >= 2500
 
     raw = tmp_path / "rec" / "rec_0.mcap"
     # the raw killed file is valid MCAP (provisional footer): third-party readers read it

@@ -30,6 +30,7 @@ from processes import SIMULATOR_RUNNING, wait_for_log
 SCENARIO = "fig4-mars-rough"
 LOCKSTEP_DURATION_S = 4.0      # ~13 strides
 GRAPH_TIMEOUT_S = 240.0
+SUBPROCESS_TIMEOUT_S = 180     # a hang guard: a node starting on a loaded machine takes ~20 s
 _BASE = int(os.environ.get("MONOPOD_GRAPH_DOMAIN_BASE", "40"))
 _DOMAINS = itertools.cycle(range(_BASE, _BASE + 20))
 
@@ -125,7 +126,7 @@ def test_killed_controller_makes_simulator_hold_safe_command(tmp_path):
         _start_graph(graph, log, record=True)
         time.sleep(1.5)                              # a few strides under control
         graph.processes["controller"].send_signal(signal.SIGKILL)
-        graph.wait(60.0)
+        graph.wait(GRAPH_TIMEOUT_S)
     finally:
         graph.stop()
     text = log.read_text()
@@ -154,7 +155,7 @@ def test_killed_controller_makes_simulator_hold_safe_command(tmp_path):
 def _start_sim(tmp_path: Path, *ros_args: str) -> subprocess.CompletedProcess:
     env = launch.graph_env(next(_DOMAINS), tmp_path)
     return subprocess.run(launch.node_command(launch.SIM_MODULE, *ros_args), env=env,
-                          capture_output=True, text=True, timeout=60)
+                          capture_output=True, text=True, timeout=SUBPROCESS_TIMEOUT_S)
 
 
 @pytest.mark.parametrize("args, message", [
@@ -190,7 +191,7 @@ def test_contract_check_passes_on_our_simulator(tmp_path):
         _start_graph(graph, tmp_path / "graph.log", record=False)
         check = subprocess.run([sys.executable, "-m", "monopod_tools.cli", "contract", "check",
                                 "--duration", "2"], env=env, capture_output=True, text=True,
-                               timeout=60)
+                               timeout=SUBPROCESS_TIMEOUT_S)
     finally:
         graph.stop()
     assert check.returncode == 0, check.stdout + check.stderr
@@ -201,6 +202,6 @@ def test_contract_check_fails_without_a_driver(tmp_path):
     env = launch.graph_env(next(_DOMAINS), tmp_path)
     check = subprocess.run([sys.executable, "-m", "monopod_tools.cli", "contract", "check",
                             "--duration", "0.5"], env=env, capture_output=True, text=True,
-                           timeout=60)
+                           timeout=SUBPROCESS_TIMEOUT_S)
     assert check.returncode == 1
     assert "FAIL  /monopod/imu has a publisher: none" in check.stdout

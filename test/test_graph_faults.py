@@ -32,6 +32,7 @@ from monopod_sim import scenario as scenario_mod
 from processes import SIMULATOR_RUNNING, wait_for_log
 
 SCENARIO = "fig4-mars-rough"
+STOP_WAIT_S = 120.0    # a hang guard; a graph stopping on a loaded machine takes seconds
 _BASE = int(os.environ.get("MONOPOD_GRAPH_DOMAIN_BASE", "40"))
 _DOMAINS = itertools.cycle(range(_BASE + 30, _BASE + 50))
 STRESS_S = 30.0      # a busy process never outlives this, even if the test is killed
@@ -110,11 +111,11 @@ def test_launch_names_a_killed_node_and_exits_3(tmp_path, role):
         pids = _children(proc.pid)
         assert set(pids) == {"simulator", "controller", "recorder"}, pids
         os.kill(pids[role], signal.SIGKILL)
-        code = proc.wait(60)
+        code = proc.wait(STOP_WAIT_S)
     finally:
         if proc.poll() is None:
             proc.send_signal(signal.SIGINT)
-            proc.wait(60)
+            proc.wait(STOP_WAIT_S)
     name = supervisor.NODE_NAMES[role]
     assert code == supervisor.EXIT_NODE_FAILED, log.read_text()
     assert _last_line(log) == (f"monopod launch: node failure: {name} ({role}) died: killed "
@@ -127,7 +128,7 @@ def test_launch_names_a_stopped_node(tmp_path):
     proc, log = _start_launch(tmp_path, 30.0)
     try:
         os.kill(_children(proc.pid)["controller"], signal.SIGSTOP)
-        code = proc.wait(60)
+        code = proc.wait(STOP_WAIT_S)
     finally:
         if proc.poll() is None:
             proc.kill()
@@ -138,7 +139,7 @@ def test_launch_names_a_stopped_node(tmp_path):
 def test_launch_ctrl_c_exits_130_with_a_closed_bag_of_whole_ticks(tmp_path):
     proc, log = _start_launch(tmp_path, 30.0)
     proc.send_signal(signal.SIGINT)
-    code = proc.wait(60)
+    code = proc.wait(STOP_WAIT_S)
     assert code == supervisor.EXIT_INTERRUPTED, log.read_text()
     assert _last_line(log) == "monopod launch: interrupted: the graph was stopped cleanly"
     bag = tmp_path / "out" / "bag"
@@ -159,7 +160,7 @@ def test_lockstep_simulator_ends_the_run_after_one_controller_timeout(tmp_path):
         time.sleep(1.0)
         graph.processes["controller"].kill()
         killed = time.monotonic()
-        code = graph.wait(60.0)
+        code = graph.wait(STOP_WAIT_S)
         waited = time.monotonic() - killed
     finally:
         graph.stop()
@@ -167,8 +168,9 @@ def test_lockstep_simulator_ends_the_run_after_one_controller_timeout(tmp_path):
     assert code == 3, text
     assert text.count("holding the safe command") == 1, text
     assert "ending the run" in text and "run ended by controller_lost" in text, text
-    # One lockstep timeout (2 s) plus the end-of-run acknowledgements, not one per stride.
-    assert waited < 15.0, waited
+    # One lockstep timeout (2 s) plus the end-of-run acknowledgements, not one per stride
+    # (~70 strides left: >= 140 s); the bound leaves room for a loaded machine.
+    assert waited < 60.0, waited
 
 
 # -- stop signals during start-up -------------------------------------------------------------
@@ -201,6 +203,6 @@ def test_node_stops_cleanly_on_a_signal_during_start_up(tmp_path, node, sig):
                                 stderr=subprocess.PIPE, text=True)
         time.sleep(delay)
         proc.send_signal(sig)
-        out, err = proc.communicate(timeout=60)
+        out, err = proc.communicate(timeout=STOP_WAIT_S)
         assert proc.returncode == 0, (delay, err)
         assert "Traceback" not in err and "RCLError" not in err, (delay, err)

@@ -9,6 +9,7 @@ from __future__ import annotations
 import itertools
 import json
 import os
+import re
 import subprocess
 import time
 from pathlib import Path
@@ -19,8 +20,8 @@ import pytest
 from monopod_bag import BagReader
 from monopod_bringup import launch
 from monopod_bringup.params_files import CONFIG_DIR
-from monopod_msgs_py import topics
-from processes import stop
+from monopod_msgs_py import convert, topics
+from processes import stop, wait_for_log
 
 _BASE = int(os.environ.get("MONOPOD_GRAPH_DOMAIN_BASE", "40"))
 _DOMAINS = itertools.cycle(range(_BASE + 10, _BASE + 20))
@@ -49,7 +50,9 @@ def mock_run(tmp_path_factory):
             launch.CONTROL_MODULE, "--params-file", params), env=env,
             stdout=logs["controller"], stderr=subprocess.STDOUT),
     }
-    time.sleep(2.0)      # the recorder's subscriptions are up before the run starts
+    # The recorder's subscriptions are up before the run starts (its diagnostics are counted).
+    wait_for_log(tmp / "recorder.log", "recording ", 120.0,
+                 alive=lambda: procs["recorder"].poll() is None)
     procs["driver"] = subprocess.Popen(
         launch.node_command(launch.DRIVER_MODULE, "--params-file", params,
                             *itertools.chain.from_iterable(("-p", a) for a in driver_args)),
@@ -100,7 +103,8 @@ def test_both_nodes_publish_diagnostics(mock_run):
     for array in arrays:
         for status in array.status:
             statuses.setdefault(status.name, []).append(
-                {kv.key: kv.value for kv in status.values})
+                {kv.key: kv.value for kv in status.values} | {
+                    "stamp_ns": convert.time_to_ns(array.header.stamp)})
     for name in ("monopod_control: sensors", "monopod_control: time base",
                  "monopod_control: estimator", "monopod_driver: sensors",
                  "monopod_driver: commands"):
@@ -109,8 +113,36 @@ def test_both_nodes_publish_diagnostics(mock_run):
     assert len(statuses["monopod_control: sensors"]) >= 0.7 * DURATION_S
     sensors = statuses["monopod_control: sensors"]
     assert int(sensors[-1]["ticks_missing"]) > 0                   # the dropped ticks
-    # The wall-clock rate, about the nominal 1 kHz less the dropped 1 % (bursts after a
-    # stall of the loaded machine average out in the median).
-    assert 850 <= np.median([float(s["rate_hz"]) for s in sensors if float(s["rate_hz"]) > 0]) \
-        <= 1150
+    # The wall-clock rate is the ticks used per second between two reports (how fast the
+    # machine keeps the ticks is the benchmark's business, not this test's), and never far
+    # above the nominal 1 kHz (bursts after a stall average out in the median).
+    rates = [float(s["rate_hz"]) for s in sensors]
+    counted = [(int(b["ticks_used"]) - int(a["ticks_used"])) / ((b["stamp_ns"] - a["stamp_ns"])
+                                                               / 1e9)
+               for a, b in zip(sensors, sensors[1:])]
+    pairs = [(r, c) for r, c in zip(rates[1:], counted) if c > 50]
+    assert len(pairs) >= 0.5 * DURATION_S
+    assert np.median([r / c for r, c in pairs]) == pytest.approx(1.0, abs=0.05)
+    assert np.median([r for r, _ in pairs]) <= 1150
     assert "late" in statuses["monopod_driver: commands"][-1]
+
+
+def test_launch_on_mock_hardware_records_and_ends(tmp_path):
+    """``monopod launch --hardware mock`` with the recorder: the run ends, and the bag check
+    counts the driver's epoch-stamped ticks from its first one (it once counted from 0)."""
+    from monopod_sim import scenario as scenario_mod
+    sc = scenario_mod.load("crater-mars").replace(duration_s=3.0)
+    graph, codes = launch.launch(sc, tmp_path, record=True, hardware="mock",
+                                 domain_id=next(_DOMAINS))
+    assert codes == {"simulator": 0, "controller": 0, "viz": 0, "recorder": 0}, codes
+    assert graph.outcome.code == 0 and "bag complete" in graph.outcome.message, graph.outcome
+    report = json.loads(launch.driver_report(graph.files).read_text())
+    assert report["origin_ns"] > 1_600_000_000 * 10**9 and report["ticks"] == 3001
+    with BagReader(graph.files.bag) as bag:
+        stamps = sorted(convert.time_to_ns(bag.decode(m).header.stamp)
+                        for m in bag.raw_messages([topics.IMU.name]))
+    assert stamps[0] == report["origin_ns"] and len(stamps) == 3001
+    # launch gives the mock driver the simulator's real-time treatment
+    log = "\n".join(p.read_text() for p in graph.files.log_dir.glob("*.log"))
+    for node in ("monopod_driver", "monopod_control", "monopod_recorder"):
+        assert re.search(rf"\[{node}\]: scheduling: (SCHED_FIFO|normal)", log), node

@@ -17,6 +17,7 @@ from monopod_msgs_py.topics import DIAGNOSTIC_QOS
 
 REPO = Path(__file__).resolve().parents[1]
 FIXTURES = REPO / "test" / "fixtures" / "rosbag2"
+SUBPROCESS_TIMEOUT_S = 300
 WITH_METADATA = ["talker_v4", "wbag_split_v4", "convert_a_v5", "seek_v6", "cdr_test_v7",
                  "service_events_v8", "talker_v9_handwritten"]
 # rosbag2's metadata.yaml of these two test bags has made-up times that do not match the
@@ -190,16 +191,19 @@ def test_play_rosbag2_bag(name, topic, rate):
     bag = FIXTURES / name
     with BagReader(bag) as reader:
         expected = [msg.data for _, msg in reader.messages([topic])]
-    counter = subprocess.Popen([sys.executable, "-c", _COUNTER, topic, str(len(expected)), "60"],
+    # The counter ends once it has every message; its window and the timeouts only bound a
+    # hang, with room for a loaded machine (imports alone take tens of seconds there).
+    counter = subprocess.Popen([sys.executable, "-c", _COUNTER, topic, str(len(expected)),
+                                str(SUBPROCESS_TIMEOUT_S)],
                                env=_ros_env(), stdout=subprocess.PIPE, text=True)
     try:
         assert counter.stdout.readline().strip() == "ready"
         player = subprocess.run(
             [sys.executable, "-m", "monopod_tools.cli", "play", str(bag), "--rate", str(rate),
              "--topics", topic, "--wait-for-subscribers", "1"],
-            env=_ros_env(), capture_output=True, text=True, timeout=120)
+            env=_ros_env(), capture_output=True, text=True, timeout=SUBPROCESS_TIMEOUT_S)
         assert player.returncode == 0, player.stderr
-        out, _ = counter.communicate(timeout=90)
+        out, _ = counter.communicate(timeout=SUBPROCESS_TIMEOUT_S)
     finally:
         counter.kill()
     got = [line for line in out.splitlines() if line]
