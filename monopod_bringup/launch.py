@@ -45,6 +45,7 @@ VIZ_MODULE, FOXGLOVE_MODULE = "monopod_viz.node", "monopod_viz.bridge_node"
 DOMAIN_RANGE = (100, 199)
 STOP_TIMEOUT_S = 15.0
 CONTROL_RT_PRIORITY = 45   # below the simulator's (monopod_sim.realtime.DEFAULT_PRIORITY)
+RECORD_RT_PRIORITY = 40    # below the controller's: in real time nothing waits for it
 STOP_GRACE_S = 1.0
 # The recorder writes a chunk within ~0.1 s of its newest message (stale-chunk flush), so a
 # file unchanged for 0.5 s means nothing is arriving any more.
@@ -152,6 +153,8 @@ class Graph:
     sensor_rate_hz: float = 1000.0
     names: dict[str, str] = field(default_factory=dict)
     """ROS node name of each role (the heartbeat file's name)."""
+    recorder_priority: int = 0
+    """SCHED_FIFO priority of the recorder (0: normal scheduling)."""
 
     def start(self, record: bool, record_topics: Sequence[str] = (),
               foxglove_port: int | None = None, stop: Callable[[], bool] = lambda: False,
@@ -186,10 +189,11 @@ class Graph:
         # What only launch knows: the run's tick rate, the port, the status file (launch's
         # plumbing, not configuration: the params files stay the checked-in config's).
         extra = {"recorder": {"sensor_rate_hz": self.sensor_rate_hz,
+                              "realtime_priority": self.recorder_priority,
                               **({"topics": list(record_topics)} if record_topics else {})},
                  "foxglove": {"port": foxglove_port},
                  "simulator": {"status_file": str(f.sim_status.resolve())}
-                 if self.hardware == "sim" else {}}
+                 if self.hardware == "sim" else {"report_file": str(driver_report(f).resolve())}}
         commands = {}
         for spec in specs:
             args = ["--params-file", str(f.params_file(spec.name))] if spec.uses_params_file \
@@ -261,18 +265,31 @@ def _stop_processes(procs: list[subprocess.Popen]) -> None:
             proc.wait()
 
 
+def driver_report(files: GraphFiles) -> Path:
+    """The mock driver's report (``report_file``): its first tick's stamp and tick count
+    date the run for the bag check, as the simulator's status file does."""
+    return files.log_dir / f"{DRIVER_NODE}.report.json"
+
+
 def conclude(graph: Graph, problem: str | None, codes: dict[str, int],
              record: bool) -> supervisor.Outcome:
     """The run's outcome; a recorded bag is checked for every tick the simulator published."""
     status = supervisor.sim_status(graph.files.sim_status)
+    period = round(1e9 / graph.sensor_rate_hz)
+    first: int | None = 0                  # the simulator stamps tick 0 with 0
     if graph.hardware != "sim" and not status and codes.get("simulator") in (0, 1):
-        # The mock driver writes no status file: its exit code is all there is.
+        # The mock driver writes no status file: its exit code and its report (epoch stamps:
+        # tick 0 is the release's wall clock) are all there is.
         status = {"status": "driver finished" if codes["simulator"] == 0 else "driver failed"}
+        report = supervisor.sim_status(driver_report(graph.files))
+        first = None                       # without a report: the bag's earliest stamp
+        if report.get("ticks", 0) > 0:
+            first = int(report["origin_ns"])
+            status["last_stamp_ns"] = first + (int(report["ticks"]) - 1) * period
     gaps = None
     if record and problem is None and codes.get("recorder") == 0 and status:
-        period = round(1e9 / graph.sensor_rate_hz)
         last = status.get("last_stamp_ns", -1)
-        gaps = sensor_gaps(graph.files.bag, period, 0, last if last >= 0 else None)
+        gaps = sensor_gaps(graph.files.bag, period, first, last if last >= 0 else None)
     return supervisor.conclude(problem, codes, status, gaps)
 
 
@@ -290,10 +307,15 @@ def launch(sc: scenario_mod.Scenario, out: str | Path, mode: str = "lockstep",
     """
     if hardware not in HARDWARE:
         raise ValueError(f"hardware must be one of {HARDWARE}, got {hardware!r}")
-    files = write_params(sc, out, mode, record, foxglove_port is not None)
+    # The mock driver runs in real time: controller and recorder get the realtime mode's
+    # scheduling (SCHED_FIFO below the robot's side).
+    realtime = mode == "realtime" or hardware == "mock"
+    files = write_params(sc, out, "realtime" if realtime else mode, record,
+                         foxglove_port is not None)
     domain = domain_id if domain_id is not None else random.randint(*DOMAIN_RANGE)
     graph = Graph(files, graph_env(domain, files.log_dir, files.heartbeat_dir),
-                  hardware=hardware, sensor_rate_hz=sc.sensors.rate_hz)
+                  hardware=hardware, sensor_rate_hz=sc.sensors.rate_hz,
+                  recorder_priority=RECORD_RT_PRIORITY if realtime else 0)
     files.log_dir.mkdir(exist_ok=True)
     print(f"monopod launch: {sc.name} ({mode if hardware == 'sim' else 'mock hardware'}, "
           f"{sc.duration_s:g} s) in ROS_DOMAIN_ID={domain}, "
