@@ -45,9 +45,9 @@ from sensor_msgs.msg import Imu, JointState
 from monopod_control.feasibility import infeasible_targets
 from monopod_control.params import default_parameters, from_parameters
 from monopod_control.tick_stream import Stamped, TickStream
-from monopod_msgs_py import convert, topics
+from monopod_msgs_py import convert, diagnostics, topics
 from monopod_msgs_py.contact_rule import ContactThresholds
-from monopod_msgs_py.diagnostics import DIAGNOSTICS_PERIOD_S, Level, RateMeter, Status
+from monopod_msgs_py.diagnostics import DIAGNOSTICS_PERIOD_S, Level, RateMeter, RunClock, Status
 from monopod_msgs_py.node_main import run_node
 from monopod_msgs_py.node_params import ParamError
 from monopod_msgs_py.rt_sched import set_realtime_priority
@@ -210,6 +210,7 @@ class ControllerNode(Node):
         self._last_seen = [time.monotonic()] * len(topics.SENSOR_TOPICS)
         self._silent: frozenset[str] = frozenset()
         self._rate = RateMeter(time.monotonic())
+        self.run_clock = RunClock()     # the driver's clock, from its first tick
         self._reported_fault = False
         # Wall clock on purpose: these must fire even when no sim time flows.
         steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -304,6 +305,7 @@ class ControllerNode(Node):
         used = self.stream.clock.accepted != used_before and self.stream.fault is None
         if used:
             self.ticks += 1
+            self.run_clock.observe(ns)
         elif self.stream.fault is None:
             self.get_logger().debug(f"late tick stamped {ns} ns dropped")
         for stamped in out:
@@ -421,7 +423,8 @@ class ControllerNode(Node):
         return [sensors, timebase, estimator, commands]
 
     def _publish_diagnostics(self) -> None:
-        self._diag_pub.publish(convert.diagnostics_to_msg(time.time_ns(), self.diagnostics()))
+        # On the driver's clock: the newest tick stamp (nothing before the first tick).
+        diagnostics.publish(self._diag_pub, self.run_clock, self.diagnostics())
 
 
 def _log_totals(node: ControllerNode) -> None:

@@ -51,9 +51,9 @@ from sensor_msgs.msg import Imu, JointState
 
 from monopod_hardware.interface import HardwareInterface, Reading
 from monopod_hardware.mock_hopper import MockHopper, MockHopperParams
-from monopod_msgs_py import convert, topics
+from monopod_msgs_py import convert, diagnostics, topics
 from monopod_msgs_py.contact_rule import ContactThresholds
-from monopod_msgs_py.diagnostics import DIAGNOSTICS_PERIOD_S, Level, RateMeter, Status
+from monopod_msgs_py.diagnostics import DIAGNOSTICS_PERIOD_S, Level, RateMeter, RunClock, Status
 from monopod_msgs_py.driver import COMMAND_TIMEOUT_S, DriverLoop, DriverParams
 from monopod_msgs_py.node_main import EXIT_OK, run_node, running, spin_until
 from monopod_msgs_py.node_params import ParamError, console_main, declare
@@ -188,6 +188,7 @@ class DriverNode(Node):
         self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics,
                           clock=Clock(clock_type=ClockType.STEADY_TIME))
         self._rate = RateMeter(time.monotonic())
+        self.run_clock = RunClock()     # the driver's clock, from its first tick
         self._origin_ns = 0
         self._tick = -1
         self._row = np.zeros(N_SENSOR_FIELDS)
@@ -248,6 +249,7 @@ class DriverNode(Node):
                                       f"s; starting on the safe command")
         self._start_mono = time.monotonic_ns()
         self._origin_ns = time.time_ns() if self.origin == "epoch" else 0
+        self.run_clock.observe(self._origin_ns)   # diagnostics from here on, on the robot's clock
         self.status = "running"
         self.get_logger().info(f"released: tick 0 stamped {self._origin_ns} ns")
         n_ticks = round(self.duration_s * 1e9 / self.period_ns) + 1 if self.duration_s else None
@@ -287,6 +289,7 @@ class DriverNode(Node):
         stamp = self._origin_ns + k * self.period_ns
         if self.jitter_ns:
             stamp += self._rng.randint(-self.jitter_ns, self.jitter_ns)
+        self.run_clock.observe(stamp)
         # The law runs on every sample, published or not (a lost message is the bus's fault).
         torque_before = self._torque
         self._torque = self.law.step(stamp, reading.force_axial, reading.leg_angle,
@@ -338,7 +341,7 @@ class DriverNode(Node):
                     "latency_max_ms": latency[-1] / 1e6 if latency else float("nan")})]
 
     def _publish_diagnostics(self) -> None:
-        self._diag_pub.publish(convert.diagnostics_to_msg(time.time_ns(), self.diagnostics()))
+        diagnostics.publish(self._diag_pub, self.run_clock, self.diagnostics())
 
     def report(self) -> dict[str, Any]:
         """The run's figures (``report_file``)."""

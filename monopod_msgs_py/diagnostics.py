@@ -1,10 +1,12 @@
 """Node health as plain data, published on ``/diagnostics`` at 1 Hz (contract v2).
 
-Every monopod node that talks to the robot (simulator, hardware driver, controller) publishes
-one ``diagnostic_msgs/DiagnosticArray`` per second with one :class:`Status` per concern
-(``"monopod_control: time base"``, ...): a level, a one-line message and key/value figures.
-:func:`monopod_msgs_py.convert.diagnostics_to_msg` builds the message; this module has no ROS
-import so that the pure cores can build statuses.
+Every monopod node publishes one ``diagnostic_msgs/DiagnosticArray`` per second of wall time
+with one :class:`Status` per concern (``"monopod_control: time base"``, ...): a level, a
+one-line message and key/value figures. The period is wall time (a node's health must be
+reported when no run time flows), but the *stamp* is always the run's clock (:class:`RunClock`:
+sim time in simulation, the driver's clock on hardware), so a bag or a live view of a run
+spans the run and nothing else. :func:`publish` is the one place a diagnostics stamp is set.
+This module imports no ROS package at import time so that the pure cores can build statuses.
 """
 from __future__ import annotations
 
@@ -75,3 +77,55 @@ class RateMeter:
         rate = self._count / span if span > 0 else 0.0
         self._count, self._since = 0, now_s
         return rate
+
+
+class RunClock:
+    """The run's clock as one node sees it: the newest stamp of the run so far [ns].
+
+    Every stamp a node publishes outside its sensor ticks (diagnostics, above all) comes from
+    here, never from the wall clock: the run's clock is the simulator's sim time or the
+    hardware driver's clock, whatever its origin (an epoch clock included).
+
+    Parameters
+    ----------
+    origin_ns : int, optional
+        The run's first stamp when the node knows it before any tick (the simulator: 0; a
+        driver: the stamp of its tick 0). Without it the clock starts at the first
+        :meth:`observe`, and :meth:`now_ns` is None until then.
+    """
+
+    def __init__(self, origin_ns: int | None = None) -> None:
+        self._ns = origin_ns
+
+    def observe(self, stamp_ns: int) -> None:
+        """A stamp of the run (a tick, a message received); the clock never goes back."""
+        if self._ns is None or stamp_ns > self._ns:
+            self._ns = int(stamp_ns)
+
+    def now_ns(self) -> int | None:
+        """The run's time now [ns]: the newest stamp observed; None before the first."""
+        return self._ns
+
+
+def publish(publisher, clock: RunClock, statuses: list[Status]) -> bool:
+    """Publish ``statuses`` on ``/diagnostics`` stamped on the run's clock; whether it did.
+
+    Before the run's clock has a time (a controller that has seen no tick yet) nothing is
+    published: any stamp would be a guess on another clock (stamping 0 on an epoch driver's
+    run put the bag's start in 1970). The node's health is then in its log.
+
+    Parameters
+    ----------
+    publisher : rclpy.publisher.Publisher
+        A ``diagnostic_msgs/DiagnosticArray`` publisher on ``/diagnostics``.
+    clock : RunClock
+        The node's view of the run's clock.
+    statuses : list of Status
+        The node's health.
+    """
+    stamp_ns = clock.now_ns()
+    if stamp_ns is None:
+        return False
+    from monopod_msgs_py.convert import diagnostics_to_msg
+    publisher.publish(diagnostics_to_msg(stamp_ns, statuses))
+    return True

@@ -46,7 +46,7 @@ class Direction(enum.Enum):
     COMMAND = "command"    # controller -> driver
     ESTIMATE = "estimate"  # controller -> anyone (diagnostics)
     TRUTH = "truth"        # simulator -> logging only; never read by the controller
-    VIZ = "viz"            # simulator -> RViz / Foxglove
+    VIZ = "viz"            # viewers: monopod_viz -> RViz / Foxglove
     CLOCK = "clock"        # simulator -> everyone running on sim time
     DIAGNOSTICS = "diagnostics"  # every node -> operators (1 Hz health)
 
@@ -117,6 +117,8 @@ CLOCK_QOS = QosSpec(reliability="reliable", durability="volatile", depth=1)
 DESCRIPTION_QOS = QosSpec(reliability="reliable", durability="transient_local", depth=1)
 # As tf2_ros.TransformBroadcaster (reliable, volatile, depth 100).
 TF_QOS = QosSpec(reliability="reliable", durability="volatile", depth=100)
+# As tf2_ros.StaticTransformBroadcaster (reliable, transient local, depth 1).
+TF_STATIC_QOS = QosSpec(reliability="reliable", durability="transient_local", depth=1)
 
 
 @dataclass(frozen=True)
@@ -180,6 +182,14 @@ GROUND_TRUTH = Topic("/monopod/ground_truth", "nav_msgs/msg/Odometry", DIAGNOSTI
                      TRUTH_RATE_HZ, FRAME_ODOM, Direction.TRUTH, FRAME_BASE)
 GROUND_TRUTH_TERRAIN = Topic("/monopod/ground_truth/terrain", "geometry_msgs/msg/Vector3Stamped",
                              DIAGNOSTIC_QOS, TRUTH_RATE_HZ, FRAME_ODOM, Direction.TRUTH)
+# Soil truth (monopod_sim.soil_truth): the terrain once, latched; the footprints whenever one
+# appears or deepens (the latest set latched). PointCloud2 with named float32 fields.
+SOIL_TRUTH_QOS = QosSpec(reliability="reliable", durability="transient_local", depth=1)
+SIM_TERRAIN = Topic("/monopod/sim/terrain", "sensor_msgs/msg/PointCloud2", SOIL_TRUTH_QOS, None,
+                    FRAME_ODOM, Direction.TRUTH)
+SIM_FOOTPRINTS = Topic("/monopod/sim/footprints", "sensor_msgs/msg/PointCloud2", SOIL_TRUTH_QOS,
+                       None, FRAME_ODOM, Direction.TRUTH)
+# The scene markers (monopod_viz.node, from the soil truth and the ground truth).
 MARKERS = Topic("/monopod/markers", "visualization_msgs/msg/MarkerArray", VIZ_QOS,
                 MARKER_RATE_HZ, FRAME_ODOM, Direction.VIZ)
 CLOCK = Topic("/clock", "rosgraph_msgs/msg/Clock", CLOCK_QOS, SENSOR_RATE_HZ, "",
@@ -191,6 +201,9 @@ DIAGNOSTICS = Topic("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray", DIAGN
 ROBOT_DESCRIPTION = Topic("/robot_description", "std_msgs/msg/String", DESCRIPTION_QOS, None,
                           "", Direction.VIZ)
 TF = Topic("/tf", "tf2_msgs/msg/TFMessage", TF_QOS, ESTIMATE_RATE_HZ, FRAME_ODOM, Direction.VIZ)
+# The URDF's fixed joints (foot -> foot_sensor), once, latched (robot_state_publisher's split).
+TF_STATIC = Topic("/tf_static", "tf2_msgs/msg/TFMessage", TF_STATIC_QOS, None, FRAME_FOOT,
+                  Direction.VIZ)
 ROBOT_MARKERS = Topic("/monopod/robot_markers", "visualization_msgs/msg/MarkerArray", VIZ_QOS,
                       MARKER_RATE_HZ, FRAME_ODOM, Direction.VIZ)
 # The controller's predicted touchdown point of the coming stride (x-MP eqs 18-23), one per
@@ -210,7 +223,9 @@ SENSOR_TOPICS: tuple[Topic, ...] = (FOOT_FORCE, JOINT_STATES, IMU)
 COMMAND_TOPICS: tuple[Topic, ...] = (STRIDE_COMMAND,)
 """What a hardware driver must subscribe to."""
 ALL_TOPICS: tuple[Topic, ...] = (FOOT_FORCE, JOINT_STATES, IMU, STRIDE_COMMAND, STATE_ESTIMATE,
-                                 GROUND_TRUTH, GROUND_TRUTH_TERRAIN, MARKERS, CLOCK, DIAGNOSTICS,
-                                 ROBOT_DESCRIPTION, TF, ROBOT_MARKERS, PREDICTED_TOUCHDOWN)
+                                 GROUND_TRUTH, GROUND_TRUTH_TERRAIN, SIM_TERRAIN, SIM_FOOTPRINTS,
+                                 MARKERS, CLOCK, DIAGNOSTICS,
+                                 ROBOT_DESCRIPTION, TF, TF_STATIC, ROBOT_MARKERS,
+                                 PREDICTED_TOUCHDOWN)
 BY_NAME: dict[str, Topic] = {t.name: t for t in ALL_TOPICS}
 """Topic lookup by name."""

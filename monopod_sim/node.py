@@ -1,11 +1,13 @@
 """Simulator node: the plant, its sensors and its embedded motor driver on the ROS graph.
 
 Per sensor tick it publishes the three sensor topics (one shared stamp) and ``/clock``;
-decimated, the ground truth (``/monopod/ground_truth``, ``/monopod/ground_truth/terrain``)
-and RViz markers (``/monopod/markers``: body, leg, foot, the terrain around the robot and the
-footprints left in the soil). The embedded driver is the plant's own, the contract's driver law
-(:mod:`monopod_msgs_py.driver`: PD servo in flight, constant torque in stance); the node only
-sets its command when a stride command arrives.
+decimated, the ground truth (``/monopod/ground_truth``, ``/monopod/ground_truth/terrain``);
+the soil truth (:mod:`monopod_sim.soil_truth`): the terrain once (``/monopod/sim/terrain``)
+and the footprints left in it whenever one appears or deepens (``/monopod/sim/footprints``),
+checked at ``marker_rate_hz``. It draws nothing: ``monopod_viz`` makes the markers. The
+embedded driver is the plant's own, the contract's driver law (:mod:`monopod_msgs_py.driver`:
+PD servo in flight, constant torque in stance); the node only sets its command when a stride
+command arrives.
 
 Modes (docs/architecture.md):
 
@@ -47,16 +49,17 @@ from rclpy.node import Node
 from builtin_interfaces.msg import Time
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState
-from visualization_msgs.msg import MarkerArray
+from sensor_msgs.msg import PointCloud2
 
 from monopod_msgs_py import convert, topics
-from monopod_msgs_py.diagnostics import DIAGNOSTICS_PERIOD_S, Level, RateMeter, Status
+from monopod_msgs_py import diagnostics
+from monopod_msgs_py.diagnostics import DIAGNOSTICS_PERIOD_S, Level, RateMeter, RunClock, Status
 from monopod_msgs_py.driver import SAFE_COMMAND, SAFE_STRIDE
 from monopod_msgs_py.node_main import EXIT_OK, run_node, running, spin_until
-from monopod_sim import engine, realtime, scenario as scenario_mod
+from monopod_msgs_py.point_cloud import to_cloud
+from monopod_sim import engine, realtime, scenario as scenario_mod, soil_truth
 from monopod_sim.plant import Plant, Segment
 from monopod_sim.scenario import Scenario, ScenarioError
-from monopod_viz.scene import TerrainScene
 
 MODES = ("lockstep", "realtime")
 # Scenario keys that are not physics: the controller's sections go to the controller node.
@@ -68,7 +71,7 @@ GC_EVERY_TICKS = 100           # realtime: young-generation collection, see real
 # node starved of CPU can be seconds behind, and what the exiting writer still holds would be
 # lost (acks come at once when nobody lags).
 ACK_TIMEOUT_S = 5.0
-VIZ_WRITER_DEPTH = 300     # ten seconds of markers
+SOIL_WRITER_DEPTH = 1     # latched, the newest set is all a reader needs
 TR = engine.TRUTH_COL
 EXIT_RUN_FAILED = 1
 EXIT_PEER_LOST = 3
@@ -133,7 +136,8 @@ class SimulatorNode(Node):
         If set, a JSON file written at the end: status, ticks published, last stamp (what
         ``monopod launch`` checks the bag against).
     truth_rate_hz, marker_rate_hz : float
-        Publishing rates of ground truth and markers in sim time (decimated ticks).
+        Publishing rates in sim time (decimated ticks) of the ground truth, and of the check
+        for changed footprints (``/monopod/sim/footprints``).
     executor : str
         ``events`` (default) or ``single_threaded``; read by :func:`main`.
     """
@@ -163,7 +167,8 @@ class SimulatorNode(Node):
                                    "realtime mode: SCHED_FIFO priority where permitted "
                                    "(0 = normal scheduling)")
         truth_rate = p("truth_rate_hz", topics.TRUTH_RATE_HZ, "ground truth rate [Hz, sim]")
-        marker_rate = p("marker_rate_hz", topics.MARKER_RATE_HZ, "marker rate [Hz, sim]")
+        marker_rate = p("marker_rate_hz", topics.MARKER_RATE_HZ,
+                        "footprint check rate [Hz, sim]")
         p("executor", "events", "executor: events or single_threaded")
         for name, value, rule in (
                 ("mode", self.mode, self.mode in MODES),
@@ -187,7 +192,7 @@ class SimulatorNode(Node):
         self.n_ticks = int(round(sc.duration_s * self.rate_hz)) + 1   # as the headless runner
         self._truth_every = max(1, round(self.rate_hz / truth_rate))
         self._marker_every = max(1, round(self.rate_hz / marker_rate))
-        self._scene = TerrainScene(self.plant.terrain)
+        self._footprints_version: tuple[float, float] | None = None
         noise = sc.sensors
         self._imu_cov = convert.ImuCovariance(
             accel_variance=(noise.accel_std_mps2 ** 2, 0.0, noise.accel_std_mps2 ** 2),
@@ -206,9 +211,13 @@ class SimulatorNode(Node):
         self._terrain_pub = self.create_publisher(
             Vector3Stamped, topics.GROUND_TRUTH_TERRAIN.name, dataclasses.replace(
                 topics.GROUND_TRUTH_TERRAIN.qos, depth=topics.DIAGNOSTIC_WRITER_DEPTH).profile())
-        # Deep writer history: a recorder that falls behind must not lose markers either.
-        self._marker_pub = self.create_publisher(MarkerArray, topics.MARKERS.name, dataclasses.replace(
-            topics.MARKERS.qos, depth=VIZ_WRITER_DEPTH).profile())
+        self._terrain_cloud_pub = self.create_publisher(
+            PointCloud2, topics.SIM_TERRAIN.name, topics.SIM_TERRAIN.qos.profile())
+        self._terrain_cloud_pub.publish(to_cloud(0, topics.FRAME_ODOM, soil_truth.terrain_columns(
+            self.plant.terrain)))
+        self._footprints_pub = self.create_publisher(
+            PointCloud2, topics.SIM_FOOTPRINTS.name, dataclasses.replace(
+                topics.SIM_FOOTPRINTS.qos, depth=SOIL_WRITER_DEPTH).profile())
         self.create_subscription(JointState, topics.STRIDE_COMMAND.name, self._on_command,
                                  topics.STRIDE_COMMAND.qos.profile())
         self.create_subscription(Odometry, topics.STATE_ESTIMATE.name, self._on_estimate,
@@ -230,6 +239,7 @@ class SimulatorNode(Node):
         self.commands_received = 0
         self.late_commands = 0         # arrived after command_timeout_s (realtime)
         self._rate = RateMeter(time.monotonic())
+        self.run_clock = RunClock(origin_ns=0)     # sim time: the run starts at 0
         self._diag_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS.name,
                                                topics.DIAGNOSTICS.qos.profile())
         self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics,
@@ -327,11 +337,11 @@ class SimulatorNode(Node):
                    "holding the safe command" if self._holding_safe else "in force",
                    {"received": self.commands_received, "late": self.late_commands,
                     "safe_holds": self.safe_holds, "liftoffs": self.plant.stride})]
-        self._diag_pub.publish(convert.diagnostics_to_msg(time.time_ns(), statuses))
+        diagnostics.publish(self._diag_pub, self.run_clock, statuses)
 
     # --- publishing --------------------------------------------------------------------
     def _publish(self, seg: Segment, first_tick: int) -> None:
-        """Sensor messages and /clock of every tick of ``seg``; truth and markers decimated."""
+        """Sensor messages and /clock of every tick of ``seg``; truth and footprints decimated."""
         robot = self.scenario.robot
         tr = seg.truth
         # The sensor's effort entries: the torque the driver held over the interval ending at
@@ -339,11 +349,11 @@ class SimulatorNode(Node):
         length = np.hypot(tr[:, TR["x_ft"]] - tr[:, TR["x"]], tr[:, TR["y_ft"]] - tr[:, TR["y"]])
         spring = robot.leg_stiffness_N_per_m * (robot.leg_rest_length_m - length)
         tau = tr[:, TR["tau"]]
-        self._scene.add_events(seg.events)
         self._rate.add(len(seg.sensors))
         if len(seg.sensors):
             self._ticks_published += len(seg.sensors)
             self._last_published_ns = convert.seconds_to_ns(float(seg.sensors[-1, 0]))
+            self.run_clock.observe(self._last_published_ns)
         for i, row in enumerate(seg.sensors):
             for pub, msg in zip(self._pubs, convert.tick_to_msgs(
                     row, (tau[i], spring[i]), self._imu_cov)):
@@ -356,13 +366,18 @@ class SimulatorNode(Node):
                 self._truth_pub.publish(convert.body_state_to_odometry(t, x, y, vx, vy))
                 self._terrain_pub.publish(convert.terrain_to_msg(t, float(tr[i, TR["slope"]])))
             if tick % self._marker_every == 0:
-                self._marker_pub.publish(self._markers(t, tr[i]))
+                self._publish_footprints(t)
 
-    def _markers(self, t: float, truth: np.ndarray) -> MarkerArray:
-        """Terrain (soil colours), footprints, true touchdowns and body around the robot."""
-        return self._scene.markers(convert.seconds_to_ns(t),
-                                   (float(truth[TR["x"]]), float(truth[TR["y"]])),
-                                   (float(truth[TR["x_ft"]]), float(truth[TR["y_ft"]])))
+    def _publish_footprints(self, t: float) -> None:
+        """The touched cells, when a footprint appeared or deepened since the last message
+        (the memory of the segment's end: up to one lockstep chunk early)."""
+        memory = self.plant.terrain.memory
+        version = soil_truth.memory_version(memory)
+        if version == self._footprints_version:
+            return
+        self._footprints_version = version
+        self._footprints_pub.publish(to_cloud(convert.seconds_to_ns(t), topics.FRAME_ODOM,
+                                              soil_truth.footprint_columns(self.plant.terrain)))
 
     # --- the run -----------------------------------------------------------------------
     def run(self, executor: Executor) -> int:
@@ -378,7 +393,7 @@ class SimulatorNode(Node):
         ack_deadline = time.monotonic() + ACK_TIMEOUT_S    # one bound for every topic
         # every reliable topic, so that a recorder behind the graph gets the run's last ticks
         for pub in (*self._pubs, self._clock_pub, self._truth_pub, self._terrain_pub,
-                    self._marker_pub):
+                    self._footprints_pub):
             pub.wait_for_all_acked(Duration(seconds=max(0.0, ack_deadline - time.monotonic())))
         # Also on a stop: the recorder gets every tick published (a bag of whole ticks).
         if status != "recorder_lost" and self._recording():

@@ -21,8 +21,10 @@ if TYPE_CHECKING:
     from monopod_bringup.runner import RunResult
 
 TR = engine.TRUTH_COL
-DPI = 80  # small PNGs (docs/figures budget < 300 kB each)
-LABEL_GAP_MPS2 = 0.3  # named-body labels closer than this are merged (Figs 8-9)
+DPI = 150  # readable on a screen and in print; PNGs stay a few hundred kB
+LEGEND_PT = 8.5   # legend and annotation text [pt]
+LABEL_PT = 8.0    # named-body labels (Figs 8-9) [pt]
+HEADROOM = 0.45   # Figs 8-9: extra y range above the data for the body labels
 UPHILL_DEG = 1.0  # |terrain slope| above which a stride counts as up- or downhill (Fig 7)
 
 
@@ -126,7 +128,7 @@ def plot_run(result: "RunResult", out_dir: str | Path, against: str = "x",
     ax_h.set_title("(b) main body height", fontsize=9)
     ax_h.set_xlabel("x [m]" if against == "x" else "t [s]")
     for ax in (ax_v, ax_h):
-        ax.legend(fontsize=7, loc="lower right")
+        ax.legend(fontsize=LEGEND_PT, loc="lower right")
         ax.grid(alpha=0.3)
     fig.tight_layout()
     return _save(fig, Path(out_dir) / filename)
@@ -160,8 +162,8 @@ def plot_fig6(results: Mapping[str, "RunResult"], path: Path) -> Path:
         for ax in (ax_v, ax_h):
             _shade_crater(ax, result)
             ax.grid(alpha=0.3)
-    axes[0, 0].legend(fontsize=7, loc="lower right")
-    axes[0, 1].legend(fontsize=7, loc="lower right")
+    axes[0, 0].legend(fontsize=LEGEND_PT, loc="lower right")
+    axes[0, 1].legend(fontsize=LEGEND_PT, loc="lower right")
     for ax in axes[-1]:
         ax.set_xlabel("x [m]")
     fig.tight_layout()
@@ -169,10 +171,13 @@ def plot_fig6(results: Mapping[str, "RunResult"], path: Path) -> Path:
 
 
 def _shade_crater(ax: plt.Axes, result: "RunResult") -> None:
+    """Shade the crater's span; the shading is labelled so that the legend explains it."""
     spec = result.scenario.terrain
     if spec.kind == "crater":
         half = spec.width_m / 2
-        ax.axvspan(spec.centre_x_m - half, spec.centre_x_m + half, color="tan", alpha=0.2, lw=0)
+        lo, hi = spec.centre_x_m - half, spec.centre_x_m + half
+        ax.axvspan(lo, hi, color="tan", alpha=0.25, lw=0,
+                   label=f"crater, x = {lo:g}-{hi:g} m (stiff rims, soft centre)")
 
 
 def plot_fig7(results: Mapping[str, "RunResult"], path: Path) -> Path:
@@ -208,11 +213,16 @@ def plot_fig7(results: Mapping[str, "RunResult"], path: Path) -> Path:
         for ax in (ax_g, ax_t):
             _shade_crater(ax, result)
             ax.grid(alpha=0.3)
-    axes[0, 0].legend(fontsize=6, loc="upper left", ncol=2)
-    axes[0, 1].legend(fontsize=6, loc="lower left")
+    # Below the panels: eight entries would hide the markers of the top row.
+    handles, labels = axes[0, 0].get_legend_handles_labels()
+    torque_handles, torque_labels = axes[0, 1].get_legend_handles_labels()
+    extra = [(h, f"tau_s, {lab}") for h, lab in zip(torque_handles, torque_labels)
+             if lab in colours]
+    fig.legend(handles + [h for h, _ in extra], labels + [lab for _, lab in extra],
+               loc="lower center", ncol=4, fontsize=LEGEND_PT, frameon=False)
     for ax in axes[-1]:
         ax.set_xlabel("x [m]")
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0.07, 1, 1))
     return _save(fig, path)
 
 
@@ -247,26 +257,39 @@ def plot_gravity_sweep(g: Sequence[float], value: Sequence[float], ylabel: str, 
     if len(failed_g):
         ax.plot(failed_g, np.full(len(failed_g), np.nanmin(value) if value.size else 0.0), "rx",
                 ms=7, label="did not cross the crater")
-    top = ax.get_ylim()[1]
-    groups: list[list[tuple[str, float]]] = []
-    for name, gb in sorted(bodies.items(), key=lambda kv: kv[1]):
-        if g.size and g.min() <= gb <= g.max():
-            ax.axvline(gb, color="0.75", lw=0.6, zorder=0)
-            # Close neighbours (the icy moons near 1.3 m/s^2) share one label.
-            if groups and gb - groups[-1][-1][1] < LABEL_GAP_MPS2:
-                groups[-1].append((name, gb))
-            else:
-                groups.append([(name, gb)])
-    for group in groups:
-        ax.text(group[0][1], top, " " + ", ".join(n for n, _ in group), rotation=90, va="top",
-                ha="right", fontsize=7, color="0.35")
     ax.set_xlabel("acceleration of gravity g [m/s$^2$]")
     ax.set_ylabel(ylabel)
-    ax.set_title(title, fontsize=9)
+    ax.set_title(title, fontsize=10)
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=7, loc="best")
+    bottom, top = ax.get_ylim()
+    ax.set_ylim(bottom, top + HEADROOM * (top - bottom))    # room for the body labels
+    ax.legend(fontsize=LEGEND_PT, loc="lower right")
     fig.tight_layout()
+    _label_bodies(fig, ax, {n: gb for n, gb in bodies.items()
+                            if g.size and g.min() <= gb <= g.max()})
     return _save(fig, path)
+
+
+def _label_bodies(fig: plt.Figure, ax: plt.Axes, bodies: Mapping[str, float]) -> None:
+    """Named bodies as thin vertical lines with labels at the top of the axes. Labels closer
+    than one text height on the page are moved apart (left to right) and joined to their
+    line by a short leader, so that none overlap (the icy moons sit within 0.2 m/s^2)."""
+    fig.canvas.draw()
+    lo, hi = ax.get_xlim()
+    width_in = ax.get_window_extent().width / fig.dpi
+    gap = (LABEL_PT * 1.3 / 72.0) / width_in * (hi - lo)   # one label's height, in g
+    placed: list[float] = []
+    ordered = sorted(bodies.items(), key=lambda kv: kv[1])
+    for name, gb in ordered:
+        placed.append(max(gb, placed[-1] + gap) if placed else gb)
+    shift = max(0.0, placed[-1] - hi + gap / 2) if placed else 0.0   # keep the last inside
+    trans = ax.get_xaxis_transform()
+    for (name, gb), x in zip(ordered, placed):
+        x = max(x - shift, gb - 2 * gap) if shift else x
+        ax.plot([gb, gb, x], [0.0, 0.70, 0.76], color="0.75", lw=0.6, zorder=0,
+                transform=trans)
+        ax.text(x, 0.77, name, rotation=90, va="bottom", ha="center", fontsize=LABEL_PT,
+                color="0.3", transform=trans)
 
 
 def linear_fit(x: np.ndarray, y: np.ndarray) -> tuple[float, float, float]:
@@ -325,7 +348,7 @@ def plot_bag_series(s: Mapping[str, np.ndarray], commands: Mapping[str, np.ndarr
     ax_t.set_title("(d) commanded stance torque", fontsize=9)
     ax_t.set_xlabel("t [s]")
     for ax in (ax_v, ax_h, ax_g, ax_t):
-        ax.legend(fontsize=7, loc="lower right")
+        ax.legend(fontsize=LEGEND_PT, loc="lower right")
         ax.grid(alpha=0.3)
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()

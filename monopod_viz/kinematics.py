@@ -3,7 +3,10 @@
 The tree (``docs/contract.md``; ROS x forward, z up, sagittal plane x-z)::
 
     odom --(body state: x, z; no pitch)--> base_link --(leg_angle: gamma about -y)--> leg
-         --(leg_length: l along -z)--> foot --(identity)--> foot_sensor
+         --(leg_length: l along -z)--> foot --(identity, fixed)--> foot_sensor
+
+The first three move (``/tf``, :func:`moving`); ``foot -> foot_sensor`` is the URDF's fixed
+joint (``/tf_static``, :func:`fixed`), as robot_state_publisher splits them.
 
 so the foot is at ``(x + l sin gamma, z - l cos gamma)`` in ``odom``, and ``foot_sensor``'s
 +z points from the foot to the hip. Joint names and axes match
@@ -57,8 +60,8 @@ def body(x: float, z: float) -> Transform:
     return Transform(topics.FRAME_ODOM, topics.FRAME_BASE, (float(x), 0.0, float(z)))
 
 
-def leg(angle: float, length: float) -> tuple[Transform, Transform, Transform]:
-    """``base_link`` -> ``leg`` -> ``foot`` -> ``foot_sensor`` for joint values gamma, l.
+def leg(angle: float, length: float) -> tuple[Transform, Transform]:
+    """``base_link`` -> ``leg`` -> ``foot`` for joint values gamma, l.
 
     Parameters
     ----------
@@ -72,13 +75,22 @@ def leg(angle: float, length: float) -> tuple[Transform, Transform, Transform]:
     hip = Transform(topics.FRAME_BASE, topics.FRAME_LEG, (0.0, 0.0, 0.0),
                     (0.0, -math.sin(half), 0.0, math.cos(half)))
     slide = Transform(topics.FRAME_LEG, topics.FRAME_FOOT, (0.0, 0.0, -float(length)))
-    sensor = Transform(topics.FRAME_FOOT, topics.FRAME_FOOT_SENSOR, (0.0, 0.0, 0.0))
-    return hip, slide, sensor
+    return hip, slide
+
+
+def fixed() -> list[Transform]:
+    """The fixed joints: ``foot`` -> ``foot_sensor`` (identity; ``/tf_static``)."""
+    return [Transform(topics.FRAME_FOOT, topics.FRAME_FOOT_SENSOR, (0.0, 0.0, 0.0))]
+
+
+def moving(x: float, z: float, angle: float, length: float) -> list[Transform]:
+    """The moving transforms, odom first (the order a ``/tf`` message carries them in)."""
+    return [body(x, z), *leg(angle, length)]
 
 
 def tree(x: float, z: float, angle: float, length: float) -> list[Transform]:
-    """The whole tree, odom first (the order a TFMessage carries it in)."""
-    return [body(x, z), *leg(angle, length)]
+    """The whole tree: :func:`moving` then :func:`fixed`."""
+    return moving(x, z, angle, length) + fixed()
 
 
 def foot_position(x: float, z: float, angle: float, length: float) -> tuple[float, float]:

@@ -5,12 +5,20 @@ the controller's state estimate and predicted touchdown point, and publishes
 
 * ``/robot_description`` (std_msgs/String, transient local): the URDF of
   :mod:`monopod_viz.description` for the ``robot.*`` parameters (or ``description_file``);
-* ``/tf`` (tf2_msgs/TFMessage): odom -> base_link -> leg -> foot -> foot_sensor from the
-  *measured* joint states and the body state of ``body_topic`` (default the estimate), one
-  message per body state with the joint state of the same stamp (robot_state_publisher's job;
-  that node is C++ and not installable from the package index);
-* ``/monopod/robot_markers``: force arrow, estimated body, predicted and measured touchdown
-  points (:func:`monopod_viz.markers.robot_markers`) at ``marker_rate_hz`` of stamp time.
+* ``/tf`` (tf2_msgs/TFMessage): odom -> base_link -> leg -> foot from the *measured* joint
+  states and the body state of ``body_topic`` (default the estimate), one message per body
+  state with the joint state of the same stamp, and ``/tf_static`` (transient local) the fixed
+  foot -> foot_sensor (robot_state_publisher's job; that node is C++ and not installable from
+  the package index);
+* ``/monopod/robot_markers``: force arrow with its scale, estimated body, predicted and
+  measured touchdown points (:func:`monopod_viz.markers.robot_markers`) at ``marker_rate_hz``
+  of stamp time;
+* ``/monopod/markers`` (in simulation): the scene (:mod:`monopod_viz.scene`) drawn from the
+  simulator's soil truth (``/monopod/sim/terrain``, ``/monopod/sim/footprints``) and ground
+  truth, at ``marker_rate_hz`` of the ground truth's stamps.
+
+Every stamp is on the run's clock: the description and ``/tf_static`` go out with the first
+joint state (its stamp), so that a bag of a driver on an epoch clock holds nothing at 0.
 
 Run: ``python -m monopod_viz.node --ros-args -p robot.body_mass_kg:=4.0`` (console script
 ``monopod_viz``).
@@ -33,16 +41,19 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.signals import SignalHandlerOptions
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
-from sensor_msgs.msg import Imu, JointState
+from sensor_msgs.msg import Imu, JointState, PointCloud2
 from std_msgs.msg import String
 from tf2_msgs.msg import TFMessage
 from visualization_msgs.msg import MarkerArray
 
 from monopod_msgs_py import contact_rule, convert, topics
+from monopod_msgs_py.diagnostics import RunClock
+from monopod_msgs_py.point_cloud import from_cloud
 from monopod_msgs_py.robot import RobotParams
 from monopod_bag import cdr
 from monopod_viz import description, kinematics, markers
-from monopod_viz.tf_stream import TfPairer, tf_message
+from monopod_viz.scene import SoilScene
+from monopod_viz.tf_stream import TfPairer, static_tf_message, tf_message
 
 NODE_NAME = "monopod_viz"
 BODY_TOPICS = (topics.STATE_ESTIMATE.name, topics.GROUND_TRUTH.name)
@@ -102,7 +113,9 @@ class RobotVizNode(Node):
 
         self._description_pub = self.create_publisher(
             String, topics.ROBOT_DESCRIPTION.name, topics.ROBOT_DESCRIPTION.qos.profile())
-        self._description_pub.publish(String(data=self.urdf))
+        self._static_pub = self.create_publisher(TFMessage, topics.TF_STATIC.name,
+                                                 topics.TF_STATIC.qos.profile())
+        self.run_clock = RunClock()       # the driver's clock, from the first joint state
         # Deep writer histories (not part of QoS matching): a recorder that falls behind a
         # lockstep graph must not lose transforms or markers.
         self._tf_pub = self.create_publisher(TFMessage, topics.TF.name, dataclasses.replace(
@@ -110,6 +123,16 @@ class RobotVizNode(Node):
         self._marker_pub = self.create_publisher(MarkerArray, topics.ROBOT_MARKERS.name,
                                                  dataclasses.replace(topics.ROBOT_MARKERS.qos,
                                                                      depth=WRITER_DEPTH).profile())
+        self._scene_pub = self.create_publisher(MarkerArray, topics.MARKERS.name,
+                                                dataclasses.replace(topics.MARKERS.qos,
+                                                                    depth=WRITER_DEPTH).profile())
+        self._scene: SoilScene | None = None
+        self._scene_slot = -1
+        for topic, callback in ((topics.SIM_TERRAIN, self._on_terrain),
+                                (topics.SIM_FOOTPRINTS, self._on_footprints)):
+            self.create_subscription(PointCloud2, topic.name, callback, topic.qos.profile())
+        self.create_subscription(Odometry, topics.GROUND_TRUTH.name, self._on_truth,
+                                 topics.GROUND_TRUTH.qos.profile())
         self._tf_subscribers = self._param(
             "wait_for_tf_subscribers", 0, "matched /tf subscriptions (a recorder) to wait for "
             "before subscribing to the sensors, which a driver waits for before its first tick")
@@ -173,7 +196,7 @@ class RobotVizNode(Node):
                 last, quiet_since = self.callbacks, time.monotonic()
             elif time.monotonic() - quiet_since > idle_s:
                 break
-        for pub in (self._tf_pub, self._marker_pub):
+        for pub in (self._tf_pub, self._marker_pub, self._scene_pub):
             pub.wait_for_all_acked(Duration(seconds=2.0))
 
     def _param(self, name: str, default: Any, text: str) -> Any:
@@ -188,6 +211,10 @@ class RobotVizNode(Node):
     def _on_joints(self, data: bytes) -> None:
         self.callbacks += 1
         ns, angle, length, _, _ = cdr.joint_states(data)
+        if self.run_clock.now_ns() is None:       # the run's first tick
+            self._description_pub.publish(String(data=self.urdf))
+            self._static_pub.publish(static_tf_message(ns))
+        self.run_clock.observe(ns)
         self._joints = (angle, length)
         self._publish_poses(self._pairer.add_joints(ns, angle, length))
 
@@ -196,6 +223,25 @@ class RobotVizNode(Node):
         self._body = (p.x, p.z)
         self._publish_poses(self._pairer.add_body(convert.time_to_ns(msg.header.stamp),
                                                   p.x, p.z))
+
+    def _on_terrain(self, msg: PointCloud2) -> None:
+        self._scene = SoilScene(from_cloud(msg, ("x", "z", "k_g")))
+
+    def _on_footprints(self, msg: PointCloud2) -> None:
+        if self._scene is not None:
+            self._scene.set_footprints(from_cloud(msg, ("x", "z", "depth_m")))
+
+    def _on_truth(self, msg: Odometry) -> None:
+        """Scene markers on the marker grid of the ground truth's stamps."""
+        self.callbacks += 1
+        ns = convert.time_to_ns(msg.header.stamp)
+        slot = ns // self._marker_period_ns
+        if self._scene is None or slot == self._scene_slot:
+            return
+        self._scene_slot = slot
+        p = msg.pose.pose.position
+        foot = kinematics.foot_position(p.x, p.z, *self._joints) if self._joints else None
+        self._scene_pub.publish(self._scene.markers(ns, (p.x, p.z), foot))
 
     def _on_predicted(self, msg: PointStamped) -> None:
         self._predicted = (self._predicted + [msg.point])[-MAX_TOUCHDOWNS:]

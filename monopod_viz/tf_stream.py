@@ -29,8 +29,8 @@ class Pose:
     length: float
 
     def transforms(self) -> list[kinematics.Transform]:
-        """odom -> base_link -> leg -> foot -> foot_sensor."""
-        return kinematics.tree(self.x, self.z, self.angle, self.length)
+        """The moving ones: odom -> base_link -> leg -> foot (``/tf``)."""
+        return kinematics.moving(self.x, self.z, self.angle, self.length)
 
 
 class TfPairer:
@@ -74,12 +74,22 @@ class TfPairer:
 
 
 def tf_message(pose: Pose):
-    """The ``tf2_msgs/TFMessage`` of one pose (every transform stamped with its stamp)."""
+    """The ``/tf`` message of one pose (every transform stamped with its stamp)."""
+    return _message(pose.transforms(), pose.stamp_ns)
+
+
+def static_tf_message(stamp_ns: int):
+    """The ``/tf_static`` message (the URDF's fixed joints), stamped ``stamp_ns``: the run's
+    first tick, so that a bag holds no stamp outside the run (tf2 ignores static stamps)."""
+    return _message(kinematics.fixed(), stamp_ns)
+
+
+def _message(transforms: list[kinematics.Transform], stamp_ns: int):
     from geometry_msgs.msg import TransformStamped
     from tf2_msgs.msg import TFMessage
-    stamp = convert.ns_to_time(pose.stamp_ns)
+    stamp = convert.ns_to_time(stamp_ns)
     out = []
-    for t in pose.transforms():
+    for t in transforms:
         msg = TransformStamped(child_frame_id=t.child)
         msg.header.stamp = stamp
         msg.header.frame_id = t.parent
