@@ -3,7 +3,10 @@
      M = 4 kg, m = 0.5 kg, L = 0.3 m, k = 12000 N/m (leg spring,
      no URDF field), b = 3 N s/m, |tau| <= 10 N m.
      Planar base: odom -> base_link (x-z translation, no pitch) comes from the state estimate
-     on /tf, as REP 105 puts odometry outside the URDF. -->
+     on /tf, as REP 105 puts odometry outside the URDF.
+     leg_length may exceed L: the leg is a free spring-damper in flight (no end stop), and the
+     foot's momentum at liftoff stretches it past rest (1.1 % over L measured on Earth); its
+     upper limit is 1.05 L. -->
 <robot name="monopod">
   <material name="body"><color rgba="0.20 0.40 0.90 1.0"/></material>
   <material name="leg"><color rgba="0.35 0.35 0.35 1.0"/></material>
@@ -43,7 +46,7 @@
     <child link="foot"/>
     <origin xyz="0 0 0" rpy="0 0 0"/>
     <axis xyz="0 0 -1"/>
-    <limit lower="0.15" upper="0.3" effort="1000" velocity="100"/>
+    <limit lower="0.15" upper="0.315" effort="1000" velocity="100"/>
     <dynamics damping="3" friction="0"/>
   </joint>
 

@@ -7,9 +7,12 @@ Links and joints (frames as in ``docs/contract.md``; ROS x forward, z up):
   The base is planar: it moves in the sagittal x-z plane and does not pitch (assumption iv).
 * ``leg_angle`` (revolute, axis -y) -- ``base_link`` -> ``leg``: gamma from the downward
   vertical, > 0 with the foot ahead of the hip; effort limit = the hip torque limit.
-* ``leg_length`` (prismatic, axis -z of ``leg``) -- ``leg`` -> ``foot``: l, hip to foot; upper
-  limit = the rest length L (the spring is at rest in flight), damping = b. The spring
-  stiffness k has no URDF field; it is stated in a comment.
+* ``leg_length`` (prismatic, axis -z of ``leg``) -- ``leg`` -> ``foot``: l, hip to foot;
+  limits 0.5 L .. (1 + :data:`MAX_STRETCH_FRACTION`) L, damping = b. The leg is a free
+  spring-damper in flight (no end stop in the model, eqs 8-11): the foot's momentum at
+  liftoff stretches it past the rest length L (measured up to 0.3032 m, 1.1 % over L, on
+  Earth), so the upper limit leaves 5 %. The spring stiffness k has no URDF field; it is
+  stated in a comment.
 * ``foot_sensor_joint`` (fixed, identity) -- ``foot`` -> ``foot_sensor``: the force sensor frame,
   +z along the leg toward the hip, +x forward when the leg is vertical.
 
@@ -34,6 +37,7 @@ FOOT_RADIUS_M = 0.02
 # Lower bound of the prismatic joint: deeper compression than this never occurs in the
 # scenarios (peak stance compression is a few cm); it only bounds the model for viewers.
 MIN_LENGTH_FRACTION = 0.5
+MAX_STRETCH_FRACTION = 0.05     # leg stretch past L in flight the limit allows (see above)
 PACKAGE_SHARE = "share/monopod/description"
 FILE_NAME = "monopod.urdf"
 
@@ -74,7 +78,10 @@ def urdf(robot: RobotParams = RobotParams()) -> str:
      M = {g(M)} kg, m = {g(m)} kg, L = {g(L)} m, k = {g(robot.leg_stiffness_N_per_m)} N/m (leg spring,
      no URDF field), b = {g(robot.leg_damping_Ns_per_m)} N s/m, |tau| <= {g(robot.torque_limit_Nm)} N m.
      Planar base: odom -> base_link (x-z translation, no pitch) comes from the state estimate
-     on /tf, as REP 105 puts odometry outside the URDF. -->
+     on /tf, as REP 105 puts odometry outside the URDF.
+     leg_length may exceed L: the leg is a free spring-damper in flight (no end stop), and the
+     foot's momentum at liftoff stretches it past rest (1.1 % over L measured on Earth); its
+     upper limit is {g(1 + MAX_STRETCH_FRACTION)} L. -->
 <robot name="{ROBOT_NAME}">
   <material name="body"><color rgba="0.20 0.40 0.90 1.0"/></material>
   <material name="leg"><color rgba="0.35 0.35 0.35 1.0"/></material>
@@ -114,7 +121,7 @@ def urdf(robot: RobotParams = RobotParams()) -> str:
     <child link="foot"/>
     <origin xyz="0 0 0" rpy="0 0 0"/>
     <axis xyz="0 0 -1"/>
-    <limit lower="{g(MIN_LENGTH_FRACTION * L)}" upper="{g(L)}" effort="1000" velocity="100"/>
+    <limit lower="{g(MIN_LENGTH_FRACTION * L)}" upper="{g((1 + MAX_STRETCH_FRACTION) * L)}" effort="1000" velocity="100"/>
     <dynamics damping="{g(robot.leg_damping_Ns_per_m)}" friction="0"/>
   </joint>
 

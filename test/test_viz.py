@@ -67,7 +67,9 @@ def test_urdf_masses_and_lengths_equal_table2():
     total = sum(_mass(link) for link in links.values() if link.find("inertial") is not None)
     assert total == pytest.approx(RobotParams().total_mass_kg)
     slide = joints["leg_length"]
-    assert float(slide.find("limit").get("upper")) == TABLE2["L"]
+    # The leg stretches past rest in flight (no end stop): the limit allows 5 % (URDF comment).
+    assert float(slide.find("limit").get("upper")) == pytest.approx(1.05 * TABLE2["L"])
+    assert "leg_length may exceed L" in description.urdf()
     assert float(slide.find("dynamics").get("damping")) == TABLE2["b"]
     assert float(joints["leg_angle"].find("limit").get("effort")) == \
         RobotParams().torque_limit_Nm
@@ -79,8 +81,20 @@ def test_urdf_follows_the_robot_parameters():
                         leg_damping_Ns_per_m=1.5)
     links, joints = _urdf(robot)
     assert (_mass(links["base_link"]), _mass(links["foot"])) == (5.25, 0.75)
-    assert float(joints["leg_length"].find("limit").get("upper")) == 0.42
+    assert float(joints["leg_length"].find("limit").get("upper")) == pytest.approx(1.05 * 0.42)
     assert float(joints["leg_length"].find("dynamics").get("damping")) == 1.5
+
+
+@pytest.mark.parametrize("preset", ["crater-earth", "flat-soft"])
+def test_urdf_leg_limits_cover_what_the_robot_does(preset):
+    """The measured leg length stays inside the prismatic limits (Earth stretches the leg
+    most: 0.3032 m measured, above the rest length 0.3 m)."""
+    sc = scenario_mod.load(preset).replace(duration_s=6.0)
+    _, joints = _urdf(sc.robot)
+    limit = joints["leg_length"].find("limit")
+    lengths = runner.run(sc).sensors[:, 4]
+    assert lengths.max() > sc.robot.leg_rest_length_m          # it does stretch past rest
+    assert float(limit.get("lower")) < lengths.min() and lengths.max() < float(limit.get("upper"))
 
 
 def test_checked_in_urdf_is_the_generated_one():
@@ -103,6 +117,12 @@ def test_chain_equals_closed_form_and_sensor_axis():
         assert axis == pytest.approx([-math.sin(g), 0.0, math.cos(g)], abs=1e-12)
     with pytest.raises(LookupError):
         kinematics.lookup(kinematics.leg(0.1, 0.3), "odom", "foot")
+    # /tf carries the moving joints, /tf_static the URDF's fixed one (robot_state_publisher).
+    assert [t.child for t in kinematics.moving(0, 0.3, 0.1, 0.3)] == ["base_link", "leg", "foot"]
+    assert [(t.parent, t.child) for t in kinematics.fixed()] == [("foot", "foot_sensor")]
+    _, joints = _urdf()
+    fixed = {j.find("child").get("link") for j in joints.values() if j.get("type") == "fixed"}
+    assert fixed == {t.child for t in kinematics.fixed()}
 
 
 def test_tf_foot_equals_simulator_truth_within_encoder_resolution():
@@ -178,7 +198,8 @@ def live(tmp_path_factory):
         sc, out, "lockstep", record=True, domain_id=_DOMAIN, foxglove_port=port)[1]))
     thread.start()
     wanted = [topics.TF.name, topics.JOINT_STATES.name, topics.ROBOT_DESCRIPTION.name,
-              topics.MARKERS.name, topics.ROBOT_MARKERS.name]
+              topics.MARKERS.name, topics.ROBOT_MARKERS.name, topics.TF_STATIC.name,
+              topics.DIAGNOSTICS.name]
     try:
         seen = collect(f"ws://127.0.0.1:{port}", wanted, connect_timeout_s=120,
                        listen_s=180, want={topics.TF.name: 150, topics.JOINT_STATES.name: 1500,
@@ -207,7 +228,7 @@ def test_live_server_messages_decode(live):
     from std_msgs.msg import String
     from tf2_msgs.msg import TFMessage
     from visualization_msgs.msg import MarkerArray
-    _, _, seen, _ = live
+    sc, _, seen, _ = live
     urdf = deserialize_message(seen.messages[topics.ROBOT_DESCRIPTION.name][0][1], String).data
     assert urdf == description.urdf(RobotParams())
     joints = {}
@@ -221,7 +242,7 @@ def test_live_server_messages_decode(live):
     for log_ns, data in tfs:
         msg = deserialize_message(data, TFMessage)
         assert [(t.header.frame_id, t.child_frame_id) for t in msg.transforms] == [
-            ("odom", "base_link"), ("base_link", "leg"), ("leg", "foot"), ("foot", "foot_sensor")]
+            ("odom", "base_link"), ("base_link", "leg"), ("leg", "foot")]
         stamp = msg.transforms[0].header.stamp
         assert log_ns == stamp.sec * 10**9 + stamp.nanosec
         if log_ns in joints:                                # from the measured joint states
@@ -235,8 +256,17 @@ def test_live_server_messages_decode(live):
     assert {"terrain", "footprints", "touchdown/actual", "truth/body"} <= \
         {m.ns for m in markers.markers}
     robot = deserialize_message(seen.messages[topics.ROBOT_MARKERS.name][-1][1], MarkerArray)
-    assert {"force", "estimate/body", "touchdown/predicted"} <= {m.ns for m in robot.markers}
+    assert {"force", "force/scale", "estimate/body", "touchdown/predicted"} <= \
+        {m.ns for m in robot.markers}
+    static = [deserialize_message(d, TFMessage) for _, d in seen.messages[topics.TF_STATIC.name]]
+    assert static and [(t.header.frame_id, t.child_frame_id) for t in static[-1].transforms] == \
+        [("foot", "foot_sensor")]
+    # The server's time follows sim time: monotonic, never the wall clock (diagnostics are
+    # stamped on the run's clock too).
     assert seen.times and seen.times == sorted(seen.times)
+    assert max(seen.times) <= round(sc.duration_s * 1e9)
+    assert seen.messages[topics.DIAGNOSTICS.name]
+    assert all(ns <= round(sc.duration_s * 1e9) for ns, _ in seen.messages[topics.DIAGNOSTICS.name])
 
 
 @pytest.mark.timeout(600)
@@ -246,6 +276,10 @@ def test_bag_holds_description_tf_markers_on_sim_time(live):
     with BagReader(bag) as reader:
         counts = {name: info.message_count for name, info in reader.topics.items()}
         assert counts[topics.ROBOT_DESCRIPTION.name] == 1
+        assert counts[topics.TF_STATIC.name] == 1 and counts[topics.SIM_TERRAIN.name] == 1
+        assert counts[topics.SIM_FOOTPRINTS.name] > 0
+        # One time base: the bag spans the run (every stamp on sim time, diagnostics too).
+        assert (reader.start_ns, reader.end_ns) == (0, round(sc.duration_s * 1e9))
         # Exact counts are checked on the golden bags (test_replay): a recorder starved of CPU
         # by a loaded machine can lose samples (make_golden.py retries), so here only the
         # topics, their QoS and the content of what arrived are checked.
@@ -306,7 +340,11 @@ def test_headless_run_is_served_live_and_unchanged():
     assert urdf == description.urdf(sc.robot)
     assert len(seen.messages[topics.TF.name]) > 50         # paced: the client saw it running
     msg = deserialize_message(seen.messages[topics.TF.name][-1][1], TFMessage)
-    assert msg.transforms[-1].child_frame_id == topics.FRAME_FOOT_SENSOR
+    assert msg.transforms[-1].child_frame_id == topics.FRAME_FOOT
+    # What the graph serves, the estimate and diagnostics included (the layout's plots).
+    assert {topics.STATE_ESTIMATE, topics.DIAGNOSTICS, topics.TF_STATIC, topics.SIM_FOOTPRINTS,
+            topics.SIM_TERRAIN} <= set(headless_live.SERVED)
+    assert seen.times == sorted(seen.times) and max(seen.times) <= round(sc.duration_s * 1e9)
 
 
 @pytest.mark.timeout(300)
@@ -349,6 +387,7 @@ def _resolve(msg, path: str):
 
 def test_foxglove_layout_panels_and_paths_exist():
     import json
+    import re
     layout = json.loads((Path(__file__).resolve().parents[1] / "docs" / "foxglove"
                          / "monopod-layout.json").read_text())
     panels = layout["configById"]
@@ -360,10 +399,89 @@ def test_foxglove_layout_panels_and_paths_exist():
     three_d = panels["3D!monopod"]
     assert three_d["followTf"] == topics.FRAME_BASE
     assert set(three_d["topics"]) <= {t.name for t in topics.ALL_TOPICS}
-    titles = " ".join(p.get("title", "") for p in panels.values()).lower()
-    assert all(word in titles for word in ("speed", "height", "torque"))
+    # Panel titles under Foxglove's global key (the Plot's own "title" is deprecated and
+    # Lichtblick ignores it; the key names are checked against Foxglove's sources in
+    # test_foxglove_ts.py), each with its unit, as every series label.
+    plots = {k: p for k, p in panels.items() if k.startswith("Plot!")}
+    assert all("title" not in p for p in panels.values())
+    titles = {k: p["foxglovePanelTitle"] for k, p in plots.items()}
+    assert all(re.search(r"\[[^\]]+\]$", t) for t in titles.values()), titles
+    assert all(word in " ".join(titles.values()).lower() for word in ("speed", "height", "torque"))
     for key, panel in panels.items():
         for path in panel.get("paths", []):
             topic, _, fields = path["value"].partition(".")
             msg = topics.BY_NAME[topic].msg_class()()
             assert isinstance(_resolve(msg, fields), float), path["value"]
+            assert path["label"].endswith(titles[key][titles[key].rindex("["):]), path
+
+
+# -- one clock, the soil truth and the scene drawn from it ----------------------------------
+
+def test_diagnostics_are_stamped_on_the_run_clock_only():
+    from monopod_msgs_py import diagnostics
+    from monopod_msgs_py.diagnostics import Level, RunClock, Status
+    sent = []
+
+    class Pub:
+        def publish(self, msg):
+            sent.append(msg)
+    status = [Status("n: x", Level.OK, "ok")]
+    clock = RunClock()                         # a controller before its first tick
+    assert not diagnostics.publish(Pub(), clock, status) and not sent
+    origin = 1_797_000_000_123_456_789         # an epoch driver
+    clock.observe(origin)
+    clock.observe(origin - 5)                  # a late tick does not move the clock back
+    assert diagnostics.publish(Pub(), clock, status)
+    assert (sent[-1].header.stamp.sec, sent[-1].header.stamp.nanosec) == divmod(origin, 10**9)
+    assert RunClock(origin_ns=0).now_ns() == 0  # the simulator: sim time from 0
+
+
+def test_soil_truth_clouds_round_trip_by_field_name():
+    from sensor_msgs.msg import PointCloud2
+    from monopod_msgs_py.point_cloud import from_cloud, to_cloud
+    from monopod_sim import soil_truth
+    from monopod_sim.terrain import MEM_I, MEM_YE
+    sc = scenario_mod.load("crater-mars").replace(duration_s=4.0)
+    from monopod_bringup.setups import build_plant
+    plant = build_plant(sc)
+    memory = plant.terrain.memory.copy()
+    memory[[10, 400], MEM_I] = (1, 2)
+    memory[[10, 400], MEM_YE] = (0.004, 0.0075)
+    cols = soil_truth.footprint_columns(plant.terrain, memory)
+    msg = deserialize_message(serialize_message(to_cloud(5, topics.FRAME_ODOM, cols)), PointCloud2)
+    assert [f.name for f in msg.fields] == list(soil_truth.FOOTPRINT_FIELDS)
+    assert msg.header.frame_id == "odom" and msg.width == 2
+    back = from_cloud(msg)
+    assert back["depth_m"] == pytest.approx([0.004, 0.0075], rel=1e-6)
+    assert back["x"] == pytest.approx(plant.terrain.x_m[[10, 400]], abs=1e-6)
+    assert back["k_g"] == pytest.approx(plant.terrain.table[[10, 400], 1], rel=1e-6)
+    with pytest.raises(ValueError, match="depth_m"):
+        from_cloud(to_cloud(0, "odom", {"x": [1.0]}), ("depth_m",))
+    terrain = from_cloud(to_cloud(0, "odom", soil_truth.terrain_columns(plant.terrain)))
+    assert set(terrain) == set(soil_truth.TERRAIN_FIELDS) and len(terrain["x"]) == len(
+        plant.terrain.x_m)
+
+
+def test_scene_draws_each_footprint_to_its_depth_on_a_run_scale():
+    from visualization_msgs.msg import Marker
+    from monopod_viz import markers
+    from monopod_viz.scene import SoilScene
+    x = np.arange(0.0, 3.0, 0.01)
+    scene = SoilScene({"x": x, "z": 0.1 * x, "k_g": np.full(x.size, 2e5)})
+    scene.set_footprints({"x": np.array([1.0, 1.2]), "z": np.array([0.1, 0.12]),
+                          "depth_m": np.array([0.002, 0.004])})
+    boxes = [m for m in scene.markers(7, (1.1, 0.4), (1.15, 0.12)).markers
+             if m.ns == "footprints" and m.type == Marker.CUBE]
+    assert [b.scale.z for b in boxes] == pytest.approx([0.002, 0.004])      # true depth
+    assert [b.pose.position.z for b in boxes] == pytest.approx([0.099, 0.118])  # surface down
+    assert scene.depth_scale_m == 0.004                                     # fitted to the run
+    deepest = markers.footprint_rgb([0.004], scene.depth_scale_m)[0]
+    assert (boxes[1].color.r, boxes[1].color.g, boxes[1].color.b) == pytest.approx(deepest)
+    assert deepest == pytest.approx(markers.DEEP_RGB)
+    # Deepening: the same cell deeper in a later message is drawn deeper.
+    scene.set_footprints({"x": np.array([1.0, 1.2]), "z": np.array([0.1, 0.12]),
+                          "depth_m": np.array([0.006, 0.004])})
+    boxes = [m for m in scene.markers(8, (1.1, 0.4), None).markers if m.type == Marker.CUBE]
+    assert boxes[0].scale.z == pytest.approx(0.006) and scene.depth_scale_m == 0.006
+    legend = [m for m in scene.markers(8, (1.1, 0.4), None).markers if m.ns == "legend/footprints"]
+    assert "6.0 mm" in legend[0].text
