@@ -1,6 +1,11 @@
 """``monopod animate RUN_DIR | trajectory.npz``: the run as a GIF (or MP4) of terrain,
 footprints, body and leg.
 
+Footprints show what the soil did: from each touchdown the foot's sinkage below the
+undeformed surface while it is in the ground, then the permanent depth y_e the impact left
+(eqs 4-6; the impact-end event's value), coloured on a depth scale fitted to the run (its
+deepest footprint) with a colour bar.
+
 A run directory (``monopod run --out DIR``) holds ``trajectory.npz`` and ``scenario.yaml``; the
 scenario rebuilds the terrain. GIFs are written with Pillow; MP4 needs imageio-ffmpeg.
 """
@@ -38,6 +43,23 @@ def load_run(source: str | Path) -> tuple[np.ndarray, np.ndarray, scenario_mod.S
         if list(data["truth_fields"]) != list(engine.TRUTH_FIELDS):
             raise AnimateError(f"{npz}: truth columns differ from this version's")
         return data["truth"], data["events"], scenario_mod.load(scen)
+
+
+def footprint_depths(events: np.ndarray, truth: np.ndarray, t: float
+                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Footprints at instant ``t``: touchdown x, surface y and depth [m], one per impact so
+    far (the sinkage while the foot is in, the permanent depth after its impact end)."""
+    td = events[(events[:, EV["code"]] == engine.EV_TOUCHDOWN) & (events[:, EV["t"]] <= t)]
+    ends = events[events[:, EV["code"]] == engine.EV_IMPACT_END]
+    depth = np.zeros(len(td))
+    for i, row in enumerate(td):
+        after = ends[ends[:, EV["t"]] >= row[EV["t"]]]
+        if len(after) and after[0, EV["t"]] <= t:
+            depth[i] = after[0, EV["aux1"]]
+        else:                                            # in the ground now: the sinkage
+            k = min(int(np.searchsorted(truth[:, TR["t"]], t)), len(truth) - 1)
+            depth[i] = max(0.0, row[EV["y_g"]] - truth[k, TR["y_ft"]])
+    return td[:, EV["x_g"]], td[:, EV["y_g"]], depth
 
 
 def frame_rows(t: np.ndarray, fps: float) -> np.ndarray:
@@ -81,24 +103,38 @@ def animate(source: str | Path, out: str | Path, fps: float = 25.0, dpi: int = 8
 
     terrain = sc.build_terrain()
     xs = terrain.x_m
-    td = events[events[:, EV["code"]] == engine.EV_TOUCHDOWN]
     t = truth[:, TR["t"]]
     fig, ax = plt.subplots(figsize=(8, 3.6), dpi=dpi)
     ax.plot(xs, terrain.height(xs), color="saddlebrown", lw=1.5)
     ax.set_aspect("equal")
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
-    prints, = ax.plot([], [], "v", color="k", ms=4)
+    from matplotlib.colors import Normalize
+    from matplotlib.lines import Line2D
+    from monopod_viz import markers
+    cmap = markers.depth_colormap()
+    ends = events[events[:, EV["code"]] == engine.EV_IMPACT_END]
+    deepest = float(ends[:, EV["aux1"]].max()) if len(ends) else 0.0
+    norm = Normalize(0.0, max(deepest, markers.MIN_DEPTH_SCALE_M) * 1e3)
+    prints = ax.scatter([], [], c=[], s=22, marker="s", zorder=3, cmap=cmap, norm=norm)
     leg, = ax.plot([], [], "-", color="tab:gray", lw=2)
     body, = ax.plot([], [], "o", color="tab:blue", ms=12)
     label = ax.text(0.01, 0.95, "", transform=ax.transAxes, va="top", fontsize=8)
+    ax.legend(handles=[Line2D([], [], ls="none", marker="s", color=cmap(0.5), ms=6,
+                              label="footprint (colour: depth)"),
+                       Line2D([], [], ls="none", marker="o", color="tab:blue", ms=8,
+                              label="body")], loc="upper right", fontsize=8)
+    bar = fig.colorbar(prints, ax=ax, fraction=0.03, pad=0.01)
+    bar.set_label("footprint depth [mm]", fontsize=8)
+    bar.ax.tick_params(labelsize=7)
     fig.tight_layout()
     frames = []
     y_mid = float(np.median(truth[:, TR["y"]]))
     for k in frame_rows(t, fps):
         x, y = truth[k, TR["x"]], truth[k, TR["y"]]
-        seen = td[td[:, EV["t"]] <= t[k]]
-        prints.set_data(seen[:, EV["x_g"]], seen[:, EV["y_g"]])
+        px, py, depth = footprint_depths(events, truth, t[k])
+        prints.set_offsets(np.column_stack([px, py - depth]))
+        prints.set_array(depth * 1e3)
         leg.set_data([x, truth[k, TR["x_ft"]]], [y, truth[k, TR["y_ft"]]])
         body.set_data([x], [y])
         label.set_text(f"{sc.name}  t = {t[k]:5.2f} s  vx = {truth[k, TR['vx']]:.2f} m/s")

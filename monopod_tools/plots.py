@@ -162,11 +162,17 @@ def plot_fig6(results: Mapping[str, "RunResult"], path: Path) -> Path:
         for ax in (ax_v, ax_h):
             _shade_crater(ax, result)
             ax.grid(alpha=0.3)
-    axes[0, 0].legend(fontsize=LEGEND_PT, loc="lower right")
-    axes[0, 1].legend(fontsize=LEGEND_PT, loc="lower right")
+    # Below the panels, so that no entry hides a curve.
+    handles, labels = axes[0, 0].get_legend_handles_labels()
+    for h, lab in zip(*axes[0, 1].get_legend_handles_labels()):
+        if lab not in labels:
+            handles.append(h)
+            labels.append(lab)
+    fig.legend(handles, labels, loc="lower center", ncol=len(labels), fontsize=LEGEND_PT,
+               frameon=False)
     for ax in axes[-1]:
         ax.set_xlabel("x [m]")
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0.04, 1, 1))
     return _save(fig, path)
 
 
@@ -188,6 +194,8 @@ def plot_fig7(results: Mapping[str, "RunResult"], path: Path) -> Path:
     terrain slope at touchdown (:func:`slope_class`).
     """
     colours = {"uphill": "tab:red", "downhill": "tab:blue", "flat": "0.4"}
+    means = {"uphill": f"slope > {UPHILL_DEG:g} deg", "downhill": f"slope < -{UPHILL_DEG:g} deg",
+             "flat": f"|slope| <= {UPHILL_DEG:g} deg"}
     fig, axes = plt.subplots(len(results), 2, figsize=(10, 2.6 * len(results)), sharex=True,
                              squeeze=False)
     letters = "abcdefghij"
@@ -204,7 +212,7 @@ def plot_fig7(results: Mapping[str, "RunResult"], path: Path) -> Path:
         for name, colour in colours.items():
             sel = cls == name
             ax_g.plot(x_td[sel], gamma_td[sel], "o", ms=3, color=colour,
-                      label=f"gamma_td, {name}")
+                      label=f"gamma_td, {name} ({means[name]})")
             ax_t.plot(x_td[sel], tau[sel], "s", ms=3, color=colour, label=name)
         ax_g.set_ylabel("leg angle [deg]")
         ax_t.set_ylabel("stance torque [N m]")

@@ -5,11 +5,13 @@ Everything drawn comes from the bag's own topics, so no scenario is needed:
 * the robot -- body box, telescoping leg and foot -- from ``/tf`` (the measured joint states
   and the estimated body, as the robot saw itself), or, in older bags without ``/tf``, from
   ``/monopod/ground_truth`` (else the estimate) and ``/monopod/joint_states``;
-* the terrain profile coloured by soil, the footprints at their depth at that instant and the
-  true touchdown points from the simulator's ``/monopod/markers``;
+* the terrain profile coloured by soil and the footprints at their permanent depth at that
+  instant, from the simulator's soil truth (``/monopod/sim/terrain``,
+  ``/monopod/sim/footprints``), coloured on a depth scale fitted to the bag (its deepest
+  footprint) with a colour bar; in older bags from ``/monopod/markers``;
 * the predicted touchdown points from ``/monopod/predicted_touchdown``;
 * the ground reaction force arrow from ``/monopod/foot_force`` (in ``foot_sensor``, rotated by
-  the measured leg angle).
+  the measured leg angle), with its scale.
 
 A hardware bag has no ``/monopod/markers``: the animation then shows the robot, the force and
 the predictions over a plain baseline.
@@ -26,12 +28,14 @@ import numpy as np
 from monopod_msgs_py import topics
 from monopod_bag import BagReader
 from monopod_bag.cdr import joint_states, stamp_ns, wrench
-from monopod_viz import kinematics
+from monopod_msgs_py.point_cloud import from_cloud
+from monopod_viz import kinematics, markers as viz_markers
 from monopod_bag.log_time import stamped_sequence_first as stamp_of_tf
 from monopod_viz.movie import VIEW_M, follow_frame, write_movie
 from monopod_viz.tf_stream import transforms_of
 
-FORCE_SCALE_M_PER_N = 0.002
+FORCE_SCALE_M_PER_N = viz_markers.FORCE_SCALE_M_PER_N
+FORCE_KEY_N = 50.0        # the arrow scale's reference force
 
 
 @dataclass
@@ -46,6 +50,15 @@ class BagScene:
     t_markers: list[float] = field(default_factory=list)
     markers: list = field(default_factory=list)                          # MarkerArray
     predicted: list[tuple[float, float, float]] = field(default_factory=list)  # t, x, z
+    terrain: dict | None = None                      # /monopod/sim/terrain columns
+    t_prints: list[float] = field(default_factory=list)
+    prints: list[dict] = field(default_factory=list)  # /monopod/sim/footprints columns
+
+    @property
+    def deepest_m(self) -> float:
+        """The bag's deepest footprint [m] (the colour scale's end)."""
+        return max((float(p["depth_m"].max()) for p in self.prints if len(p["depth_m"])),
+                   default=0.0)
 
 
 def _series(reader: BagReader, name: str, decode) -> list:
@@ -100,9 +113,35 @@ def read_bag(path: str | Path) -> BagScene:
             p = reader.decode(m)
             scene.predicted.append((stamp_ns(m.data) * 1e-9, p.point.x, p.point.z))
         scene.predicted.sort()
+        clouds = _series(reader, topics.SIM_TERRAIN.name, reader.decode)
+        if clouds:
+            scene.terrain = from_cloud(clouds[-1], ("x", "z", "k_g"))
+            prints = sorted(((stamp_ns(m.data) * 1e-9, from_cloud(reader.decode(m), (
+                "x", "z", "depth_m"))) for m in reader.raw_messages(
+                    [topics.SIM_FOOTPRINTS.name], log_time_order=False)
+                if topics.SIM_FOOTPRINTS.name in reader.topics), key=lambda p: p[0])
+            scene.t_prints = [t for t, _ in prints]
+            scene.prints = [p for _, p in prints]
     order = np.argsort(scene.t_pose)
     scene.t_pose, scene.pose = scene.t_pose[order], scene.pose[order]
     return scene
+
+
+def _draw_soil(scene: BagScene, t: float, x: float, ground, prints, actual) -> None:
+    """Terrain and footprints of instant ``t`` from the soil truth."""
+    terr = scene.terrain
+    lo, hi = np.searchsorted(terr["x"], [x - VIEW_M, x + VIEW_M])
+    pts = np.column_stack([terr["x"][lo:hi], terr["z"][lo:hi]])
+    if len(pts) > 1:
+        ground.set_segments(np.stack([pts[:-1], pts[1:]], axis=1))
+        ground.set_color(viz_markers.soil_rgb(terr["k_g"][lo:hi - 1]))
+    j = bisect.bisect_right(scene.t_prints, t) - 1
+    p = scene.prints[j] if j >= 0 else {"x": np.empty(0), "z": np.empty(0),
+                                        "depth_m": np.empty(0)}
+    # Each touched cell at its permanent bottom, coloured by its depth on the bag's scale.
+    prints.set_offsets(np.column_stack([p["x"], p["z"] - p["depth_m"]]))
+    prints.set_array(p["depth_m"] * 1e3)
+    actual.set_data(p["x"], p["z"])
 
 
 def _first_stamp(array) -> float:
@@ -133,7 +172,12 @@ def animate_bag(path: str | Path, out: str | Path, fps: float = 25.0, dpi: int =
     ax.set_ylabel("z [m]")
     ground = LineCollection([], linewidths=2, zorder=2)
     ax.add_collection(ground)
-    prints = ax.scatter([], [], s=22, marker="s", zorder=3, label="footprints (by depth)")
+    from matplotlib.colors import Normalize
+    from matplotlib.lines import Line2D
+    cmap = viz_markers.depth_colormap()
+    scale_m = max(scene.deepest_m, viz_markers.MIN_DEPTH_SCALE_M)
+    norm = Normalize(0.0, scale_m * 1e3)
+    prints = ax.scatter([], [], c=[], s=22, marker="s", zorder=3, cmap=cmap, norm=norm)
     actual, = ax.plot([], [], "x", color="k", ms=6, label="touchdown (true)")
     predicted, = ax.plot([], [], "o", mfc="none", color="m", ms=7, label="touchdown (predicted)")
     upper, = ax.plot([], [], "-", color="0.35", lw=4, solid_capstyle="butt")
@@ -144,7 +188,18 @@ def animate_bag(path: str | Path, out: str | Path, fps: float = 25.0, dpi: int =
     arrow = ax.quiver([0], [0], [0], [0], angles="xy", scale_units="xy", scale=1,
                       color="tab:red", width=0.006)
     label = ax.text(0.01, 0.95, "", transform=ax.transAxes, va="top", fontsize=8)
-    ax.legend(loc="upper right", fontsize=7)
+    ax.quiverkey(arrow, 0.80, 0.06, FORCE_KEY_N * FORCE_SCALE_M_PER_N,
+                 f"force {FORCE_KEY_N:g} N", labelpos="E", coordinates="axes",
+                 fontproperties={"size": 8})
+    handles, _ = ax.get_legend_handles_labels()
+    # The legend's footprint square in the scale's middle colour (a scatter's own handle
+    # would show matplotlib's default blue).
+    handles.insert(0, Line2D([], [], ls="none", marker="s", color=cmap(0.5), ms=6,
+                             label="footprint (colour: depth)"))
+    ax.legend(handles=handles, loc="upper right", fontsize=8)
+    bar = fig.colorbar(prints, ax=ax, fraction=0.03, pad=0.01)
+    bar.set_label("footprint depth [mm]", fontsize=8)
+    bar.ax.tick_params(labelsize=7)
     fig.tight_layout()
     t0, t1 = scene.t_pose[0], scene.t_pose[-1]
     y_mid = float(np.median(scene.pose[:, 1]))
@@ -167,7 +222,9 @@ def animate_bag(path: str | Path, out: str | Path, fps: float = 25.0, dpi: int =
             arrow.set_offsets([[fx, fz]])
             arrow.set_UVC([wx], [wz])
         i = bisect.bisect_right(scene.t_markers, t) - 1
-        if i >= 0:
+        if scene.terrain is not None:
+            _draw_soil(scene, t, x, ground, prints, actual)
+        elif i >= 0:
             marks = _by_ns(scene.markers[i])
             if "terrain" in marks:
                 pts = np.array([(p.x, p.z) for p in marks["terrain"].points])
