@@ -271,7 +271,8 @@ def plot_gravity_sweep(g: Sequence[float], value: Sequence[float], ylabel: str, 
     ax.grid(alpha=0.3)
     bottom, top = ax.get_ylim()
     ax.set_ylim(bottom, top + HEADROOM * (top - bottom))    # room for the body labels
-    ax.legend(fontsize=LEGEND_PT, loc="lower right")
+    # Fig 8 rises (free lower right), Fig 9 falls (free upper right, beyond the labels).
+    ax.legend(fontsize=LEGEND_PT, loc="lower right" if fit_line else "upper right")
     fig.tight_layout()
     _label_bodies(fig, ax, {n: gb for n, gb in bodies.items()
                             if g.size and g.min() <= gb <= g.max()})
