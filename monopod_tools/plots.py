@@ -127,8 +127,9 @@ def plot_run(result: "RunResult", out_dir: str | Path, against: str = "x",
     _height_panel(ax_h, s, against, clearance_cmd)
     ax_h.set_title("(b) main body height", fontsize=9)
     ax_h.set_xlabel("x [m]" if against == "x" else "t [s]")
+    ax_v.legend(fontsize=LEGEND_PT, loc="lower right")
+    ax_h.legend(fontsize=LEGEND_PT, loc="center right")    # between the body and the ground
     for ax in (ax_v, ax_h):
-        ax.legend(fontsize=LEGEND_PT, loc="lower right")
         ax.grid(alpha=0.3)
     fig.tight_layout()
     return _save(fig, Path(out_dir) / filename)

@@ -485,3 +485,36 @@ def test_scene_draws_each_footprint_to_its_depth_on_a_run_scale():
     assert boxes[0].scale.z == pytest.approx(0.006) and scene.depth_scale_m == 0.006
     legend = [m for m in scene.markers(8, (1.1, 0.4), None).markers if m.ns == "legend/footprints"]
     assert "6.0 mm" in legend[0].text
+
+
+def test_rviz_config_shows_the_robot_in_odom():
+    import yaml
+    config = yaml.safe_load((Path(__file__).resolve().parents[1] / "description"
+                             / "monopod.rviz").read_text())["Visualization Manager"]
+    assert config["Global Options"]["Fixed Frame"] == topics.FRAME_ODOM
+    displays = {d["Class"]: d for d in config["Displays"]}
+    robot = displays["rviz_default_plugins/RobotModel"]
+    assert robot["Description Topic"]["Value"] == topics.ROBOT_DESCRIPTION.name
+    assert robot["Description Topic"]["Durability Policy"] == "Transient Local"  # latched URDF
+    assert "rviz_default_plugins/TF" in displays
+    markers = [d["Topic"]["Value"] for d in config["Displays"]
+               if d["Class"] == "rviz_default_plugins/MarkerArray"]
+    assert sorted(markers) == sorted([topics.MARKERS.name, topics.ROBOT_MARKERS.name])
+
+
+@pytest.mark.parametrize("name", ["fig4-mars-rough", "crater-earth", "crater-mars", "crater-moon"])
+def test_golden_bag_spans_its_run_in_an_independent_reader(name):
+    """One time base (issue 20): read by rosbags, a golden bag starts at the first tick (0)
+    and ends at the last (its duration), diagnostics included."""
+    import yaml
+    from rosbags.highlevel import AnyReader
+    root = Path(__file__).resolve().parents[1] / "bags"
+    duration_ns = round(yaml.safe_load((root / f"{name}.yaml").read_text())["duration_s"] * 1e9)
+    with AnyReader([root / name]) as reader:
+        assert (reader.start_time, reader.end_time) == (0, duration_ns + 1)   # end exclusive
+        diag = [c for c in reader.connections if c.topic == topics.DIAGNOSTICS.name]
+        stamps = [reader.deserialize(raw, c.msgtype).header.stamp
+                  for c, _, raw in reader.messages(connections=diag)]
+        assert stamps and all(0 <= s.sec * 10**9 + s.nanosec <= duration_ns for s in stamps)
+        static = [c for c in reader.connections if c.topic == topics.TF_STATIC.name]
+        assert static and static[0].msgcount == 1
