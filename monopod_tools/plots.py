@@ -335,7 +335,7 @@ def plot_bag_series(s: Mapping[str, np.ndarray], commands: Mapping[str, np.ndarr
         PNG to write.
     """
     speed_cmd, clearance_cmd = targets
-    fig, (ax_v, ax_h, ax_g, ax_t) = plt.subplots(4, 1, figsize=(7, 8.5), sharex=True)
+    fig, (ax_v, ax_h, ax_g, ax_t) = plt.subplots(4, 1, figsize=(8.5, 8.5), sharex=True)
     ax_v.plot(s["t"], s["vx"], lw=0.8, label="body")
     if "vx_estimate" in s:
         ax_v.plot(s["t_estimate"], s["vx_estimate"], lw=0.6, alpha=0.8, label="estimate")
@@ -358,7 +358,9 @@ def plot_bag_series(s: Mapping[str, np.ndarray], commands: Mapping[str, np.ndarr
     ax_t.set_title("(d) commanded stance torque", fontsize=9)
     ax_t.set_xlabel("t [s]")
     for ax in (ax_v, ax_h, ax_g, ax_t):
-        ax.legend(fontsize=LEGEND_PT, loc="lower right")
+        # Beside the panel: every corner of these panels holds data.
+        ax.legend(fontsize=LEGEND_PT, loc="upper left", bbox_to_anchor=(1.01, 1.0),
+                  borderaxespad=0.0)
         ax.grid(alpha=0.3)
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()
