@@ -36,7 +36,7 @@ from monopod_bag import BagError, BagWriter
 from monopod_bag.completeness import StampSequence
 from monopod_msgs_py.rt_sched import set_realtime_priority
 from monopod_bag.writer import DEFAULT_CHUNK_DURATION_S, DEFAULT_CHUNK_SIZE
-from monopod_msgs_py.diagnostics import Level, Status
+from monopod_msgs_py.diagnostics import Level, RunClock, Status
 from monopod_msgs_py.node_main import run_node
 from monopod_msgs_py.node_params import ParamError, console_main, declare
 from monopod_bag import log_time as bag_time
@@ -107,6 +107,7 @@ class BagRecorder(Node):
         self._progress_pub = self.create_publisher(
             Time, contract.RECORDER_PROGRESS.name, contract.RECORDER_PROGRESS.qos.profile())
         self._progress_ns = -1
+        self.run_clock = RunClock()
         self._log_clock = bag_time.LogClock()
         # Sensor topics last: the simulator starts once the recorder is on them, and the
         # earlier subscriptions (stride commands above all) have then had time to match.
@@ -127,6 +128,10 @@ class BagRecorder(Node):
             # writers' history (1 s of ticks), its DDS threads would lose ticks.
             self.get_logger().info(f"scheduling: {set_realtime_priority(priority)}")
         self.get_logger().info(f"recording {len(names)} topics to {self.bag.path}")
+
+    run_clock: RunClock
+    """The run's clock as recorded: the stamp every sensor topic has reached (its
+    ``/diagnostics`` stamp, :func:`monopod_msgs_py.node_main.attach_diagnostics`)."""
 
     def _flush_stale(self) -> None:
         self.bag.flush_stale(self._log_clock.now())
@@ -162,6 +167,7 @@ class BagRecorder(Node):
         reached = min(s.last_ns for s in self.sequences.values())
         if reached - self._progress_ns >= every_ticks * self._period_ns:
             self._progress_ns = reached
+            self.run_clock.observe(reached)     # the recorder's view of the run's clock
             self._progress_pub.publish(Time(sec=reached // 1_000_000_000,
                                             nanosec=reached % 1_000_000_000))
 

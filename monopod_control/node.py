@@ -42,7 +42,7 @@ from monopod_control.feasibility import infeasible_targets
 from monopod_control.params import CHANGE_KEYS, default_parameters, from_parameters
 from monopod_control.tick_stream import Stamped, TickStream
 from monopod_msgs_py import convert, topics
-from monopod_msgs_py.diagnostics import Level, RateMeter, Status
+from monopod_msgs_py.diagnostics import Level, RateMeter, RunClock, Status
 from monopod_msgs_py.node_main import run_node
 from monopod_msgs_py.node_params import (ParamError, checked, declare_raw,
                                          declare_robot_section, refuse_unknown,
@@ -202,6 +202,7 @@ class ControllerNode(Node):
         self._last_seen = [time.monotonic()] * len(topics.SENSOR_TOPICS)
         self._silent: frozenset[str] = frozenset()
         self._rate = RateMeter(time.monotonic())
+        self.run_clock = RunClock()     # the driver's clock, from its first tick
         self._reported_fault = False
         # Wall clock on purpose: these must fire even when no sim time flows.
         steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -266,6 +267,7 @@ class ControllerNode(Node):
         used = self.stream.clock.accepted != used_before and self.stream.fault is None
         if used:
             self.ticks += 1
+            self.run_clock.observe(ns)
         elif self.stream.fault is None:
             self.get_logger().debug(f"late tick stamped {ns} ns dropped")
         for stamped in out:

@@ -54,7 +54,7 @@ from monopod_hardware.interface import HardwareInterface, Reading
 from monopod_hardware.mock_hopper import MockHopper, MockHopperParams
 from monopod_msgs_py import convert, sensor_registry, topics
 from monopod_msgs_py.contact_rule import ContactThresholds
-from monopod_msgs_py.diagnostics import Level, RateMeter, Status
+from monopod_msgs_py.diagnostics import Level, RateMeter, RunClock, Status
 from monopod_msgs_py.driver import COMMAND_TIMEOUT_S, DriverLoop, DriverParams
 from monopod_msgs_py.node_main import EXIT_OK, run_node, running, spin_until
 from monopod_msgs_py.node_params import (ParamError, console_main, declare, declare_raw,
@@ -197,6 +197,7 @@ class DriverNode(Node):
         # Commands from the executor (main thread) to the tick thread: (command, stamp,
         # arrival on the driver's clock). A deque's append and popleft are atomic.
         self._inbox: collections.deque = collections.deque()
+        self.run_clock = RunClock()     # the driver's clock, from its first tick
         self._origin_ns = 0
         self._tick = -1
         self._row = [0.0] * N_SENSOR_FIELDS
@@ -274,6 +275,7 @@ class DriverNode(Node):
         with no_full_collections():
             self._start_mono = time.monotonic_ns()
             self._origin_ns = time.time_ns() if self.origin == "epoch" else 0
+            self.run_clock.observe(self._origin_ns)   # diagnostics from here on: robot's clock
             self.status = "running"
             self.get_logger().info(f"released: tick 0 stamped {self._origin_ns} ns")
             ticks = threading.Thread(target=self._tick_thread, args=(n_ticks, outcome),
@@ -329,6 +331,7 @@ class DriverNode(Node):
         stamp = self._origin_ns + k * self.period_ns
         if self.jitter_ns:
             stamp += self._rng.randint(-self.jitter_ns, self.jitter_ns)
+        self.run_clock.observe(stamp)
         # The law runs on every sample, published or not (a lost message is the bus's fault).
         torque_before = self._torque
         self._torque = self.law.step(stamp, reading.force_axial, reading.leg_angle,

@@ -96,26 +96,27 @@ def spin(node: Node, executor: Executor) -> int:
     return EXIT_OK
 
 
-def diagnostics_stamp_ns(node: Node) -> int:
-    """The stamp of a node's ``/diagnostics`` message [ns]: the one place it is chosen."""
-    return time.time_ns()
-
-
 def attach_diagnostics(node: Node) -> None:
     """Publish ``node.diagnostics()`` (a list of :class:`~monopod_msgs_py.diagnostics.Status`)
     on ``/diagnostics`` every :data:`~monopod_msgs_py.diagnostics.DIAGNOSTICS_PERIOD_S` of
-    wall time, from the node's executor (nothing if the node has no ``diagnostics``)."""
+    wall time, from the node's executor (nothing if the node has no ``diagnostics``).
+
+    The timer runs on the steady clock (node health), the stamp on the run's clock: the node's
+    ``run_clock`` (:class:`~monopod_msgs_py.diagnostics.RunClock`, given one here if it has
+    none), fed with the run's stamps the node sees; nothing is published before the first.
+    """
     report = getattr(node, "diagnostics", None)
     if report is None:
         return
     from diagnostic_msgs.msg import DiagnosticArray
-    from monopod_msgs_py import convert, topics
-    from monopod_msgs_py.diagnostics import DIAGNOSTICS_PERIOD_S
+    from monopod_msgs_py import diagnostics, topics
+    if getattr(node, "run_clock", None) is None:
+        node.run_clock = diagnostics.RunClock()
     publisher = node.create_publisher(DiagnosticArray, topics.DIAGNOSTICS.name,
                                       topics.DIAGNOSTICS.qos.profile())
-    node.create_timer(DIAGNOSTICS_PERIOD_S, lambda: publisher.publish(
-        convert.diagnostics_to_msg(diagnostics_stamp_ns(node), report())),
-        clock=Clock(clock_type=ClockType.STEADY_TIME))
+    node.create_timer(diagnostics.DIAGNOSTICS_PERIOD_S,
+                      lambda: diagnostics.publish(publisher, node.run_clock, report()),
+                      clock=Clock(clock_type=ClockType.STEADY_TIME))
 
 
 def start_ros(args: list[str] | None, label: str) -> int | None:
