@@ -25,8 +25,12 @@ from monopod_sim.scenario import Scenario
 
 MAX_SEGMENT_TICKS = 2048
 # A closed-loop run whose mean forward speed over the last STALL_WINDOW_S falls below
-# STALL_SPEED_FRACTION of the lowest speed commanded in that window has stalled: it is
-# shuffling in place (620 contacts at 0.07 m/s in one soft-Moon run) and ends as a failure.
+# STALL_SPEED_FRACTION of the lowest target speed it followed in that window has stalled: it
+# is shuffling in place (620 contacts at 0.07 m/s in one soft-Moon run) and ends as a failure,
+# wherever it is (past a campaign's success line too). The target is the one the policy aims
+# at: the command within the gait limits, ramped by at most 0.1 m/s per stride. Against the
+# command itself, a clamped 4 m/s on Mars (2.31 effective) and a feasible 0.3 -> 2.1 m/s step
+# on the Moon both ended as "stalled" while the robot was still accelerating on its ramp.
 STALL_WINDOW_S = 5.0
 STALL_SPEED_FRACTION = 0.5
 
@@ -141,10 +145,12 @@ class StallWatch:
     def __init__(self) -> None:
         self._history: deque[tuple[float, float, float]] = deque()
 
-    def stalled(self, x_m: float, t_s: float, commanded_speed_mps: float) -> bool:
-        """Record the body's position at ``t_s``; True when the run has stalled."""
+    def stalled(self, x_m: float, t_s: float, target_speed_mps: float) -> bool:
+        """Record the body's position at ``t_s`` and the speed target the policy follows
+        then (effective and ramped: ``speed_target`` of the controller's stride log); True
+        when the run has stalled."""
         history = self._history
-        history.append((t_s, x_m, commanded_speed_mps))
+        history.append((t_s, x_m, target_speed_mps))
         while len(history) > 1 and t_s - history[1][0] >= STALL_WINDOW_S:
             history.popleft()
         t0, x0, _ = history[0]
@@ -152,6 +158,13 @@ class StallWatch:
             return False
         slowest = min(abs(v) for _, _, v in history)
         return abs(x_m - x0) / (t_s - t0) < STALL_SPEED_FRACTION * slowest
+
+
+def followed_speed(ctrl: Controller) -> float:
+    """The speed target the policy aimed at in its last decision: the command within the
+    gait limits, ramped (``speed_target`` of the stride log; the command before any)."""
+    log = ctrl.stride_log
+    return float(log[-1]["speed_target"]) if log else float(ctrl.effective_targets.speed_mps)
 
 
 class Recorder:
@@ -315,7 +328,7 @@ def run(scenario: Scenario, open_loop: tuple[float, float] | None = None,
             break
         if progress is not None and progress.stalled(
                 float(seg.truth[-1, TRUTH_X]), float(seg.truth[-1, TRUTH_T]),
-                ctrl.targets.speed_mps):
+                followed_speed(ctrl)):
             status = "stalled"
             break
         if seg.status == "decision":

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from monopod_bringup.runner import run
+from monopod_bringup.runner import StallWatch, run
 from monopod_msgs_py.samples import TargetChange
 from monopod_sim import scenario
 from monopod_sim.scenario import ScenarioError
@@ -130,6 +130,39 @@ def test_infeasible_change_mid_run_is_clamped_logged_and_reported(caplog):
     assert settled["vs_effective"]["max_abs_clearance_error_m"] <= CLEARANCE_BAND_M
 
 
+def test_stall_watch_follows_the_ramped_target_not_the_command():
+    watch = StallWatch()
+    # ramping 0.3 -> 2.1 m/s at ~0.1 m/s per 0.5 s while the body keeps up with the ramp:
+    # the commanded 2.1 m/s would call it stalled, the followed target does not
+    x = 0.0
+    for k in range(40):
+        t = 0.25 * k
+        target = min(2.1, 0.3 + 0.05 * k)
+        x += 0.25 * 0.9 * target
+        assert not watch.stalled(x, t, target), (t, x, target)
+
+
+def test_stall_after_the_success_line_is_still_a_stall():
+    watch = StallWatch()
+    # crossed 15 m at 0.6 m/s, then shuffles in place at x = 16 m
+    verdicts = [watch.stalled(min(16.0, 0.6 * t), t, 0.6) for t in np.arange(0.0, 40.0, 0.25)]
+    assert not any(verdicts[:int(16.0 / 0.6 / 0.25)])
+    assert verdicts[-1]
+
+
+def test_feasible_speed_step_near_the_limit_is_not_a_stall():
+    """Moon, 0.3 -> 2.1 m/s (limit 2.18): the robot ramps up for ~18 strides; it stalled at
+    15.3 s when the stall watch compared with the commanded 2.1 m/s."""
+    base = scenario.load("crater-moon")
+    sc = base.replace(duration_s=24.0, controller={"kind": "xmp", "speed_mps": 0.3,
+                                                   "clearance_m": 0.32},
+                      initial=dataclasses.replace(base.initial, speed_mps=0.3),
+                      commands=(TargetChange(10.0, speed_mps=2.1),))
+    res = run(sc)
+    assert res.status == "completed"
+    assert res.strides[-1]["apex_forward_speed"] > 1.9
+
+
 def test_raibert_baseline_runs_on_the_same_plant_and_tracks_worse(fig4):
     sc = scenario.load("fig4-mars-rough").replace(
         duration_s=14.0, controller={"kind": "raibert", "speed_mps": 0.6, "clearance_m": 0.32})
@@ -165,7 +198,9 @@ OVERALL_BAR, CELL_BAR = 0.99, 0.97
 
 
 def _crossed(table):
-    return table["x_max_m"] >= CROSSING_M
+    """Runs that succeeded: crossed 15 m and ended as completed (a run that stalls or falls
+    after the line is a failure too)."""
+    return (table["x_max_m"] >= CROSSING_M) & (table["status"] == "completed")
 
 
 def _failures(table) -> str:
