@@ -23,6 +23,9 @@ if TYPE_CHECKING:
 TR = engine.TRUTH_COL
 EV = engine.EVENT_COL
 TRACKING_SETTLE_STRIDES = 10  # paper Fig 4: "after a short transient"
+# Strides a command step needs to settle before its segment's tracking counts (the step rule
+# of the closed-loop tests: speed steps are back in the bands within 6-7 strides).
+STEP_SETTLE_STRIDES = 8
 CONTROLLER_COLUMNS = ("predicted_td_x", "predicted_td_y", "slope_est", "h_des", "k_eq", "b_eq",
                       "flagged", "speed_command", "clearance_command", "speed_effective",
                       "clearance_effective")
@@ -117,7 +120,62 @@ def stride_table(result: "RunResult", terrain: Terrain) -> list[dict]:
         for key in CONTROLLER_COLUMNS:
             row[key] = float(log[key]) if key in log else np.nan
         rows.append(row)
+    mark_segments(rows)
     return rows
+
+
+def _command_of(row: dict) -> tuple[float, float]:
+    return (row["speed_command"], row["clearance_command"])
+
+
+def mark_segments(rows: list[dict]) -> None:
+    """Number the command segments of stride rows and mark their settling strides, in place.
+
+    A segment is a run of consecutive strides under the same commanded targets
+    (``speed_command``, ``clearance_command``); column ``segment`` counts them from 0. Its first
+    strides are ``settling`` (1): :data:`TRACKING_SETTLE_STRIDES` at the start of the run,
+    :data:`STEP_SETTLE_STRIDES` after a command change. Without a controller (NaN commands) the
+    whole run is one segment.
+    """
+    segment, first = 0, 0
+    for i, row in enumerate(rows):
+        if i > 0 and not _same_command(_command_of(row), _command_of(rows[i - 1])):
+            segment, first = segment + 1, i
+        settle = TRACKING_SETTLE_STRIDES if segment == 0 else STEP_SETTLE_STRIDES
+        row["segment"] = segment
+        row["settling"] = int(i - first < settle)
+
+
+def _same_command(a: tuple[float, float], b: tuple[float, float]) -> bool:
+    return all(x == y or (np.isnan(x) and np.isnan(y)) for x, y in zip(a, b))
+
+
+def segment_tracking(rows: list[dict]) -> dict:
+    """Tracking per command segment (see :func:`mark_segments`) after its settling strides,
+    and the worst over the segments that have settled strides (``vs_commanded``,
+    ``vs_effective``: the same keys as :func:`tracking_errors`)."""
+    segments = []
+    for index in sorted({r["segment"] for r in rows}):
+        seg = [r for r in rows if r["segment"] == index]
+        settled = [r for r in seg if not r["settling"]]
+        entry = {"segment": index, "first_stride": seg[0]["stride"],
+                 "last_stride": seg[-1]["stride"], "t_start": seg[0]["t_touchdown"],
+                 "speed_command": seg[0]["speed_command"],
+                 "clearance_command": seg[0]["clearance_command"],
+                 "speed_effective": seg[-1]["speed_effective"],
+                 "clearance_effective": seg[-1]["clearance_effective"],
+                 "settle_strides": len(seg) - len(settled), "settled_strides": len(settled)}
+        for kind in ("commanded", "effective"):
+            entry[f"vs_{kind}"] = tracking_errors(settled, kind) if settled else None
+        segments.append(entry)
+    out: dict = {"after_stride": TRACKING_SETTLE_STRIDES,
+                 "after_step_strides": STEP_SETTLE_STRIDES}
+    for kind in ("commanded", "effective"):
+        measured = [s[f"vs_{kind}"] for s in segments if s[f"vs_{kind}"] is not None]
+        if measured:
+            out[f"vs_{kind}"] = {key: max(m[key] for m in measured) for key in measured[0]}
+    out["segments"] = segments
+    return out
 
 
 def tracking_errors(rows: list[dict], kind: str) -> dict[str, float]:
@@ -175,11 +233,8 @@ def summarize(result: "RunResult", terrain: Terrain) -> dict:
         out["touchdowns"] = [{"t": r["t_touchdown"], "x": r["touchdown_x_actual"],
                               "y": r["touchdown_y_actual"]} for r in rows]
         out["stance_durations_s"] = [r["stance_duration"] for r in rows]
-        settled = rows[TRACKING_SETTLE_STRIDES:]
-        if settled and result.controller_log:
-            out["tracking"] = {"after_stride": TRACKING_SETTLE_STRIDES,
-                               **{f"vs_{kind}": tracking_errors(settled, kind)
-                                  for kind in ("commanded", "effective")}}
+        if result.controller_log and any(not r["settling"] for r in rows):
+            out["tracking"] = segment_tracking(rows)
         pred = np.array([[r["predicted_td_x"] - r["touchdown_x_actual"],
                           r["predicted_td_y"] - r["touchdown_y_actual"]] for r in rows])
         pred = pred[np.all(np.isfinite(pred), axis=1)]

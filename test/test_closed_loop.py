@@ -97,6 +97,16 @@ def test_command_changes_are_tracked():
         rows = [r for r in res.strides if t0 < r["apex_t"] < t1][-3:]
         sp, cl = worst_errors(rows, v, c)
         assert sp <= SPEED_BAND_MPS and cl <= CLEARANCE_BAND_M, (t0, v, c, sp, cl)
+    # summary.json: one tracking figure per segment, each after its own settling strides
+    tracking = res.summary["tracking"]
+    assert [(s["speed_command"], s["clearance_command"]) for s in tracking["segments"]] == \
+        [(v, c) for _, v, c in segments[:-1]]
+    for seg in tracking["segments"]:
+        err = seg["vs_commanded"]
+        assert err["max_abs_speed_error_mps"] <= SPEED_BAND_MPS, seg
+        assert err["max_abs_clearance_error_m"] <= CLEARANCE_BAND_M, seg
+    settling = [r["stride"] for r in res.strides if r["settling"]]
+    assert settling[:10] == list(range(1, 11)) and len(settling) == 10 + 3 * 8
 
 
 @pytest.mark.parametrize("targets, bound", [
