@@ -17,7 +17,8 @@ import numpy as np
 
 from monopod_bringup.metrics import stride_table, summarize
 from monopod_bringup.setups import build_plant, controller_setup, open_loop_command
-from monopod_control.controller import Controller
+from monopod_control.controller import Controller, make_controller
+from monopod_control.estimator import OUTPUT_FIELDS, BodyEstimator
 from monopod_control.params import TargetSchedule
 from monopod_msgs_py.samples import SENSOR_FIELDS, StrideCommand
 from monopod_sim import engine
@@ -48,6 +49,9 @@ class RunResult:
         (``fall``, ``stuck``, ``off_terrain``, ``contact_chatter``, ...).
     truth, sensors, events : numpy.ndarray
         Ground truth and sensor ticks (same rows), and the located hybrid events.
+    estimate : numpy.ndarray
+        The controller's state estimate at the same rows (:data:`ESTIMATE_FIELDS`; empty for
+        open loop or a prebuilt controller).
     commands : list of StrideCommand
         Every command in force, stride 1 first.
     controller_log : list of dict
@@ -71,6 +75,7 @@ class RunResult:
     sensors: np.ndarray
     events: np.ndarray
     commands: list[StrideCommand]
+    estimate: np.ndarray = field(default_factory=lambda: np.empty((0, len(ESTIMATE_FIELDS))))
     controller_log: list[dict] = field(default_factory=list)
     strides: list[dict] = field(default_factory=list)
     summary: dict = field(default_factory=dict)
@@ -84,11 +89,16 @@ class RunResult:
         out.mkdir(parents=True, exist_ok=True)
         if trajectory_format == "npz":
             np.savez_compressed(out / "trajectory.npz", truth=self.truth, sensors=self.sensors,
-                                events=self.events, truth_fields=np.array(engine.TRUTH_FIELDS),
-                                sensor_fields=np.array(SENSOR_FIELDS))
+                                events=self.events, estimate=self.estimate,
+                                truth_fields=np.array(engine.TRUTH_FIELDS),
+                                sensor_fields=np.array(SENSOR_FIELDS),
+                                estimate_fields=np.array(ESTIMATE_FIELDS))
         elif trajectory_format == "csv":
-            np.savetxt(out / "trajectory.csv", self.truth, delimiter=",",
-                       header=",".join(engine.TRUTH_FIELDS), comments="")
+            table, names = self.truth, list(engine.TRUTH_FIELDS)
+            if self.estimate.shape[0] == self.truth.shape[0]:
+                table, names = np.hstack((table, self.estimate)), names + list(ESTIMATE_FIELDS)
+            np.savetxt(out / "trajectory.csv", table, delimiter=",", header=",".join(names),
+                       comments="")
         else:
             raise ValueError(f"trajectory format must be npz or csv, got {trajectory_format!r}")
         write_csv(out / "strides.csv", self.strides)
@@ -137,6 +147,23 @@ def stamps_are_exact(rate_hz: float, n_ticks: int) -> bool:
 
 
 TRUTH_T, TRUTH_X = engine.TRUTH_COL["t"], engine.TRUTH_COL["x"]
+# The controller's estimate beside the truth in the run's outputs: body and foot position and
+# velocity (world frame) and the contact flag, as the estimator gives them (est_ + its names).
+ESTIMATE_FIELDS: tuple[str, ...] = tuple(f"est_{name}" for name in OUTPUT_FIELDS)
+
+
+class EstimateTap:
+    """The controller's estimator, keeping the output of its last batch (``last``) so the run
+    can log the estimate without a second estimator; the numerics are the estimator's own."""
+
+    def __init__(self, estimator: BodyEstimator) -> None:
+        self.estimator = estimator
+        self.last = np.empty((0, len(OUTPUT_FIELDS)))
+
+    def update(self, ticks: np.ndarray) -> np.ndarray:
+        """:meth:`BodyEstimator.update`, remembered."""
+        self.last = self.estimator.update(ticks)
+        return self.last
 
 
 class StallWatch:
@@ -178,12 +205,15 @@ class Recorder:
     kept tick is written once, where it stays.
     """
 
-    def __init__(self, n_ticks: int, truth_every: int = 1, sensors: bool = True) -> None:
+    def __init__(self, n_ticks: int, truth_every: int = 1, sensors: bool = True,
+                 estimate: bool = False) -> None:
         if truth_every < 1:
             raise ValueError(f"truth_every must be >= 1, got {truth_every!r}")
         self.every = int(truth_every)
         n_keep = (n_ticks - 1) // self.every + 2   # the decimated grid and the last tick
         self._truth = np.empty((n_keep, engine.N_TRUTH))
+        self._estimate = np.empty((n_keep if estimate else 0, len(ESTIMATE_FIELDS)))
+        self._last_estimate = None
         self._sensors = np.empty((n_keep if sensors else 0, len(SENSOR_FIELDS)))
         self._keep_sensors = sensors
         self._scratch_truth = np.empty((0, engine.N_TRUTH))
@@ -213,9 +243,11 @@ class Recorder:
         self._in_place = in_place
         return truth, sensors
 
-    def add(self, truth: np.ndarray, sensors: np.ndarray) -> None:
+    def add(self, truth: np.ndarray, sensors: np.ndarray,
+            estimate: np.ndarray | None = None) -> None:
         """Append one segment (its rows are ticks ``self._ticks ...``), written into the
-        buffers of the last :meth:`slots` or anywhere else."""
+        buffers of the last :meth:`slots` or anywhere else, with the controller's estimate
+        of the same ticks when the recorder keeps one."""
         in_place, self._in_place = self._in_place, (False, False)
         n = truth.shape[0]
         if n == 0:
@@ -231,22 +263,28 @@ class Recorder:
             self._truth[self._n:self._n + k] = kept_truth
         if self._keep_sensors and not (in_place[1] and sensors.base is self._sensors):
             self._sensors[self._n:self._n + k] = sensors[rows]
+        if estimate is not None and self._estimate.shape[0]:
+            self._estimate[self._n:self._n + k] = estimate[rows]
+            self._last_estimate = estimate[-1].copy()
         self._n += k
         self._ticks += n
         self._last_kept = (self._ticks - 1) % self.every == 0
         # copies: a scratch row is overwritten by the next segment
         self._last_truth, self._last_sensors = truth[-1].copy(), sensors[-1].copy()
 
-    def arrays(self) -> tuple[np.ndarray, np.ndarray]:
-        """(truth, sensors) as kept, the run's last tick included."""
+    def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(truth, sensors, estimate) as kept, the run's last tick included."""
         n = self._n
         if not self._last_kept and self._last_truth is not None:
             self._truth[n] = self._last_truth
             if self._keep_sensors:
                 self._sensors[n] = self._last_sensors
+            if self._last_estimate is not None:
+                self._estimate[n] = self._last_estimate
             n += 1
         sensors = self._sensors[:n] if self._keep_sensors else self._sensors
-        return self._truth[:n], sensors
+        estimate = self._estimate[:n] if self._estimate.shape[0] else self._estimate
+        return self._truth[:n], sensors, estimate
 
 
 def _at_least(buffer: np.ndarray, n: int) -> np.ndarray:
@@ -285,10 +323,16 @@ def run(scenario: Scenario, open_loop: tuple[float, float] | None = None,
     """
     open_loop = open_loop if open_loop is not None else open_loop_command(scenario)
     plant = build_plant(scenario)
-    ctrl = schedule = None
+    ctrl = schedule = tap = None
     if open_loop is None:
         setup = controller_setup(scenario, plant)
-        ctrl = controller if controller is not None else setup.build()
+        if controller is None:
+            tap = EstimateTap(BodyEstimator(setup.robot, setup.gravity_mps2, setup.thresholds,
+                                            setup.initial, setup.controller.estimator))
+            ctrl = make_controller(setup.controller, setup.robot, setup.gravity_mps2,
+                                   setup.thresholds, setup.initial, estimator=tap)
+        else:
+            ctrl = controller
         schedule = TargetSchedule(setup)  # the controller node's rule for target changes
         first = ctrl.initial_command()
     else:
@@ -296,7 +340,7 @@ def run(scenario: Scenario, open_loop: tuple[float, float] | None = None,
     commands = [first]
     plant.set_command(first.touchdown_angle, first.stance_torque)
     n_total = int(round(scenario.duration_s * scenario.sensors.rate_hz)) + 1
-    recorder = Recorder(n_total, truth_every, record_sensors)
+    recorder = Recorder(n_total, truth_every, record_sensors, estimate=tap is not None)
     exact_stamps = stamps_are_exact(scenario.sensors.rate_hz, n_total)
     parts_ev = []
     status = "completed"
@@ -316,12 +360,12 @@ def run(scenario: Scenario, open_loop: tuple[float, float] | None = None,
         truth_slot, sensors_slot = recorder.slots(horizon)
         seg = plant.advance(horizon, sensors_out=sensors_slot, truth_out=truth_slot)
         done += seg.sensors.shape[0]
-        recorder.add(seg.truth, seg.sensors)
         parts_ev.append(seg.events)
         if ctrl is not None:
             new = ctrl.process(seg.sensors if exact_stamps else as_received(seg.sensors))
         else:
             new = []
+        recorder.add(seg.truth, seg.sensors, tap.last if tap is not None else None)
         if seg.status not in ("decision", "done"):
             # the run ended (fall, stuck, ...) on this tick, possibly a liftoff tick too
             status = seg.status
@@ -347,8 +391,9 @@ def run(scenario: Scenario, open_loop: tuple[float, float] | None = None,
         if on_segment is not None:
             on_segment(seg, plant, commands, ctrl)
     wall, cpu = time.perf_counter() - wall0, time.thread_time() - cpu0
-    truth, sensors = recorder.arrays()
+    truth, sensors, estimate = recorder.arrays()
     result = RunResult(scenario, status, truth, sensors, np.concatenate(parts_ev), commands,
+                       estimate,
                        list(ctrl.stride_log) if ctrl is not None else [],
                        infeasible=list(ctrl.infeasible) if ctrl is not None else [],
                        wall_s=wall, cpu_s=cpu)

@@ -285,3 +285,26 @@ def test_plant_20m_accuracy_against_ground_truth(plant_runs, preset):
     assert abs(e["drift_mean"]) < bound_drift
     assert e["vx_rms"] < 0.005
     assert e["stance_foot_x"] < 0.02
+
+
+def test_run_outputs_hold_the_controllers_estimate(plant_runs, tmp_path):
+    """trajectory.npz carries the estimate the controller ran on, beside the truth, so a
+    user compares them without a bag; it is the estimator's own output (bit for bit)."""
+    from monopod_bringup.runner import ESTIMATE_FIELDS
+
+    result = _plant_run(plant_runs, "flat-stiff")
+    sc, truth = result.scenario, result.truth
+    initial = StateEstimate(0.0, truth[0, 1], truth[0, 2], truth[0, 5], truth[0, 6], False)
+    replay = BodyEstimator(sc.robot, sc.gravity_mps2, sc.contact_thresholds,
+                           initial).update(result.sensors)
+    assert np.array_equal(result.estimate, replay)
+    result.write(tmp_path / "run")
+    data = np.load(tmp_path / "run" / "trajectory.npz")
+    fields = list(data["estimate_fields"])
+    assert fields == list(ESTIMATE_FIELDS) and data["estimate"].shape == (truth.shape[0], 9)
+    truth_fields = list(data["truth_fields"])
+    err = data["estimate"][:, fields.index("est_y")] - data["truth"][:, truth_fields.index("y")]
+    assert np.abs(err).max() < 0.02
+    result.write(tmp_path / "csv", trajectory_format="csv")
+    header = (tmp_path / "csv" / "trajectory.csv").read_text().split("\n", 1)[0].split(",")
+    assert header[-9:] == list(ESTIMATE_FIELDS)

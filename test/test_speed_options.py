@@ -44,7 +44,7 @@ def test_recorder_keeps_the_grid_and_the_last_tick(every):
     rec = Recorder(50, every)
     for a, b in ((0, 13), (13, 14), (14, 40), (40, 50)):
         rec.add(truth[a:b], sensors[a:b])
-    kept_truth, kept_sensors = rec.arrays()
+    kept_truth, kept_sensors, _ = rec.arrays()
     idx = sorted(set(range(0, 50, every)) | {49})
     assert np.array_equal(kept_truth, truth[idx])
     assert np.array_equal(kept_sensors, sensors[idx])
