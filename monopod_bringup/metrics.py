@@ -178,6 +178,60 @@ def segment_tracking(rows: list[dict]) -> dict:
     return out
 
 
+TRUE_FOOTPRINT_FIELDS: tuple[str, ...] = (
+    "true_t", "true_x", "true_y", "true_k_g", "true_soil_class", "true_mu_s", "true_mu_c",
+    "true_sinkage_m", "true_slope_rad", "true_slipped")
+# The foot counts as having slid when its truth tangential travel while in contact exceeds
+# this [m] (the soil map's own threshold is on speed; sub-millimetre creep is not a slide).
+TRUE_SLIDE_M = 2e-3
+
+
+def footprint_truth(result: "RunResult", terrain: Terrain) -> list[dict]:
+    """The true soil under every footprint of a run, from the located events and the terrain
+    (what the simulator's ground-truth footprint topic carries): one row per touchdown that
+    ended, :data:`TRUE_FOOTPRINT_FIELDS`. The sinkage is what that impact added to the cell's
+    permanent depth y_e (eq 6: y_e after minus y_e before)."""
+    from monopod_control.soil_map import soil_class
+
+    td = _events(result, engine.EV_TOUCHDOWN)
+    lo = _events(result, engine.EV_IMPACT_END)
+    truth = result.truth
+    t = truth[:, TR["t"]]
+    rows = []
+    for ev in td:
+        t0 = ev[EV["t"]]
+        after = lo[lo[:, EV["t"]] > t0]
+        if after.size == 0:
+            break
+        end = after[0]
+        cell = int(np.clip(np.floor((ev[EV["x_g"]] - terrain.x0_m) / terrain.dx_m + 0.5), 0,
+                           terrain.table.shape[0] - 1))
+        soil = terrain.table[cell]
+        a, b = np.searchsorted(t, [t0, end[EV["t"]]])
+        phi = ev[EV["slope"]]
+        travel = (truth[a:b, TR["x_ft"]] * np.cos(phi) + truth[a:b, TR["y_ft"]] * np.sin(phi))
+        rows.append({
+            "true_t": t0, "true_x": ev[EV["x_g"]], "true_y": ev[EV["y_g"]],
+            "true_k_g": soil[1], "true_soil_class": int(soil_class(soil[1])),
+            "true_mu_s": soil[2], "true_mu_c": soil[3],
+            "true_sinkage_m": end[EV["aux1"]] - ev[EV["aux2"]], "true_slope_rad": phi,
+            "true_slipped": int(travel.size > 1 and np.ptp(travel) > TRUE_SLIDE_M)})
+    return rows
+
+
+def soil_map_table(estimated: list[dict], true: list[dict]) -> list[dict]:
+    """Estimated footprints beside the true ones they belong to (the touchdown within 5 ms
+    before the estimate's touchdown tick; NaN where none)."""
+    t_true = np.array([r["true_t"] for r in true])
+    empty = {k: np.nan for k in TRUE_FOOTPRINT_FIELDS}
+    out = []
+    for row in estimated:
+        j = int(np.searchsorted(t_true, row["t"] + 1e-9)) - 1 if t_true.size else -1
+        match = true[j] if j >= 0 and row["t"] - t_true[j] < 5e-3 else empty
+        out.append({**row, **match})
+    return out
+
+
 def tracking_errors(rows: list[dict], kind: str) -> dict[str, float]:
     """Largest apex speed and clearance errors of stride rows against the targets of the
     command in force (``kind = "commanded"``: as asked; ``"effective"``: within the gait

@@ -15,10 +15,11 @@ from pathlib import Path
 
 import numpy as np
 
-from monopod_bringup.metrics import stride_table, summarize
+from monopod_bringup.metrics import footprint_truth, soil_map_table, stride_table, summarize
 from monopod_bringup.setups import build_plant, controller_setup, open_loop_command
 from monopod_control.controller import Controller, make_controller
 from monopod_control.estimator import OUTPUT_FIELDS, BodyEstimator
+from monopod_control.soil_map import SoilMapper, SoilModel
 from monopod_control.params import TargetSchedule
 from monopod_msgs_py.samples import SENSOR_FIELDS, StrideCommand
 from monopod_sim import engine
@@ -62,6 +63,11 @@ class RunResult:
         Totals and tracking figures (:func:`monopod_bringup.metrics.summarize`).
     infeasible : list of dict
         Target changes clamped to the gait limits (commanded and effective targets).
+    soil_map : list of dict
+        One row per footprint: the soil the controller side estimated from its sensors
+        (:mod:`monopod_control.soil_map`) beside the truth of the terrain
+        (:func:`monopod_bringup.metrics.footprint_truth`); empty when the run has no
+        estimate.
     wall_s : float
         Wall-clock time of the simulation loop.
     cpu_s : float
@@ -80,11 +86,13 @@ class RunResult:
     strides: list[dict] = field(default_factory=list)
     summary: dict = field(default_factory=dict)
     infeasible: list[dict] = field(default_factory=list)
+    soil_map: list[dict] = field(default_factory=list)
     wall_s: float = 0.0
     cpu_s: float = 0.0
 
     def write(self, out_dir: str | Path, trajectory_format: str = "npz") -> Path:
-        """Write trajectory (npz or csv), strides.csv, summary.json and scenario.yaml."""
+        """Write trajectory (npz or csv), strides.csv, soil_map.csv (closed loop),
+        summary.json and scenario.yaml."""
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
         if trajectory_format == "npz":
@@ -102,6 +110,8 @@ class RunResult:
         else:
             raise ValueError(f"trajectory format must be npz or csv, got {trajectory_format!r}")
         write_csv(out / "strides.csv", self.strides)
+        if self.soil_map:
+            write_csv(out / "soil_map.csv", self.soil_map)
         (out / "summary.json").write_text(json.dumps(self.summary, indent=2) + "\n")
         (out / "scenario.yaml").write_text(self.scenario.to_yaml())
         return out
@@ -323,7 +333,7 @@ def run(scenario: Scenario, open_loop: tuple[float, float] | None = None,
     """
     open_loop = open_loop if open_loop is not None else open_loop_command(scenario)
     plant = build_plant(scenario)
-    ctrl = schedule = tap = None
+    ctrl = schedule = tap = mapper = None
     if open_loop is None:
         setup = controller_setup(scenario, plant)
         if controller is None:
@@ -331,6 +341,9 @@ def run(scenario: Scenario, open_loop: tuple[float, float] | None = None,
                                             setup.initial, setup.controller.estimator))
             ctrl = make_controller(setup.controller, setup.robot, setup.gravity_mps2,
                                    setup.thresholds, setup.initial, estimator=tap)
+            mapper = SoilMapper(SoilModel.of_estimator(setup.robot, setup.gravity_mps2,
+                                                       setup.controller.estimator),
+                                setup.controller.min_stance_s)
         else:
             ctrl = controller
         schedule = TargetSchedule(setup)  # the controller node's rule for target changes
@@ -361,11 +374,11 @@ def run(scenario: Scenario, open_loop: tuple[float, float] | None = None,
         seg = plant.advance(horizon, sensors_out=sensors_slot, truth_out=truth_slot)
         done += seg.sensors.shape[0]
         parts_ev.append(seg.events)
-        if ctrl is not None:
-            new = ctrl.process(seg.sensors if exact_stamps else as_received(seg.sensors))
-        else:
-            new = []
+        received = seg.sensors if exact_stamps or ctrl is None else as_received(seg.sensors)
+        new = ctrl.process(received) if ctrl is not None else []
         recorder.add(seg.truth, seg.sensors, tap.last if tap is not None else None)
+        if mapper is not None:
+            mapper.update(received, tap.last[:, :4], tap.last[:, 8])
         if seg.status not in ("decision", "done"):
             # the run ended (fall, stuck, ...) on this tick, possibly a liftoff tick too
             status = seg.status
@@ -397,6 +410,8 @@ def run(scenario: Scenario, open_loop: tuple[float, float] | None = None,
                        list(ctrl.stride_log) if ctrl is not None else [],
                        infeasible=list(ctrl.infeasible) if ctrl is not None else [],
                        wall_s=wall, cpu_s=cpu)
+    if mapper is not None:
+        result.soil_map = soil_map_table(mapper.rows(), footprint_truth(result, plant.terrain))
     result.strides = stride_table(result, plant.terrain)
     result.summary = summarize(result, plant.terrain)
     return result
