@@ -44,8 +44,10 @@ from sensor_msgs.msg import Imu, JointState
 
 from monopod_control.feasibility import infeasible_targets
 from monopod_control.params import default_parameters, from_parameters
+from monopod_control.soil_map import Footprint, SoilMapper, SoilModel
 from monopod_control.tick_stream import Stamped, TickStream
 from monopod_msgs_py import convert, topics
+from monopod_msgs_py.cloud import columns_to_cloud
 from monopod_msgs_py.contact_rule import ContactThresholds
 from monopod_msgs_py.diagnostics import DIAGNOSTICS_PERIOD_S, Level, RateMeter, Status
 from monopod_msgs_py.node_main import run_node
@@ -82,8 +84,12 @@ def _warm_up(setup) -> None:
     ticks[stance, COL["accel_z"]] = 2.0 * setup.gravity_mps2
     controller = setup.build()
     controller.initial_command()
+    soil = SoilMapper(SoilModel.of_estimator(setup.robot, setup.gravity_mps2,
+                                             setup.controller.estimator), 0.0)
     for row in ticks:
         controller.process(row[np.newaxis, :])
+        est = controller.estimate
+        soil.push(row, est.x, est.y, est.vx, est.vy, est.in_contact)
 
 
 def _descriptor(description: str, **kwargs: Any) -> ParameterDescriptor:
@@ -201,6 +207,12 @@ class ControllerNode(Node):
             topics.PREDICTED_TOUCHDOWN.qos.profile())
         self._diag_pub = self.create_publisher(
             DiagnosticArray, topics.DIAGNOSTICS.name, topics.DIAGNOSTICS.qos.profile())
+        # The soil under each footprint, from the same ticks and estimate (soil_map.py).
+        self._soil = SoilMapper(SoilModel.of_estimator(
+            self.setup.robot, self.setup.gravity_mps2, self.setup.controller.estimator),
+            self.setup.controller.min_stance_s)
+        self._soil_pub = self.create_publisher(
+            topics.SOIL_MAP.msg_class(), topics.SOIL_MAP.name, topics.SOIL_MAP.qos.profile())
         sensor_qos = dataclasses.replace(topics.SENSOR_QOS, depth=SENSOR_QUEUE_DEPTH).profile()
         self._subs = [self.create_subscription(cls, topic.name, self._sensor_callback(slot),
                                                sensor_qos)
@@ -304,6 +316,11 @@ class ControllerNode(Node):
         used = self.stream.clock.accepted != used_before and self.stream.fault is None
         if used:
             self.ticks += 1
+            est = self.controller.estimate
+            footprint = self._soil.push(self._row, est.x, est.y, est.vx, est.vy,
+                                        est.in_contact)
+            if footprint is not None:
+                self._publish_footprint(footprint)
         elif self.stream.fault is None:
             self.get_logger().debug(f"late tick stamped {ns} ns dropped")
         for stamped in out:
@@ -340,6 +357,12 @@ class ControllerNode(Node):
         cmd = stamped.command
         self.get_logger().debug(f"stride {cmd.stride} at run time {cmd.t:.3f} s: gamma_td="
                                 f"{cmd.touchdown_angle:.4f} rad, tau_s={cmd.stance_torque:.3f} N m")
+
+    def _publish_footprint(self, footprint: Footprint) -> None:
+        """One footprint on ``/monopod/soil_map``, stamped with the liftoff tick."""
+        self._soil_pub.publish(columns_to_cloud(
+            topics.SOIL_MAP_FIELDS, self._soil.cloud_columns(footprint),
+            self.stream.clock.last_ns, topics.SOIL_MAP.frame_id))
 
     def _publish_prediction(self, stamped: Stamped) -> None:
         """The stride's predicted touchdown point, for viewers (x-MP only logs one), stamped

@@ -56,6 +56,7 @@ from numba import njit
 from monopod_control.estimator import EstimatorConfig
 from monopod_msgs_py.robot import RobotParams
 from monopod_msgs_py.samples import COL
+from monopod_msgs_py.topics import SOIL_MAP_FIELDS
 
 # Soil classes by k_g [N/m^1.5] (paper section 5: soft 8e4, moderate 2e5, stiff 4e5): the
 # class boundaries are the geometric means of neighbouring presets.
@@ -439,6 +440,24 @@ class SoilMapper:
         self._ticks: list[np.ndarray] = []
         self._body_td = np.zeros(4)
 
+    def push(self, tick: np.ndarray, body_x: float, body_y: float, body_vx: float,
+             body_vy: float, in_contact: bool) -> Footprint | None:
+        """One tick (a node's path): :meth:`update` of one row without the batch overhead;
+        the footprint it finished, if any."""
+        if in_contact == self._in_contact:
+            if in_contact:
+                self._ticks.append(np.array(tick, dtype=np.float64))
+            return None
+        self._in_contact = bool(in_contact)
+        if in_contact:                                   # touchdown
+            self._ticks = [np.array(tick, dtype=np.float64)]
+            self._body_td = np.array([body_x, body_y, body_vx, body_vy])
+            return None
+        footprint = self._finish()                       # liftoff
+        if footprint is not None:
+            self.footprints.append(footprint)
+        return footprint
+
     def update(self, ticks: np.ndarray, body: np.ndarray,
                in_contact: np.ndarray) -> list[Footprint]:
         """Consume ticks ``(n, N_SENSOR_FIELDS)`` with the estimated body state ``(n, 4)``
@@ -492,6 +511,12 @@ class SoilMapper:
                               0.05 if math.isnan(slope_std) else slope_std)
         return Footprint(t=float(ticks[0, COL["t"]]), x=float(x), y=float(y),
                          slope_rad=slope, slope_std_rad=slope_std, **fit)
+
+    def cloud_columns(self, footprint: Footprint) -> np.ndarray:
+        """One footprint as the row of ``/monopod/soil_map``'s fields
+        (:data:`monopod_msgs_py.topics.SOIL_MAP_FIELDS`: odom x, 0, z, then the soil)."""
+        row = footprint.as_row()
+        return np.array([row["x"], 0.0, row["y"], *(row[k] for k in SOIL_MAP_FIELDS[3:])])
 
     def rows(self) -> list[dict[str, float]]:
         """Every footprint as a row of :data:`FOOTPRINT_FIELDS`."""

@@ -16,7 +16,7 @@ import importlib
 from dataclasses import dataclass
 from typing import Any
 
-CONTRACT_VERSION = "2.0"
+CONTRACT_VERSION = "2.1"
 """Version of the contract (docs/contract.md, "Changelog"); a driver states the one it meets."""
 SENSOR_RATE_HZ = 1000.0
 """Default sensor tick rate [Hz]; one message per sensor topic per tick."""
@@ -197,6 +197,17 @@ ROBOT_MARKERS = Topic("/monopod/robot_markers", "visualization_msgs/msg/MarkerAr
 # stride, stamped with the decision tick; latched like the command it belongs to.
 PREDICTED_TOUCHDOWN = Topic("/monopod/predicted_touchdown", "geometry_msgs/msg/PointStamped",
                             COMMAND_QOS, None, FRAME_ODOM, Direction.ESTIMATE)
+# The soil under each footprint as the controller estimated it from its own sensors
+# (monopod_control.soil_map): one sensor_msgs/PointCloud2 per footprint, one point, named
+# float32 fields (SOIL_MAP_FIELDS), stamped with the liftoff tick that ended the stance.
+SOIL_MAP = Topic("/monopod/soil_map", "sensor_msgs/msg/PointCloud2", COMMAND_QOS, None,
+                 FRAME_ODOM, Direction.ESTIMATE)
+SOIL_MAP_FIELDS: tuple[str, ...] = (
+    "x", "y", "z", "k_g", "k_g_std", "soil_class", "sinkage_m", "sinkage_std_m", "lambda_r",
+    "lambda_r_std", "friction_used", "friction_std", "slipped", "mu_lower_bound", "mu_c",
+    "slope_rad", "slope_std_rad", "peak_force_N", "stance_s")
+"""Point fields of ``/monopod/soil_map``: x, z the footprint in ``odom`` (y = 0: the robot
+moves in the x-z plane), then the soil estimate (docs/contract.md)."""
 
 # Not a robot topic (absent from ALL_TOPICS, never recorded): the recorder's progress, the
 # stamp up to which it has written every sensor topic, so that a lockstep simulator also
@@ -211,6 +222,7 @@ COMMAND_TOPICS: tuple[Topic, ...] = (STRIDE_COMMAND,)
 """What a hardware driver must subscribe to."""
 ALL_TOPICS: tuple[Topic, ...] = (FOOT_FORCE, JOINT_STATES, IMU, STRIDE_COMMAND, STATE_ESTIMATE,
                                  GROUND_TRUTH, GROUND_TRUTH_TERRAIN, MARKERS, CLOCK, DIAGNOSTICS,
-                                 ROBOT_DESCRIPTION, TF, ROBOT_MARKERS, PREDICTED_TOUCHDOWN)
+                                 ROBOT_DESCRIPTION, TF, ROBOT_MARKERS, PREDICTED_TOUCHDOWN,
+                                 SOIL_MAP)
 BY_NAME: dict[str, Topic] = {t.name: t for t in ALL_TOPICS}
 """Topic lookup by name."""

@@ -204,3 +204,23 @@ def test_contract_check_fails_without_a_driver(tmp_path):
                            timeout=60)
     assert check.returncode == 1
     assert "FAIL  /monopod/imu has a publisher: none" in check.stdout
+
+
+def test_controller_publishes_the_soil_map_as_headless(lockstep_bags):
+    """/monopod/soil_map: one PointCloud2 per footprint with the named fields of the
+    contract, the footprints the headless run writes to soil_map.csv (float32)."""
+    from monopod_msgs_py.cloud import cloud_to_columns
+
+    with BagReader(lockstep_bags[0]) as reader:
+        clouds = [reader.decode(m) for m in reader.raw_messages([topics.SOIL_MAP.name])]
+    assert clouds and all(c.width == 1 for c in clouds)
+    assert [f.name for f in clouds[0].fields] == list(topics.SOIL_MAP_FIELDS)
+    points = [cloud_to_columns(c) for c in clouds]
+    headless = runner.run(_scenario(LOCKSTEP_DURATION_S)).soil_map
+    assert len(points) == len(headless)
+    for p, row in zip(points, headless):
+        assert p["x"][0] == pytest.approx(row["x"], abs=1e-5)
+        assert p["z"][0] == pytest.approx(row["y"], abs=1e-5)
+        assert p["k_g"][0] == pytest.approx(row["k_g"], rel=1e-6)
+        assert p["sinkage_m"][0] == pytest.approx(row["sinkage_m"], abs=1e-7)
+        assert p["soil_class"][0] == row["soil_class"]
