@@ -232,6 +232,43 @@ def soil_map_table(estimated: list[dict], true: list[dict]) -> list[dict]:
     return out
 
 
+def soil_map_accuracy(rows: list[dict], skip: int = 3,
+                      span_m: tuple[float, float] | None = None) -> dict[str, float]:
+    """How well a run's soil map (:func:`soil_map_table` rows) matches the truth, after its
+    first ``skip`` footprints: median and 90th percentile of |k_g error| (relative), share of
+    footprints whose soil class is right, largest |sinkage error| [m], footprints whose mu
+    lower bound exceeds the true mu_s; with ``span_m``, the same over the footprints whose
+    true x lies in it, and the Spearman rho between estimated and true k_g there."""
+    from scipy.stats import spearmanr
+
+    def stats(part: list[dict], suffix: str) -> dict[str, float]:
+        if not part:
+            return {f"footprints{suffix}": 0}
+        col = {k: np.array([float(r[k]) for r in part]) for k in (
+            "k_g", "true_k_g", "soil_class", "true_soil_class", "sinkage_m", "true_sinkage_m",
+            "mu_lower_bound", "true_mu_s")}
+        err = np.abs(col["k_g"] / col["true_k_g"] - 1.0)
+        return {f"footprints{suffix}": len(part),
+                f"median_k_g_error{suffix}": float(np.median(err)),
+                f"p90_k_g_error{suffix}": float(np.quantile(err, 0.9)),
+                f"class_right{suffix}": float(np.mean(col["soil_class"]
+                                                      == col["true_soil_class"])),
+                f"max_sinkage_error_m{suffix}": float(np.max(np.abs(
+                    col["sinkage_m"] - col["true_sinkage_m"]))),
+                f"mu_bound_above_truth{suffix}": int(np.sum(col["mu_lower_bound"]
+                                                            > col["true_mu_s"]))}
+
+    kept = [r for r in rows[skip:] if np.isfinite(r["true_k_g"])]
+    out = stats(kept, "")
+    if span_m is not None:
+        inside = [r for r in kept if span_m[0] < r["true_x"] < span_m[1]]
+        out.update(stats(inside, "_in_span"))
+        if len(inside) > 2:
+            out["spearman_rho_in_span"] = float(spearmanr([r["k_g"] for r in inside],
+                                                          [r["true_k_g"] for r in inside])[0])
+    return out
+
+
 def tracking_errors(rows: list[dict], kind: str) -> dict[str, float]:
     """Largest apex speed and clearance errors of stride rows against the targets of the
     command in force (``kind = "commanded"``: as asked; ``"effective"``: within the gait

@@ -1,4 +1,5 @@
-"""``monopod experiment NAME``: the paper's section-5 experiments (Figs 4, 6, 7, 8, 9).
+"""``monopod experiment NAME``: the paper's section-5 experiments (Figs 4, 6, 7, 8, 9), and
+the soil map the robot reads from its footsteps (``soil-map``).
 
 Each experiment writes into ``OUT/NAME/`` the PNG laid out like the paper's panels, the data
 drawn as CSV, and the scenario files run, so that any figure regenerates exactly. Figs 8 and 9
@@ -378,8 +379,63 @@ def fig9(out: Path, workers: int | None = None, scheduler: str | None = None,
     return _gravity_figure(out, "fig9", workers, scheduler, progress)
 
 
+# Uniform soils of the soil-map experiment: +-5 deg rough ground per soil and body, on
+# terrains never used to develop the estimate (seeds from SOIL_MAP_SEED).
+SOIL_MAP_SEED = 3000
+SOIL_MAP_RUN_S = 20.0
+
+
+def uniform_soil_scenario(soil: str, body: str, seed: int) -> Scenario:
+    """+-5 deg rough ground of one soil on one body (the robustness campaign's terrain)."""
+    base = scenario_mod.load(FIG4_PRESET)
+    return base.replace(gravity=body.lower(), duration_s=SOIL_MAP_RUN_S,
+                        terrain=dataclasses.replace(base.terrain, soil=soil, seed=seed,
+                                                    max_inclination_deg=5.0))
+
+
+def soil_map(out: Path, **_: object) -> list[str]:
+    """The soil map from proprioception: estimated vs true k_g and sinkage along the crater
+    on Earth, Mars, Moon (figure + CSV), and its accuracy on uniform soils."""
+    from monopod_bringup.metrics import soil_map_accuracy
+
+    d = out / "soil-map"
+    d.mkdir(parents=True, exist_ok=True)
+    runs = crater_runs()
+    png = plots.plot_soil_map({_label(n, r.scenario): r for n, r in runs.items()},
+                              d / "soil_map.png", span_m=(CRATER_START_M, CRATER_START_M + 4.0),
+                              x_range_m=WINDOW_M)
+    write_csv(d / "soil_map.csv", [{"body": name, **row} for name, r in runs.items()
+                                   for row in r.soil_map])
+    accuracy, lines = [], [str(png)]
+    for name, r in runs.items():
+        _write_scenario(r.scenario, d / "scenarios" / f"{CRATER_PRESETS[name]}.yaml")
+        acc = soil_map_accuracy(r.soil_map, span_m=(CRATER_START_M, CRATER_START_M + 4.0))
+        accuracy.append({"body": name, "ground": "crater", "status": r.status, **acc})
+    for i, soil in enumerate(("soft", "moderate", "stiff")):
+        for j, name in enumerate(CRATER_PRESETS):
+            sc = uniform_soil_scenario(soil, name, SOIL_MAP_SEED + 10 * i + j)
+            r = run(sc)
+            _write_scenario(sc, d / "scenarios" / f"rough-{soil}-{name.lower()}.yaml")
+            accuracy.append({"body": name, "ground": f"rough {soil}", "status": r.status,
+                             **soil_map_accuracy(r.soil_map)})
+    write_csv(d / "accuracy.csv", accuracy)
+    for a in accuracy:
+        line = (f"{a['body']} {a['ground']}: {a['footprints']} footprints, median |k_g err| "
+                f"{100 * a['median_k_g_error']:.1f} %, class right "
+                f"{100 * a['class_right']:.1f} %, max |sinkage err| "
+                f"{1e3 * a['max_sinkage_error_m']:.2f} mm, mu bound above truth "
+                f"{a['mu_bound_above_truth']}")
+        if "spearman_rho_in_span" in a:
+            line += (f"; in the crater: {a['footprints_in_span']} footprints, class right "
+                     f"{100 * a['class_right_in_span']:.1f} %, rho "
+                     f"{a['spearman_rho_in_span']:.3f}")
+        lines.append(line)
+    return lines
+
+
 EXPERIMENTS: dict[str, Callable[..., list[str]]] = {
-    "fig4": fig4, "fig6": fig6, "fig7": fig7, "fig8": fig8, "fig9": fig9}
+    "fig4": fig4, "fig6": fig6, "fig7": fig7, "fig8": fig8, "fig9": fig9,
+    "soil-map": soil_map}
 
 
 def _cli(args: argparse.Namespace) -> int:

@@ -330,3 +330,46 @@ def plot_bag_series(s: Mapping[str, np.ndarray], commands: Mapping[str, np.ndarr
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()
     return _save(fig, Path(path))
+
+
+SOIL_MAP_DPI = 150   # the soil-map figure is read point by point: finer than DPI
+
+
+def plot_soil_map(results: Mapping[str, "RunResult"], path: Path,
+                  span_m: tuple[float, float] = (2.0, 6.0),
+                  x_range_m: tuple[float, float] = (0.0, 8.0)) -> Path:
+    """Estimated (markers, 1-sigma bars) against true (line) k_g and permanent sinkage per
+    footprint along the path, one column per run; the crater span shaded."""
+    fig, axes = plt.subplots(2, len(results), figsize=(4.0 * len(results), 6.0),
+                             sharex=True, sharey="row", squeeze=False)
+    for j, (label, r) in enumerate(results.items()):
+        rows = [row for row in r.soil_map if x_range_m[0] <= row["true_x"] <= x_range_m[1]]
+        col = {k: np.array([float(row[k]) for row in rows]) for k in rows[0]} if rows else {}
+        top, bottom = axes[0, j], axes[1, j]
+        for ax in (top, bottom):
+            ax.axvspan(*span_m, color="0.92", zorder=0)
+            ax.grid(True, alpha=0.3)
+        if col:
+            top.plot(col["true_x"], col["true_k_g"], "k-", lw=1.2, label="true")
+            top.errorbar(col["x"], col["k_g"], yerr=col["k_g_std"], fmt="o", ms=3,
+                         color="tab:blue", ecolor="tab:blue", elinewidth=0.8,
+                         label="estimated")
+            bottom.plot(col["true_x"], 1e3 * col["true_sinkage_m"], "k-", lw=1.2,
+                        label="true")
+            bottom.errorbar(col["x"], 1e3 * col["sinkage_m"], yerr=1e3 * col["sinkage_std_m"],
+                            fmt="o", ms=3, color="tab:orange", ecolor="tab:orange",
+                            elinewidth=0.8, label="estimated")
+        top.set_yscale("log")
+        top.set_ylim(3e4, 1e6)
+        top.set_title(label)
+        bottom.set_xlabel("x [m]")
+    axes[0, 0].set_ylabel("k_g [N/m^1.5]")
+    axes[1, 0].set_ylabel("permanent sinkage [mm]")
+    axes[0, 0].legend(loc="lower left", fontsize=8)
+    axes[1, 0].legend(loc="upper left", fontsize=8)
+    fig.suptitle("Soil map from proprioception: the crater (shaded), estimated vs true")
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=SOIL_MAP_DPI)
+    plt.close(fig)
+    return path

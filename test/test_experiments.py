@@ -243,3 +243,28 @@ def test_run_point_takes_a_scenario_or_its_dict():
     a, b = sweep.run_point(sc, None), sweep.run_point(sc.to_dict(), None)
     a.pop("wall_s"), b.pop("wall_s")
     assert a == b and a["strides"] > 0
+
+
+def test_soil_map_experiment_writes_figure_csv_and_accuracy(tmp_path):
+    """``monopod experiment soil-map``: the figure (>= 150 dpi), the per-footprint CSV of the
+    three crater runs, and the accuracy table meeting the issue's bars on every body."""
+    from PIL import Image
+
+    lines = ex.soil_map(tmp_path)
+    d = tmp_path / "soil-map"
+    with Image.open(d / "soil_map.png") as png:
+        assert min(png.info["dpi"]) >= 149.5
+    table = pd.read_csv(d / "soil_map.csv")
+    assert set(table["body"]) == {"Earth", "Mars", "Moon"}
+    assert {"k_g", "true_k_g", "sinkage_m", "true_sinkage_m"} <= set(table.columns)
+    acc = pd.read_csv(d / "accuracy.csv")
+    assert len(acc) == 12 and (acc["status"] == "completed").all(), lines
+    assert (acc["median_k_g_error"] <= 0.15).all()
+    assert (acc["max_sinkage_error_m"] <= 2e-3).all()
+    assert (acc["mu_bound_above_truth"] == 0).all()
+    uniform = acc[acc["ground"] != "crater"]
+    assert (uniform["class_right"] >= 0.98).all()
+    crater = acc[acc["ground"] == "crater"]
+    assert (crater["class_right_in_span"] >= 0.90).all()
+    assert (crater["spearman_rho_in_span"] >= 0.9).all()
+    assert len(list((d / "scenarios").glob("*.yaml"))) == 12
