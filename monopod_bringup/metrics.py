@@ -23,6 +23,9 @@ if TYPE_CHECKING:
 TR = engine.TRUTH_COL
 EV = engine.EVENT_COL
 TRACKING_SETTLE_STRIDES = 10  # paper Fig 4: "after a short transient"
+# Strides a command step needs to settle before its segment's tracking counts (the step rule
+# of the closed-loop tests: speed steps are back in the bands within 6-7 strides).
+STEP_SETTLE_STRIDES = 8
 CONTROLLER_COLUMNS = ("predicted_td_x", "predicted_td_y", "slope_est", "h_des", "k_eq", "b_eq",
                       "flagged", "speed_command", "clearance_command", "speed_effective",
                       "clearance_effective")
@@ -117,7 +120,153 @@ def stride_table(result: "RunResult", terrain: Terrain) -> list[dict]:
         for key in CONTROLLER_COLUMNS:
             row[key] = float(log[key]) if key in log else np.nan
         rows.append(row)
+    mark_segments(rows)
     return rows
+
+
+def _command_of(row: dict) -> tuple[float, float]:
+    return (row["speed_command"], row["clearance_command"])
+
+
+def mark_segments(rows: list[dict]) -> None:
+    """Number the command segments of stride rows and mark their settling strides, in place.
+
+    A segment is a run of consecutive strides under the same commanded targets
+    (``speed_command``, ``clearance_command``); column ``segment`` counts them from 0. Its first
+    strides are ``settling`` (1): :data:`TRACKING_SETTLE_STRIDES` at the start of the run,
+    :data:`STEP_SETTLE_STRIDES` after a command change. Without a controller (NaN commands) the
+    whole run is one segment.
+    """
+    segment, first = 0, 0
+    for i, row in enumerate(rows):
+        if i > 0 and not _same_command(_command_of(row), _command_of(rows[i - 1])):
+            segment, first = segment + 1, i
+        settle = TRACKING_SETTLE_STRIDES if segment == 0 else STEP_SETTLE_STRIDES
+        row["segment"] = segment
+        row["settling"] = int(i - first < settle)
+
+
+def _same_command(a: tuple[float, float], b: tuple[float, float]) -> bool:
+    return all(x == y or (np.isnan(x) and np.isnan(y)) for x, y in zip(a, b))
+
+
+def segment_tracking(rows: list[dict]) -> dict:
+    """Tracking per command segment (see :func:`mark_segments`) after its settling strides,
+    and the worst over the segments that have settled strides (``vs_commanded``,
+    ``vs_effective``: the same keys as :func:`tracking_errors`)."""
+    segments = []
+    for index in sorted({r["segment"] for r in rows}):
+        seg = [r for r in rows if r["segment"] == index]
+        settled = [r for r in seg if not r["settling"]]
+        entry = {"segment": index, "first_stride": seg[0]["stride"],
+                 "last_stride": seg[-1]["stride"], "t_start": seg[0]["t_touchdown"],
+                 "speed_command": seg[0]["speed_command"],
+                 "clearance_command": seg[0]["clearance_command"],
+                 "speed_effective": seg[-1]["speed_effective"],
+                 "clearance_effective": seg[-1]["clearance_effective"],
+                 "settle_strides": len(seg) - len(settled), "settled_strides": len(settled)}
+        for kind in ("commanded", "effective"):
+            entry[f"vs_{kind}"] = tracking_errors(settled, kind) if settled else None
+        segments.append(entry)
+    out: dict = {"after_stride": TRACKING_SETTLE_STRIDES,
+                 "after_step_strides": STEP_SETTLE_STRIDES}
+    for kind in ("commanded", "effective"):
+        measured = [s[f"vs_{kind}"] for s in segments if s[f"vs_{kind}"] is not None]
+        if measured:
+            out[f"vs_{kind}"] = {key: max(m[key] for m in measured) for key in measured[0]}
+    out["segments"] = segments
+    return out
+
+
+TRUE_FOOTPRINT_FIELDS: tuple[str, ...] = (
+    "true_t", "true_x", "true_y", "true_k_g", "true_soil_class", "true_mu_s", "true_mu_c",
+    "true_sinkage_m", "true_slope_rad", "true_slipped")
+# The foot counts as having slid when its truth tangential travel while in contact exceeds
+# this [m] (the soil map's own threshold is on speed; sub-millimetre creep is not a slide).
+TRUE_SLIDE_M = 2e-3
+
+
+def footprint_truth(result: "RunResult", terrain: Terrain) -> list[dict]:
+    """The true soil under every footprint of a run, from the located events and the terrain
+    (what the simulator's ground-truth footprint topic carries): one row per touchdown that
+    ended, :data:`TRUE_FOOTPRINT_FIELDS`. The sinkage is what that impact added to the cell's
+    permanent depth y_e (eq 6: y_e after minus y_e before)."""
+    from monopod_control.soil_map import soil_class
+
+    td = _events(result, engine.EV_TOUCHDOWN)
+    lo = _events(result, engine.EV_IMPACT_END)
+    truth = result.truth
+    t = truth[:, TR["t"]]
+    rows = []
+    for ev in td:
+        t0 = ev[EV["t"]]
+        after = lo[lo[:, EV["t"]] > t0]
+        if after.size == 0:
+            break
+        end = after[0]
+        cell = int(np.clip(np.floor((ev[EV["x_g"]] - terrain.x0_m) / terrain.dx_m + 0.5), 0,
+                           terrain.table.shape[0] - 1))
+        soil = terrain.table[cell]
+        a, b = np.searchsorted(t, [t0, end[EV["t"]]])
+        phi = ev[EV["slope"]]
+        travel = (truth[a:b, TR["x_ft"]] * np.cos(phi) + truth[a:b, TR["y_ft"]] * np.sin(phi))
+        rows.append({
+            "true_t": t0, "true_x": ev[EV["x_g"]], "true_y": ev[EV["y_g"]],
+            "true_k_g": soil[1], "true_soil_class": int(soil_class(soil[1])),
+            "true_mu_s": soil[2], "true_mu_c": soil[3],
+            "true_sinkage_m": end[EV["aux1"]] - ev[EV["aux2"]], "true_slope_rad": phi,
+            "true_slipped": int(travel.size > 1 and np.ptp(travel) > TRUE_SLIDE_M)})
+    return rows
+
+
+def soil_map_table(estimated: list[dict], true: list[dict]) -> list[dict]:
+    """Estimated footprints beside the true ones they belong to (the touchdown within 5 ms
+    before the estimate's touchdown tick; NaN where none)."""
+    t_true = np.array([r["true_t"] for r in true])
+    empty = {k: np.nan for k in TRUE_FOOTPRINT_FIELDS}
+    out = []
+    for row in estimated:
+        j = int(np.searchsorted(t_true, row["t"] + 1e-9)) - 1 if t_true.size else -1
+        match = true[j] if j >= 0 and row["t"] - t_true[j] < 5e-3 else empty
+        out.append({**row, **match})
+    return out
+
+
+def soil_map_accuracy(rows: list[dict], skip: int = 3,
+                      span_m: tuple[float, float] | None = None) -> dict[str, float]:
+    """How well a run's soil map (:func:`soil_map_table` rows) matches the truth, after its
+    first ``skip`` footprints: median and 90th percentile of |k_g error| (relative), share of
+    footprints whose soil class is right, largest |sinkage error| [m], footprints whose mu
+    lower bound exceeds the true mu_s; with ``span_m``, the same over the footprints whose
+    true x lies in it, and the Spearman rho between estimated and true k_g there."""
+    from scipy.stats import spearmanr
+
+    def stats(part: list[dict], suffix: str) -> dict[str, float]:
+        if not part:
+            return {f"footprints{suffix}": 0}
+        col = {k: np.array([float(r[k]) for r in part]) for k in (
+            "k_g", "true_k_g", "soil_class", "true_soil_class", "sinkage_m", "true_sinkage_m",
+            "mu_lower_bound", "true_mu_s")}
+        err = np.abs(col["k_g"] / col["true_k_g"] - 1.0)
+        return {f"footprints{suffix}": len(part),
+                f"median_k_g_error{suffix}": float(np.median(err)),
+                f"p90_k_g_error{suffix}": float(np.quantile(err, 0.9)),
+                f"class_right{suffix}": float(np.mean(col["soil_class"]
+                                                      == col["true_soil_class"])),
+                f"max_sinkage_error_m{suffix}": float(np.max(np.abs(
+                    col["sinkage_m"] - col["true_sinkage_m"]))),
+                f"mu_bound_above_truth{suffix}": int(np.sum(col["mu_lower_bound"]
+                                                            > col["true_mu_s"]))}
+
+    kept = [r for r in rows[skip:] if np.isfinite(r["true_k_g"])]
+    out = stats(kept, "")
+    if span_m is not None:
+        inside = [r for r in kept if span_m[0] < r["true_x"] < span_m[1]]
+        out.update(stats(inside, "_in_span"))
+        if len(inside) > 2:
+            out["spearman_rho_in_span"] = float(spearmanr([r["k_g"] for r in inside],
+                                                          [r["true_k_g"] for r in inside])[0])
+    return out
 
 
 def tracking_errors(rows: list[dict], kind: str) -> dict[str, float]:
@@ -175,11 +324,8 @@ def summarize(result: "RunResult", terrain: Terrain) -> dict:
         out["touchdowns"] = [{"t": r["t_touchdown"], "x": r["touchdown_x_actual"],
                               "y": r["touchdown_y_actual"]} for r in rows]
         out["stance_durations_s"] = [r["stance_duration"] for r in rows]
-        settled = rows[TRACKING_SETTLE_STRIDES:]
-        if settled and result.controller_log:
-            out["tracking"] = {"after_stride": TRACKING_SETTLE_STRIDES,
-                               **{f"vs_{kind}": tracking_errors(settled, kind)
-                                  for kind in ("commanded", "effective")}}
+        if result.controller_log and any(not r["settling"] for r in rows):
+            out["tracking"] = segment_tracking(rows)
         pred = np.array([[r["predicted_td_x"] - r["touchdown_x_actual"],
                           r["predicted_td_y"] - r["touchdown_y_actual"]] for r in rows])
         pred = pred[np.all(np.isfinite(pred), axis=1)]
