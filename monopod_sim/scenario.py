@@ -46,6 +46,13 @@ class ScenarioError(ValueError):
     """A scenario that cannot be run; the message names the offending key."""
 
 
+def _show(value: Any, limit: int = 60) -> str:
+    """``repr(value)``, cut to ``limit`` characters: a message stays one short line whatever
+    a file holds (a 50 MB string, a list of a million items)."""
+    text = repr(value)
+    return text if len(text) <= limit else text[:limit - 3] + "..."
+
+
 @dataclass(frozen=True)
 class Scenario:
     """A complete, validated run description."""
@@ -72,7 +79,8 @@ class Scenario:
             check(self)
             resolve_gravity(self.gravity)
         except ValueError as exc:          # RangeError, or an unknown body
-            raise ScenarioError(str(exc)) from None
+            text = str(exc)
+            raise ScenarioError(text if len(text) <= 300 else text[:297] + "...") from None
 
     @property
     def gravity_mps2(self) -> float:
@@ -122,7 +130,7 @@ class Scenario:
 def _soil(value: Any, where: str) -> Soil:
     if isinstance(value, str):
         if value not in SOIL_PRESETS:
-            raise ScenarioError(f"{where}: unknown soil {value!r}; known: "
+            raise ScenarioError(f"{where}: unknown soil {_show(value)}; known: "
                                 + ", ".join(SOIL_PRESETS))
         return SOIL_PRESETS[value]
     if isinstance(value, Soil):
@@ -136,15 +144,19 @@ def _coerce(value: Any, annotation: str, where: str) -> Any:
         if value is None and annotation.endswith("None"):
             return None
         if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ScenarioError(f"{where}: expected a number, got {value!r}")
-        return float(value)
+            raise ScenarioError(f"{where}: expected a number, got {_show(value)}")
+        try:
+            return float(value)
+        except OverflowError:               # an integer of 400 digits
+            raise ScenarioError(f"{where}: expected a number, got an integer too large for "
+                                f"a float ({_show(value)})") from None
     if annotation == "int":
         if isinstance(value, bool) or not isinstance(value, int):
-            raise ScenarioError(f"{where}: expected an integer, got {value!r}")
+            raise ScenarioError(f"{where}: expected an integer, got {_show(value)}")
         return value
     if annotation == "str":
         if not isinstance(value, str):
-            raise ScenarioError(f"{where}: expected a string, got {value!r}")
+            raise ScenarioError(f"{where}: expected a string, got {_show(value)}")
         return value
     return value
 
@@ -154,11 +166,11 @@ def build_dataclass(cls: type, data: Any, where: str) -> Any:
     if data is None:
         data = {}
     if not isinstance(data, dict):
-        raise ScenarioError(f"{where}: expected a mapping, got {data!r}")
+        raise ScenarioError(f"{where}: expected a mapping, got {_show(data)}")
     fields = {f.name: f for f in dataclasses.fields(cls)}
-    unknown = sorted(set(data) - set(fields))
+    unknown = sorted(set(data) - set(fields), key=str)
     if unknown:
-        raise ScenarioError(f"{where}.{unknown[0]}: unknown key; allowed: "
+        raise ScenarioError(f"{where}.{str(unknown[0])[:60]}: unknown key; allowed: "
                             + ", ".join(fields))
     kwargs = {k: _coerce(v, str(fields[k].type), f"{where}.{k}") for k, v in data.items()}
     try:
@@ -174,9 +186,10 @@ def from_dict(data: Any) -> Scenario:
     if not isinstance(data, dict):
         raise ScenarioError(f"scenario: expected a mapping at the top level, got {type(data).__name__}")
     top = {f.name for f in dataclasses.fields(Scenario)}
-    unknown = sorted(set(data) - top)
+    unknown = sorted(set(data) - top, key=str)
     if unknown:
-        raise ScenarioError(f"{unknown[0]}: unknown key; allowed: {', '.join(sorted(top))}")
+        raise ScenarioError(f"{str(unknown[0])[:60]}: unknown key; allowed: "
+                            f"{', '.join(sorted(top))}")
     sections = {"robot": RobotParams, "contact": ContactModel, "initial": InitialState,
                 "driver": DriverParams, "thresholds": ContactThresholds,
                 "sensors": SensorNoise, "integrator": IntegratorParams,
@@ -189,12 +202,12 @@ def from_dict(data: Any) -> Scenario:
             kwargs[key] = build_dataclass(sections[key], value, key)
         elif key == "commands":
             if not isinstance(value, list):
-                raise ScenarioError(f"commands: expected a list, got {value!r}")
+                raise ScenarioError(f"commands: expected a list, got {_show(value)}")
             kwargs[key] = tuple(build_dataclass(TargetChange, c, f"commands[{i}]")
                                 for i, c in enumerate(value))
         elif key == "controller":
             if not isinstance(value, dict):
-                raise ScenarioError(f"controller: expected a mapping, got {value!r}")
+                raise ScenarioError(f"controller: expected a mapping, got {_show(value)}")
             kwargs[key] = dict(value)
         elif key == "gravity":
             kwargs[key] = value           # checked by Scenario.__post_init__
@@ -209,14 +222,21 @@ def from_dict(data: Any) -> Scenario:
 def _check(sc: Scenario) -> None:
     spec = sc.terrain
     if spec.kind not in terrain_mod.KINDS:
-        raise ScenarioError(f"terrain.kind: unknown terrain {spec.kind!r}; known: "
+        raise ScenarioError(f"terrain.kind: unknown terrain {_show(spec.kind)}; known: "
                             + ", ".join(terrain_mod.KINDS))
     for key in terrain_mod.KINDS[spec.kind].required:
         if not getattr(spec, key):
             raise ScenarioError(f"terrain.{key}: a {spec.kind} terrain needs a {key}")
     for i, c in enumerate(sc.commands):
         if not 0 <= c.t_s <= sc.duration_s:
-            raise ScenarioError(f"commands[{i}].t_s: must lie within the run, got {c.t_s!r}")
+            raise ScenarioError(f"commands[{i}].t_s: must lie within the run [0, "
+                                f"{sc.duration_s:g}] s, got {c.t_s!r}")
+        # Refused, not sorted: a list whose order disagrees with its times is most likely a
+        # typo in one of them (10.0 for 1.0), which sorting would hide.
+        if i and c.t_s < sc.commands[i - 1].t_s:
+            raise ScenarioError(f"commands[{i}].t_s: {c.t_s:g} s comes before commands[{i - 1}]"
+                                f".t_s {sc.commands[i - 1].t_s:g} s; list the commands in time "
+                                "order")
     terrain = sc.build_terrain()
     # The plant checks the release state against the ground (foot above it): build one here
     # so that a bad one is refused at load, not when a run (or a node) starts.
@@ -235,25 +255,26 @@ def preset_names() -> list[str]:
 def preset_text(name: str) -> str:
     """YAML text of a shipped scenario."""
     if name not in preset_names():
-        raise ScenarioError(f"unknown scenario preset {name!r}; known: "
+        raise ScenarioError(f"unknown scenario preset {_show(name)}; known: "
                             + ", ".join(preset_names()))
     return resources.files(PRESET_PACKAGE).joinpath(f"{name}.yaml").read_text()
 
 
 def load(source: str | Path) -> Scenario:
-    """A scenario from a preset name or a YAML file path."""
+    """A scenario from a preset name or a YAML file path (:func:`monopod_msgs_py.yaml12.load_file`:
+    size, nesting, aliases and duplicate keys bounded)."""
     text_source = str(source)
-    if text_source in preset_names():
-        text = preset_text(text_source)
-    else:
-        path = Path(source)
-        if not path.is_file():
-            raise ScenarioError(f"scenario {text_source!r}: no such file or preset; presets: "
-                                + ", ".join(preset_names()))
-        text = path.read_bytes()  # bytes: a binary file is a YAMLError below, not a traceback
     try:
-        data = yaml12.load(text)  # YAML 1.2 floats: `k_g: 4e5` is a number
+        if text_source in preset_names():
+            data = yaml12.load(preset_text(text_source))
+        else:
+            path = Path(source)
+            if not path.is_file():
+                raise ScenarioError(f"scenario {_show(text_source)}: no such file or preset; "
+                                    "presets: " + ", ".join(preset_names()))
+            data = yaml12.load_file(path)   # YAML 1.2 floats: `k_g: 4e5` is a number
     except yaml.YAMLError as exc:
-        raise ScenarioError(f"scenario {text_source}: invalid YAML ({exc})".replace("\n", " ")) \
-            from None
+        raise ScenarioError(f"scenario {text_source}: invalid YAML ({exc})") from None
+    except OSError as exc:
+        raise ScenarioError(f"scenario {text_source}: cannot read ({exc.strerror})") from None
     return from_dict(data)

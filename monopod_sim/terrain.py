@@ -12,6 +12,7 @@ fields on :class:`TerrainSpec` and an entry in :data:`KINDS`.
 """
 from __future__ import annotations
 
+import io
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
@@ -19,7 +20,8 @@ from typing import Any, Callable
 import numpy as np
 from scipy.ndimage import gaussian_filter1d
 
-from monopod_msgs_py.ranges import INT64_MAX, bounded, check
+from monopod_msgs_py.ranges import INT64_MAX, Range, bounded, check, range_of
+from monopod_msgs_py.yaml12 import MAX_FILE_BYTES, InputError, read_bounded
 from monopod_sim.params import Soil
 
 # Columns of the terrain array handed to the kernels.
@@ -27,6 +29,9 @@ T_Y, T_KG, T_MUS, T_MUC, T_A, T_BETA = 0, 1, 2, 3, 4, 5
 N_T = 6
 # Columns of the impact-memory array: impacts so far i, lambda_r^i, y_e^i [m].
 MEM_I, MEM_LAM, MEM_YE = 0, 1, 2
+SOIL_COLUMNS = ("k_g", "mu_s", "mu_c", "a", "beta")
+CSV_COLUMNS = ("x", "y", *SOIL_COLUMNS)
+"""Columns a CSV terrain may have (x, y required)."""
 
 
 @dataclass
@@ -100,14 +105,24 @@ class Terrain:
         return Terrain(self.x0_m, self.dx_m, self.table.copy(), self.memory.copy())
 
 
+MAX_CELLS = 2_000_000
+"""Most memory cells a terrain may have: each costs 72 bytes (the table and the impact
+memory), so 144 MB; 10 km at the default 1 cm cell is 1e6."""
+
+
 def _grid(x_start_m: float, length_m: float, cell_m: float) -> np.ndarray:
     if not length_m > cell_m:
         raise ValueError(f"terrain length must exceed the cell size, got {length_m!r}")
-    return x_start_m + cell_m * np.arange(int(round(length_m / cell_m)) + 1)
+    cells = round(length_m / cell_m) + 1
+    if cells > MAX_CELLS:
+        raise ValueError(f"{length_m:g} m in cells of {cell_m:g} m is {cells:.3g} cells; at "
+                         f"most {MAX_CELLS:.3g} accepted (72 bytes each): a shorter terrain "
+                         "or larger contact.cell_size_m")
+    return x_start_m + cell_m * np.arange(cells)
 
 
 def _uniform_soil(n: int, soil: Soil) -> dict[str, np.ndarray]:
-    return {key: np.full(n, getattr(soil, key)) for key in ("k_g", "mu_s", "mu_c", "a", "beta")}
+    return {key: np.full(n, getattr(soil, key)) for key in SOIL_COLUMNS}
 
 
 def flat(soil: Soil, length_m: float = 40.0, x_start_m: float = -2.0,
@@ -153,31 +168,93 @@ def crater(rim_soil: Soil, centre_soil: Soil, width_m: float = 4.0, depth_m: flo
     x = _grid(x_start_m, length_m, cell_m)
     w = np.clip(1.0 - (2.0 * (x - centre_x_m) / width_m) ** 2, 0.0, 1.0)
     soil = {key: (1 - w) * getattr(rim_soil, key) + w * getattr(centre_soil, key)
-            for key in ("k_g", "mu_s", "mu_c", "a", "beta")}
+            for key in SOIL_COLUMNS}
     return Terrain.from_fields(x, -depth_m * w, soil)
+
+
+def _csv_rows(path: Path, text: str, n_columns: int) -> np.ndarray:
+    """The data rows of a CSV terrain as floats, or ValueError naming the first bad row."""
+    try:
+        return np.loadtxt(io.StringIO(text), delimiter=",", skiprows=1, ndmin=2,
+                          dtype=float).reshape(-1, n_columns)
+    except ValueError:
+        pass        # find the row to name (the slow way: only for a bad file)
+    for number, line in enumerate(text.splitlines()[1:], start=2):
+        cells = line.split("#")[0].strip()
+        if not cells:
+            continue
+        cells = [c.strip() for c in cells.split(",")]
+        if len(cells) != n_columns:
+            raise ValueError(f"terrain csv {path}: row {number} has {len(cells)} values, the "
+                             f"header {n_columns}")
+        for name_index, cell in enumerate(cells):
+            try:
+                float(cell)
+            except ValueError:
+                raise ValueError(f"terrain csv {path}: row {number}, column {name_index + 1}: "
+                                 f"expected a number, got {cell[:40]!r}") from None
+    raise ValueError(f"terrain csv {path}: not a table of numbers")
 
 
 def from_csv(path: str | Path, default_soil: Soil, cell_m: float = 0.01) -> Terrain:
     """Terrain from a CSV with header ``x,y`` and optional ``k_g,mu_s,mu_c,a,beta`` columns.
 
     The columns are resampled linearly onto the memory-cell grid; missing soil columns take
-    ``default_soil``.
+    ``default_soil``. Refused with a ValueError naming the file and the row: a file larger
+    than ``yaml12.MAX_FILE_BYTES`` (before reading), a header with unknown, repeated or
+    missing columns, a value that is not a finite number or outside its soil range, ``x`` not
+    strictly increasing, fewer than two rows, and a span of more than :data:`MAX_CELLS` cells.
     """
     path = Path(path)
     try:
-        data = np.genfromtxt(path, delimiter=",", names=True)
+        text = read_bounded(path, MAX_FILE_BYTES, f"terrain csv {path}").decode("utf-8")
+    except InputError as exc:
+        raise ValueError(str(exc)) from None
     except OSError as exc:
-        raise ValueError(f"terrain csv {path}: cannot read ({exc})") from None
-    names = data.dtype.names or ()
-    if "x" not in names or "y" not in names:
-        raise ValueError(f"terrain csv {path}: needs a header with columns x and y, got {names}")
-    xs, ys = np.atleast_1d(data["x"]), np.atleast_1d(data["y"])
-    if xs.size < 2 or np.any(np.diff(xs) <= 0) or not np.all(np.isfinite(ys)):
-        raise ValueError(f"terrain csv {path}: x must increase strictly and y be finite")
+        raise ValueError(f"terrain csv {path}: cannot read ({exc.strerror})") from None
+    except UnicodeDecodeError as exc:
+        raise ValueError(f"terrain csv {path}: not a text file ({exc.reason} at byte "
+                         f"{exc.start})") from None
+    header = text.split("\n", 1)[0].strip()
+    names = [n.strip() for n in header.split(",")]
+    accepted = f"a header with columns x and y, optionally {', '.join(SOIL_COLUMNS)}"
+    unknown = [n[:40] for n in names if n not in CSV_COLUMNS]
+    if "x" not in names or "y" not in names or unknown or len(set(names)) < len(names):
+        what = (f"unknown column {unknown[0]!r}" if unknown else
+                "a column repeated" if len(set(names)) < len(names) else "no x or y column")
+        raise ValueError(f"terrain csv {path}: row 1: {what}; needs {accepted}")
+    rows = _csv_rows(path, text, len(names))
+    if rows.shape[0] < 2:
+        raise ValueError(f"terrain csv {path}: needs at least 2 rows of x,y, got {rows.shape[0]}")
+    columns = dict(zip(names, rows.T))
+    for name, values in columns.items():
+        accepted_range = range_of(Soil, name) if name in SOIL_COLUMNS else Range()
+        ok = np.isfinite(values)
+        if accepted_range.lo is not None:
+            ok &= values > accepted_range.lo if accepted_range.lo_open else values >= accepted_range.lo
+        if accepted_range.hi is not None:
+            ok &= values <= accepted_range.hi
+        if not ok.all():
+            i = int(np.argmin(ok))
+            raise ValueError(f"terrain csv {path}: row {i + 2}, column {name}: must be "
+                             f"{accepted_range.describe()}, got {values[i]!r}")
+    if "mu_c" in columns or "mu_s" in columns:
+        mu_s = columns.get("mu_s", np.full(rows.shape[0], default_soil.mu_s))
+        mu_c = columns.get("mu_c", np.full(rows.shape[0], default_soil.mu_c))
+        if np.any(mu_c > mu_s):
+            i = int(np.argmax(mu_c > mu_s))
+            raise ValueError(f"terrain csv {path}: row {i + 2}: mu_c must be <= mu_s, got "
+                             f"{mu_c[i]!r} > {mu_s[i]!r}")
+    xs, ys = columns["x"], columns["y"]
+    steps = np.diff(xs)
+    if np.any(steps <= 0):
+        i = int(np.argmax(steps <= 0)) + 1
+        raise ValueError(f"terrain csv {path}: row {i + 2}: x must increase strictly, got "
+                         f"{xs[i]!r} after {xs[i - 1]!r}")
     x = _grid(float(xs[0]), float(xs[-1] - xs[0]), cell_m)
-    soil = {key: (np.interp(x, xs, np.atleast_1d(data[key])) if key in names
+    soil = {key: (np.interp(x, xs, columns[key]) if key in columns
                   else np.full(x.size, getattr(default_soil, key)))
-            for key in ("k_g", "mu_s", "mu_c", "a", "beta")}
+            for key in SOIL_COLUMNS}
     return Terrain.from_fields(x, np.interp(x, xs, ys), soil)
 
 

@@ -28,6 +28,7 @@ import itertools
 import json
 import math
 import os
+import re
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Iterable, Iterator
@@ -39,7 +40,7 @@ from monopod_bringup.metrics import TR, cost_of_transport
 from monopod_msgs_py import yaml12
 from monopod_sim import scenario as scenario_mod
 from monopod_sim.scenario import Scenario, ScenarioError
-from monopod_tools.errors import UsageError
+from monopod_tools.errors import UnreachableError, UsageError
 
 KEY_COLUMN = "run_key"
 # Per-run figures after the grid columns, in table order.
@@ -74,21 +75,65 @@ class SweepSpec:
                 *(WINDOW_COLUMNS if self.window_m else ())]
 
 
-def _axis(name: str, value: Any) -> list[Any]:
+MAX_GRID_RUNS = 100_000
+"""Most runs one sweep may have (the grid's product, computed before any value is built):
+every point is checked (scenario and terrain built) before the first run, ~10 ms each, and
+100,000 runs of 30 s take ~1 h on two workers. Split a larger campaign into several specs."""
+SCHEDULER_TIMEOUT_S = 3.0
+"""How long ``--scheduler`` may take to answer before the sweep gives up [s]."""
+_ADDRESS = re.compile(r"^(?:(?:tcp|tls)://)?(\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9][A-Za-z0-9.-]*):"
+                      r"([0-9]{1,5})$")
+
+
+def _axis_length(name: str, value: Any) -> int:
+    """Number of values of one grid axis, checked without building it."""
     if isinstance(value, dict):
         if set(value) != {"start", "stop", "num"}:
             raise ScenarioError(f"grid.{name}: a range needs exactly start, stop, num")
         num = value["num"]
-        if not isinstance(num, int) or num < 1:
+        if isinstance(num, bool) or not isinstance(num, int) or num < 1:
             raise ScenarioError(f"grid.{name}.num: expected a positive integer, got {num!r}")
-        # Rounded so that grid values (and so run keys) do not depend on float noise.
-        return [round(float(v), 9) for v in np.linspace(value["start"], value["stop"], num)]
+        for end in ("start", "stop"):
+            v = value[end]
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+                raise ScenarioError(f"grid.{name}.{end}: expected a finite number, got {v!r}")
+        return num
     if isinstance(value, list) and value:
-        for v in value:
-            if not isinstance(v, (int, float, str, bool)):
-                raise ScenarioError(f"grid.{name}: values must be scalars, got {v!r}")
-        return list(value)
+        return len(value)
     raise ScenarioError(f"grid.{name}: expected a non-empty list or {{start, stop, num}}")
+
+
+def _axis(name: str, value: Any) -> list[Any]:
+    if isinstance(value, dict):
+        # Rounded so that grid values (and so run keys) do not depend on float noise.
+        return [round(float(v), 9) for v in np.linspace(value["start"], value["stop"],
+                                                        value["num"])]
+    for v in value:
+        if not isinstance(v, (int, float, str, bool)):
+            raise ScenarioError(f"grid.{name}: values must be scalars, got {str(v)[:60]}")
+    return list(value)
+
+
+def check_scheduler_address(address: str) -> None:
+    """Refuse (UsageError) a ``--scheduler`` that is not ``[tcp://]HOST:PORT``."""
+    match = _ADDRESS.match(address)
+    if match is None or not 0 < int(match.group(2)) < 65536:
+        raise UsageError(f"--scheduler {address!r}: expected a Dask scheduler address "
+                         "tcp://HOST:PORT (PORT 1-65535)")
+
+
+def connect(address: str, timeout_s: float = SCHEDULER_TIMEOUT_S) -> Any:
+    """A Dask client of the scheduler at ``address``; UsageError for a malformed address,
+    UnreachableError if nothing answers within ``timeout_s``."""
+    check_scheduler_address(address)
+    from distributed import Client
+    try:
+        return Client(address, timeout=f"{timeout_s}s")
+    except (OSError, TimeoutError) as exc:
+        reason = " ".join(str(exc).split())[:160]
+        detail = "" if not reason or reason.startswith("Timed out") else f" ({reason})"
+        raise UnreachableError(f"--scheduler {address}: no Dask scheduler answered within "
+                               f"{timeout_s:g} s{detail}") from None
 
 
 def load_spec(path: str | Path) -> SweepSpec:
@@ -97,15 +142,17 @@ def load_spec(path: str | Path) -> SweepSpec:
     if not path.is_file():
         raise ScenarioError(f"sweep spec {str(path)!r}: no such file")
     try:
-        data = yaml12.load(path.read_bytes())  # YAML 1.2 floats; binary -> YAMLError
+        data = yaml12.load_file(path)  # YAML 1.2 floats; size, nesting, aliases bounded
     except yaml.YAMLError as exc:
-        raise ScenarioError(f"sweep spec {path}: invalid YAML ({exc})".replace("\n", " ")) \
-            from None
+        raise ScenarioError(f"sweep spec {path}: invalid YAML ({exc})") from None
+    except OSError as exc:
+        raise ScenarioError(f"sweep spec {path}: cannot read ({exc.strerror})") from None
     if not isinstance(data, dict):
         raise ScenarioError(f"sweep spec {path}: expected a mapping")
-    unknown = sorted(set(data) - {"base", "set", "grid", "window_m", "out"})
+    unknown = sorted(set(data) - {"base", "set", "grid", "window_m", "out"}, key=str)
     if unknown:
-        raise ScenarioError(f"{unknown[0]}: unknown key; allowed: base, set, grid, window_m, out")
+        raise ScenarioError(f"{str(unknown[0])[:60]}: unknown key; allowed: base, set, grid, "
+                            "window_m, out")
     if "base" not in data or "grid" not in data:
         raise ScenarioError("sweep spec needs base and grid")
     base_src = str(data["base"])
@@ -113,6 +160,10 @@ def load_spec(path: str | Path) -> SweepSpec:
         base_src = str(path.parent / base_src)
     if not isinstance(data["grid"], dict) or not data["grid"]:
         raise ScenarioError("grid: expected a mapping of dotted paths to values")
+    n_runs = math.prod(_axis_length(str(k), v) for k, v in data["grid"].items())
+    if n_runs > MAX_GRID_RUNS:
+        raise ScenarioError(f"grid: {n_runs:.3g} runs; at most {MAX_GRID_RUNS} accepted in "
+                            "one sweep (split it into several specs)")
     overrides = data.get("set") or {}
     if not isinstance(overrides, dict):
         raise ScenarioError("set: expected a mapping of dotted paths to values")
@@ -335,10 +386,12 @@ def batches(jobs: list, workers: int) -> list[list]:
 
 
 def _dask(jobs: list[tuple[str, Scenario]], window: Any, workers: int | None,
-          scheduler: str | None) -> Iterator[tuple[str, dict]]:
+          scheduler: Any) -> Iterator[tuple[str, dict]]:
     from distributed import Client, as_completed
-    if scheduler:
-        client, cluster = Client(scheduler), None
+    if scheduler is not None and not isinstance(scheduler, str):
+        client, cluster = scheduler, None             # the caller's client: left open
+    elif scheduler:
+        client, cluster = connect(scheduler), None
     else:
         cluster = local_cluster(workers)
         client = Client(cluster)
@@ -351,13 +404,14 @@ def _dask(jobs: list[tuple[str, Scenario]], window: Any, workers: int | None,
         for future in as_completed(futures):
             yield from future.result()
     finally:
-        client.close()
+        if client is not scheduler:
+            client.close()
         if cluster is not None:
             cluster.close()
 
 
 def run_sweep(spec: SweepSpec, out: str | Path | None = None, workers: int | None = None,
-              scheduler: str | None = None, progress: bool = True,
+              scheduler: Any = None, progress: bool = True,
               on_row: Callable[[dict], None] | None = None) -> Any:
     """Run every grid point not yet in the table and return the full table.
 
@@ -369,8 +423,9 @@ def run_sweep(spec: SweepSpec, out: str | Path | None = None, workers: int | Non
         Result table (.csv or .parquet); default ``spec.out``.
     workers : int, optional
         Local worker processes (default: all cores); 1 runs in this process.
-    scheduler : str, optional
-        Address of an existing Dask scheduler (overrides ``workers``).
+    scheduler : str or distributed.Client, optional
+        Address of an existing Dask scheduler (overrides ``workers``; :func:`connect`), or a
+        client of one (left open).
     progress : bool
         Show a tqdm progress bar.
     on_row : callable, optional
@@ -410,8 +465,14 @@ def run_sweep(spec: SweepSpec, out: str | Path | None = None, workers: int | Non
 def _cli(args: argparse.Namespace) -> int:
     if args.workers is not None and args.workers < 1:
         raise UsageError(f"--workers must be >= 1, got {args.workers}")
-    spec = load_spec(args.spec)
-    table = run_sweep(spec, args.out, args.workers, args.scheduler, not args.no_progress)
+    # The scheduler first: an unreachable one fails in seconds, before the grid is checked.
+    client = connect(args.scheduler) if args.scheduler is not None else None
+    try:
+        spec = load_spec(args.spec)
+        table = run_sweep(spec, args.out, args.workers, client, not args.no_progress)
+    finally:
+        if client is not None:
+            client.close()
     out = Path(args.out) if args.out else spec.out
     failed = table[table["status"] != "completed"]
     print(f"wrote {out}: {len(table)} runs, {len(failed)} not completed")
