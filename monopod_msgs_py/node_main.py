@@ -28,7 +28,7 @@ from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 
 from monopod_msgs_py import stop_signals
-from monopod_msgs_py.node_params import ParamError, init_ros
+from monopod_msgs_py.node_params import ParamError, check_ros_argv, init_ros
 
 EXECUTORS: dict[str, type[Executor]] = {"events": EventsExecutor,
                                         "single_threaded": SingleThreadedExecutor}
@@ -90,6 +90,18 @@ def spin(node: Node, executor: Executor) -> int:
     return EXIT_OK
 
 
+def help_requested(args: list[str] | None, label: str, doc: str) -> bool:
+    """True, after printing ``doc`` as the node's help, when ``args`` are ``PROG -h|--help
+    ...``: the caller returns :data:`EXIT_OK` without initialising rclpy or starting anything."""
+    if not args or len(args) < 2 or args[1] not in ("-h", "--help"):
+        return False
+    try:
+        check_ros_argv(args[:2], label, doc)     # prints the help, then SystemExit(0)
+    except SystemExit:
+        pass
+    return True
+
+
 def run_node(make_node: Callable[[], N], *, label: str, args: list[str] | None,
              body: Callable[[N, Executor | None], int] = spin,
              executor: str | None = EXECUTOR_FROM_PARAMETER,
@@ -115,6 +127,8 @@ def run_node(make_node: Callable[[], N], *, label: str, args: list[str] | None,
     close : callable, optional
         ``node -> None``, run before the node is destroyed (close a bag, log totals).
     """
+    if help_requested(args, label, sys.modules[make_node.__module__].__doc__ or ""):
+        return EXIT_OK
     previous = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
     stop_signals.install()     # console scripts: from here on (``python -m``: from line one)
     try:

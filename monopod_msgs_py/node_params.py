@@ -125,10 +125,14 @@ def init_ros(args: list[str] | None, signal_handlers: bool = True) -> None:
             if value is None or not Path(value).is_file():
                 raise ParamError(f"--params-file {value}: no such file")
             try:
-                yaml12.load_file(value)
+                data = yaml12.load_file(value)
             except (OSError, yaml.YAMLError) as exc:
                 detail = str(exc).strip().splitlines()[0] if str(exc).strip() else "invalid"
                 raise ParamError(f"--params-file {value}: not a YAML file ({detail})") from None
+            if data is not None and not isinstance(data, dict):  # rcl: two lines, one a log
+                raise ParamError(f"--params-file {value}: expected a mapping NODE: "
+                                 f"{{ros__parameters: {{NAME: VALUE}}}} at the top level, got "
+                                 f"a {type(data).__name__}")
     try:
         rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.ALL
                    if signal_handlers else SignalHandlerOptions.NO)

@@ -233,14 +233,9 @@ def read_bounded(path: Any, limit: int, what: str = "file") -> bytes:
     return data
 
 
-def load_file(path: Any, mapping: str | None = None) -> Any:
+def load_file(path: Any) -> Any:
     """:func:`load` of a file at most :data:`MAX_FILE_BYTES` long (checked before reading).
 
-    ``mapping``: the document must be a mapping; this text says which (the accepted form),
-    e.g. ``"NODE: {ros__parameters: {NAME: VALUE}}"``. Raises ``InputError`` or ``OSError``.
+    Raises ``InputError`` (malformed, binary, too large or refused) or ``OSError``.
     """
-    data = load(read_bounded(path, MAX_FILE_BYTES, "YAML file"))
-    if mapping is not None and not isinstance(data, dict):
-        raise InputError(f"expected a mapping ({mapping}) at the top level, got "
-                         f"{type(data).__name__ if data is not None else 'an empty document'}")
-    return data
+    return load(read_bounded(path, MAX_FILE_BYTES, "YAML file"))

@@ -38,7 +38,7 @@ from std_msgs.msg import String
 from tf2_msgs.msg import TFMessage
 from visualization_msgs.msg import MarkerArray
 
-from monopod_msgs_py import contact_rule, convert, topics
+from monopod_msgs_py import contact_rule, convert, node_main, topics
 from monopod_msgs_py.robot import RobotParams
 from monopod_bag import cdr
 from monopod_viz import description, kinematics, markers
@@ -225,8 +225,10 @@ def main(args: list[str] | None = None) -> int:
     SIGINT / SIGTERM are handled here, not by rclpy, so that the node can drain its queues
     before it exits (:meth:`RobotVizNode.drain`).
     """
-    rclpy.init(args=sys.argv if args is None else args,
-               signal_handler_options=SignalHandlerOptions.NO)
+    args = sys.argv if args is None else args
+    if node_main.help_requested(args, NODE_NAME, __doc__ or ""):
+        return EXIT_OK
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     stop: list[int] = []
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda number, frame: stop.append(number))
