@@ -13,6 +13,7 @@ fields on :class:`TerrainSpec` and an entry in :data:`KINDS`.
 from __future__ import annotations
 
 import io
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
@@ -175,8 +176,10 @@ def crater(rim_soil: Soil, centre_soil: Soil, width_m: float = 4.0, depth_m: flo
 def _csv_rows(path: Path, text: str, n_columns: int) -> np.ndarray:
     """The data rows of a CSV terrain as floats, or ValueError naming the first bad row."""
     try:
-        return np.loadtxt(io.StringIO(text), delimiter=",", skiprows=1, ndmin=2,
-                          dtype=float).reshape(-1, n_columns)
+        with warnings.catch_warnings():     # "input contained no data": refused by the caller
+            warnings.simplefilter("ignore", UserWarning)
+            return np.loadtxt(io.StringIO(text), delimiter=",", skiprows=1, ndmin=2,
+                              dtype=float).reshape(-1, n_columns)
     except ValueError:
         pass        # find the row to name (the slow way: only for a bad file)
     for number, line in enumerate(text.splitlines()[1:], start=2):

@@ -10,6 +10,8 @@ from __future__ import annotations
 import itertools
 import os
 import subprocess
+import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -166,3 +168,211 @@ def test_missing_params_file(tmp_path, module):
     assert result.returncode == 2, result.stderr
     assert result.stderr.strip().splitlines() == [
         f"{module.split('.')[0]}: --params-file {missing}: no such file"], result.stderr
+
+
+# -- hostile files: one loader for every file we read (monopod_msgs_py.yaml12) ---------------
+
+def _bomb(key: str, levels: int = 9, width: int = 9) -> str:
+    items = ["&a0 [lol]"] + [f"&a{i} [{', '.join([f'*a{i - 1}'] * width)}]"
+                             for i in range(1, levels)]
+    return f"{key}: [{', '.join(items)}]\n"
+
+
+HOSTILE_SCENARIOS = [
+    ("bomb-gravity", _bomb("gravity"), "aliases expand the document by 1.03e+08 nodes (at most "
+                                       "100000 accepted)"),
+    ("bomb-commands", _bomb("commands"), "aliases expand the document by"),
+    ("deep-flow", "gravity: " + "[" * 100_000 + "]" * 100_000 + "\n",
+     "line 2: collections nested deeper than 100 levels (at most 100 accepted)"),
+    ("deep-block", "description:\n" + "  " + "- " * 100_000 + "x\n",
+     "collections nested deeper than 100 levels"),
+    ("deep-alias-chain", "description: [&l0 [1], " + ", ".join(
+        f"&l{i} [*l{i - 1}]" for i in range(1, 150)) + "]\n", "deeper than 100 levels through "
+                                                           "aliases"),
+    ("recursive-alias", "description: &a [*a]\n", "recursive aliases are not accepted"),
+    ("duplicate-key", "robot: {body_mass_kg: 4, body_mass_kg: 6}\n",
+     "line 2: duplicate key 'body_mass_kg' (first at line 2; a key may appear once per "
+     "mapping)"),
+    ("duplicate-top", "seed: 1\nseed: 2\n", "line 3: duplicate key 'seed' (first at line 2"),
+    ("bad-date", "description: 2001-13-45\n", "'2001-13-45' cannot be read as timestamp"),
+    ("huge-int", "seed: " + "9" * 5000 + "\n", "cannot be read as int"),
+    ("huge-float-int", "gravity: 1" + "0" * 400 + "\n", "gravity: expected a number, got an "
+                                                         "integer too large for a float"),
+    ("unsorted-commands", "commands: [{t_s: 10.0, speed_mps: 0.3}, {t_s: 1.0, speed_mps: 0.5}]\n",
+     "commands[1].t_s: 1 s comes before commands[0].t_s 10 s; list the commands in time order"),
+    ("command-after-end", "duration_s: 5.0\ncommands: [{t_s: 6.0, speed_mps: 0.3}]\n",
+     "commands[0].t_s: must lie within the run [0, 5] s, got 6.0"),
+    ("huge-string-value", "gravity: " + "x" * 1_000_000 + "\n", "gravity: unknown body 'xxx"),
+    ("mixed-type-keys", "1: a\nb: 2\n", "1: unknown key"),
+]
+
+
+@pytest.mark.parametrize("case, text, key", HOSTILE_SCENARIOS,
+                         ids=[c[0] for c in HOSTILE_SCENARIOS])
+def test_hostile_scenario_is_one_line(tmp_path, capsys, case, text, key):
+    path = tmp_path / "bad.yaml"
+    path.write_text("name: bad\n" + text)
+    out = tmp_path / "out"
+    assert cli.main(["run", str(path), "--out", str(out)]) == 2
+    line = _one_line(capsys)
+    assert line.startswith("monopod run: ") and key in line and len(line) < 400, line[:400]
+    assert not out.exists()
+
+
+def test_merge_keys_may_override_and_capitals_name_a_body(tmp_path):
+    path = tmp_path / "ok.yaml"
+    path.write_text("robot: &r {body_mass_kg: 4.0}\ngravity: Mars\n")
+    sc = scenario_mod.load(path)
+    assert sc.gravity_mps2 == 3.711 and sc.robot.body_mass_kg == 4.0
+    from monopod_msgs_py import yaml12
+    assert yaml12.load("a: &a {x: 1, y: 2}\nb: {<<: *a, x: 3}\n")["b"] == {"x": 3, "y": 2}
+
+
+def test_file_size_is_checked_before_reading(tmp_path, capsys):
+    from monopod_msgs_py import yaml12
+    big = tmp_path / "big.yaml"
+    with big.open("wb") as f:               # sparse: 1 GB on paper, nothing on disk
+        f.truncate(10 ** 9)
+    assert cli.main(["run", str(big), "--out", str(tmp_path / "out")]) == 2
+    assert _one_line(capsys) == (f"monopod run: scenario {big}: invalid YAML (YAML file is 1000 "
+                                 f"MB; at most {yaml12.MAX_FILE_BYTES / 1e6:.4g} MB accepted)")
+
+
+CSV_CASES = [
+    ("text-in-x", "x,y\n0,0\nabc,1\n2,0\n", "row 3, column 1: expected a number, got 'abc'"),
+    ("x-nan", "x,y\n0,0\nnan,1\n2,0\n", "row 3, column x: must be a finite number, got nan"),
+    ("x-inf", "x,y\n0,0\n1,0\ninf,1\n", "row 4, column x: must be a finite number, got inf"),
+    ("y-nan", "x,y\n0,0\n1,nan\n", "row 3, column y: must be a finite number, got nan"),
+    ("span-1e9", "x,y\n0,0\n1e9,0\n", "1e+09 m in cells of 0.01 m is 1e+11 cells; at most 2e+06 "
+                                      "accepted"),
+    ("not-increasing", "x,y\n0,0\n1,0\n1,1\n", "row 4: x must increase strictly, got 1.0 after "
+                                               "1.0"),
+    ("one-row", "x,y\n0,0\n", "needs at least 2 rows of x,y, got 1"),
+    ("short-row", "x,y\n0,0\n1\n", "row 3 has 1 values, the header 2"),
+    ("unknown-column", "x,y,colour\n0,0,1\n1,0,1\n", "row 1: unknown column 'colour'; needs a "
+                                                     "header with columns x and y"),
+    ("repeated-column", "x,y,x\n0,0,0\n1,0,1\n", "row 1: a column repeated"),
+    ("soil-range", "x,y,k_g\n0,0,1e5\n1,0,-1\n", "row 3, column k_g: must be in (0, 1e+10]"),
+    ("mu-order", "x,y,mu_s,mu_c\n0,0,0.5,0.6\n1,0,0.5,0.4\n", "row 2: mu_c must be <= mu_s"),
+    ("binary", bytes(range(256)), "not a text file"),
+]
+
+
+@pytest.mark.parametrize("case, text, key", CSV_CASES, ids=[c[0] for c in CSV_CASES])
+def test_bad_csv_terrain_is_one_line(tmp_path, capsys, case, text, key):
+    csv = tmp_path / "t.csv"
+    csv.write_bytes(text if isinstance(text, bytes) else text.encode())
+    path = tmp_path / "s.yaml"
+    path.write_text(f"duration_s: 0.1\nterrain: {{kind: csv, path: {csv}}}\n")
+    assert cli.main(["run", str(path), "--out", str(tmp_path / "out")]) == 2
+    line = _one_line(capsys)
+    assert line.startswith(f"monopod run: terrain: terrain csv {csv}") and key in line, line
+    assert not (tmp_path / "out").exists()
+
+
+def test_good_csv_terrain_runs(tmp_path):
+    csv = tmp_path / "t.csv"
+    csv.write_text("x,y,k_g\n# a comment\n-2,0,4e5\n10,0.1,4e5\n")
+    path = tmp_path / "s.yaml"
+    path.write_text(f"duration_s: 0.2\nterrain: {{kind: csv, path: {csv}}}\n")
+    assert cli.main(["run", str(path), "--out", str(tmp_path / "out")]) == 0
+
+
+SWEEP_CASES = [
+    ("one-axis-1e9", "grid: {gravity: {start: 1.0, stop: 2.0, num: 1000000000}}",
+     "grid: 1e+09 runs; at most 100000 accepted in one sweep (split it into several specs)"),
+    ("three-axes-1000", "grid: {gravity: {start: 1, stop: 2, num: 1000}, seed: {start: 0, "
+                        "stop: 9, num: 1000}, duration_s: {start: 0.1, stop: 1, num: 1000}}",
+     "grid: 1e+09 runs; at most 100000 accepted"),
+    ("range-nan", "grid: {gravity: {start: .nan, stop: 2.0, num: 3}}",
+     "grid.gravity.start: expected a finite number, got nan"),
+    ("bomb", _bomb("grid"), "aliases expand the document by"),
+]
+
+
+@pytest.mark.parametrize("case, text, key", SWEEP_CASES, ids=[c[0] for c in SWEEP_CASES])
+def test_bad_sweep_spec_is_one_line(tmp_path, capsys, case, text, key):
+    spec = tmp_path / "spec.yaml"
+    spec.write_text(f"base: flat-stiff\nset: {{duration_s: 0.1}}\n{text}\n")
+    assert cli.main(["sweep", str(spec), "--workers", "1", "--out", str(tmp_path / "t.csv")]) == 2
+    line = _one_line(capsys)
+    assert line.startswith("monopod sweep: ") and key in line, line
+    assert not (tmp_path / "t.csv").exists()
+
+
+@pytest.mark.parametrize("address, code, key", [
+    ("not-an-address", 2, "--scheduler 'not-an-address': expected a Dask scheduler address "
+                          "tcp://HOST:PORT"),
+    ("tcp://127.0.0.1:99999", 2, "(PORT 1-65535)"),
+    ("tcp://127.0.0.1:1", 69, "--scheduler tcp://127.0.0.1:1: no Dask scheduler answered within "
+                              "3 s"),
+])
+def test_bad_scheduler_is_one_line(tmp_path, capsys, address, code, key):
+    spec = tmp_path / "spec.yaml"
+    spec.write_text("base: flat-stiff\nset: {duration_s: 0.1}\ngrid: {gravity: [1.0]}\n")
+    start = time.monotonic()
+    assert cli.main(["sweep", str(spec), "--scheduler", address, "--no-progress",
+                     "--out", str(tmp_path / "t.csv")]) == code
+    took = time.monotonic() - start
+    line = _one_line(capsys)
+    assert key in line, line
+    assert took < 3.0 + 30.0, took      # the connect timeout, and a hang guard for the rest
+    assert not (tmp_path / "t.csv").exists()
+
+
+@pytest.mark.parametrize("argv, key", [
+    (["play", "bag", "--rate", "abc"],
+     "monopod play: error: argument --rate: invalid float value: 'abc' (see monopod play --help)"),
+    (["run"], "monopod run: error: the following arguments are required: scenario"),
+    (["nonsense"], "monopod: error: argument COMMAND: invalid choice: 'nonsense'"),
+    (["sweep", "s.yaml", "--workers", "two"], "argument --workers: invalid int value: 'two'"),
+])
+def test_argparse_error_is_one_line(capsys, argv, key):
+    with pytest.raises(SystemExit) as exit_:
+        cli.main(argv)
+    assert exit_.value.code == 2
+    assert key in _one_line(capsys)
+
+
+def test_every_subcommand_has_help(capsys):
+    parser = cli.build_parser()
+    names = [a for a in parser._subparsers._group_actions[0].choices]
+    assert {"run", "simulate", "sweep", "launch", "play", "record", "bag"} <= set(names)
+    for argv in [["--help"], *([n, "--help"] for n in names), ["bag", "info", "--help"]]:
+        with pytest.raises(SystemExit) as exit_:
+            cli.main(argv)
+        assert exit_.value.code == 0, argv
+        assert capsys.readouterr().out.startswith("usage: "), argv
+
+
+NODE_EXECUTABLES = {"monopod_sim": "monopod_sim.node", "monopod_control": "monopod_control.node",
+                    "monopod_driver": "monopod_hardware.driver_node",
+                    "monopod_viz": "monopod_viz.node", "monopod_foxglove": "monopod_viz.bridge_node",
+                    "monopod_record": "monopod_bag.record_node",
+                    "monopod_play": "monopod_bag.play_node"}
+
+
+@pytest.mark.parametrize("name", list(NODE_EXECUTABLES))
+def test_node_help_starts_nothing(tmp_path, name):
+    """``NODE --help`` (the console script's ``main()``): help, exit 0, no rclpy.init (which
+    would write a log file into ROS_LOG_DIR)."""
+    logs = tmp_path / "log"
+    env = launch.graph_env(next(_DOMAINS), logs)
+    logs.mkdir(parents=True, exist_ok=True)
+    result = subprocess.run(
+        [sys.executable, "-c", f"import sys; from {NODE_EXECUTABLES[name]} import main; "
+                               "sys.exit(main())", "--help"],
+        env=env, capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.startswith(f"usage: {name} --ros-args"), result.stdout
+    assert result.stderr == "" and not list(logs.iterdir())
+
+
+def test_params_file_that_is_a_list(tmp_path):
+    params = tmp_path / "list.yaml"
+    params.write_text("- a\n- b\n")
+    result = _node(tmp_path, launch.SIM_MODULE, "--params-file", str(params))
+    assert result.returncode == 2, result.stderr
+    assert result.stderr.strip().splitlines() == [
+        f"monopod_sim: --params-file {params}: expected a mapping NODE: {{ros__parameters: "
+        "{NAME: VALUE}} at the top level, got a list"], result.stderr
