@@ -30,7 +30,7 @@ from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 
 from monopod_msgs_py import stop_signals
-from monopod_msgs_py.node_params import ParamError, init_ros
+from monopod_msgs_py.node_params import ParamError, check_ros_argv, init_ros
 
 EXECUTORS: dict[str, type[Executor]] = {"events": EventsExecutor,
                                         "single_threaded": SingleThreadedExecutor}
@@ -135,6 +135,18 @@ def start_ros(args: list[str] | None, label: str) -> int | None:
     return None
 
 
+def help_requested(args: list[str] | None, label: str, doc: str) -> bool:
+    """True, after printing ``doc`` as the node's help, when ``args`` are ``PROG -h|--help
+    ...``: the caller returns :data:`EXIT_OK` without initialising rclpy or starting anything."""
+    if not args or len(args) < 2 or args[1] not in ("-h", "--help"):
+        return False
+    try:
+        check_ros_argv(args[:2], label, doc)     # prints the help, then SystemExit(0)
+    except SystemExit:
+        pass
+    return True
+
+
 def run_node(make_node: Callable[[], N], *, label: str, args: list[str] | None,
              body: Callable[[N, Executor | None], int] = spin,
              executor: str | None = EXECUTOR_FROM_PARAMETER,
@@ -171,6 +183,8 @@ def run_node(make_node: Callable[[], N], *, label: str, args: list[str] | None,
         ``node -> None``, run after the node is built and before it joins its executor
         (which takes the entities a node has then): late subscriptions.
     """
+    if help_requested(args, label, sys.modules[make_node.__module__].__doc__ or ""):
+        return EXIT_OK
     previous = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
     # From here a stop is recorded and the node cleans up (before: it ends the process at once).
     stop_signals.install(deferred=True)

@@ -2,8 +2,10 @@
 
 Each subcommand lives in the module that implements it and exposes ``register(subparsers)``,
 which adds its parser and sets ``func`` (``args -> exit code``). Bad input
-(:class:`~monopod_tools.errors.UsageError`, a scenario's ``ScenarioError``) is reported on one
-line with exit code 2, never a traceback. No library module imports this one.
+(:class:`~monopod_tools.errors.UsageError`, a scenario's ``ScenarioError``, an argparse error)
+is reported on one line with exit code 2, never a traceback; an unreachable ``--scheduler``
+with exit code 69 (:data:`~monopod_tools.errors.EXIT_UNREACHABLE`). No library module imports
+this one.
 
 Ctrl-C or SIGTERM at any moment ends a command with one line and exit code 130: :func:`main`
 handles both before the commands' modules (numpy, scipy, numba: a second or more) are
@@ -16,6 +18,9 @@ import signal
 import sys
 import threading
 
+# Light (no numpy): the commands' modules are imported only once the stop handlers are in.
+from monopod_tools.errors import EXIT_BAD_INPUT, EXIT_UNREACHABLE
+
 EXIT_INTERRUPTED = 130
 
 
@@ -27,9 +32,19 @@ def _command_modules() -> tuple:
             cmd_config, contract_check)
 
 
+class OneLineParser(argparse.ArgumentParser):
+    """An argument parser whose errors are one line (argparse prints its whole usage first):
+    ``monopod play: error: argument --rate: invalid float value: 'abc' (see monopod play
+    --help)``, exit code 2. Subparsers inherit the class."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {' '.join(message.split())} "
+                                  f"(see {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The full argument parser."""
-    parser = argparse.ArgumentParser(
+    parser = OneLineParser(
         prog="monopod", description="Monopod x-MP hopping on viscoplastic planetary terrain.")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
@@ -50,14 +65,17 @@ def main(argv: list[str] | None = None) -> int:
     command = ""
     try:
         from monopod_sim.scenario import ScenarioError
-        from monopod_tools.errors import UsageError
+        from monopod_tools.errors import UnreachableError, UsageError
         args = build_parser().parse_args(argv)
         command = f" {args.command}"
         try:
             return int(args.func(args) or 0)
         except (ScenarioError, UsageError) as exc:
             print(f"monopod {args.command}: {exc}", file=sys.stderr)
-            return 2
+            return EXIT_BAD_INPUT
+        except UnreachableError as exc:
+            print(f"monopod {args.command}: {exc}", file=sys.stderr)
+            return EXIT_UNREACHABLE
     except KeyboardInterrupt:
         print(f"monopod{command}: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
