@@ -43,8 +43,8 @@ from monopod_control.params import CHANGE_KEYS, default_parameters, from_paramet
 from monopod_control.soil_map import Footprint, SoilMapper, SoilModel
 from monopod_control.tick_stream import Stamped, TickStream
 from monopod_msgs_py import convert, topics
-from monopod_msgs_py.cloud import columns_to_cloud
 from monopod_msgs_py.diagnostics import Level, RateMeter, RunClock, Status
+from monopod_msgs_py.point_cloud import to_cloud
 from monopod_msgs_py.node_main import run_node
 from monopod_msgs_py.node_params import (ParamError, checked, declare_raw,
                                          declare_robot_section, refuse_unknown,
@@ -324,9 +324,9 @@ class ControllerNode(Node):
 
     def _publish_footprint(self, footprint: Footprint) -> None:
         """One footprint on ``/monopod/soil_map``, stamped with the liftoff tick."""
-        self._soil_pub.publish(columns_to_cloud(
-            topics.SOIL_MAP_FIELDS, self._soil.cloud_columns(footprint),
-            self.stream.clock.last_ns, topics.SOIL_MAP.frame_id))
+        rows = np.atleast_2d(self._soil.cloud_columns(footprint))
+        self._soil_pub.publish(to_cloud(self.stream.clock.last_ns, topics.SOIL_MAP.frame_id,
+                                        dict(zip(topics.SOIL_MAP_FIELDS, rows.T))))
 
     def _publish_prediction(self, stamped: Stamped) -> None:
         """The stride's predicted touchdown point, for viewers (x-MP only logs one), stamped

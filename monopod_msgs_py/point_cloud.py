@@ -4,7 +4,8 @@ The simulator's soil truth (``/monopod/sim/terrain``, ``/monopod/sim/footprints`
 point clouds whose fields are named columns (``x, y, z, depth_m, k_g, mu_s, mu_c``;
 docs/contract.md), so that any ROS tool (RViz, Foxglove, a bag reader) can read them and a
 consumer looks columns up by name, never by position. Packed little-endian float32, dense, one
-row (``height`` 1). Only message packages are imported (no rclpy).
+row (``height`` 1; ``is_dense`` false when a value is NaN). The controller's soil map
+(``/monopod/soil_map``) uses the same packing. Only message packages are imported (no rclpy).
 """
 from __future__ import annotations
 
@@ -36,7 +37,7 @@ def to_cloud(stamp_ns: int, frame_id: str, columns: dict[str, np.ndarray]) -> Po
     for i, name in enumerate(names):
         data[:, i] = columns[name]
     msg = PointCloud2(height=1, width=n, is_bigendian=False, point_step=4 * len(names),
-                      row_step=4 * len(names) * n, is_dense=True)
+                      row_step=4 * len(names) * n, is_dense=bool(np.isfinite(data).all()))
     msg.header.stamp = convert.ns_to_time(stamp_ns)
     msg.header.frame_id = frame_id
     msg.fields = [PointField(name=name, offset=4 * i, datatype=PointField.FLOAT32, count=1)

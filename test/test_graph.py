@@ -210,13 +210,13 @@ def test_contract_check_fails_without_a_driver(tmp_path):
 def test_controller_publishes_the_soil_map_as_headless(lockstep_bags):
     """/monopod/soil_map: one PointCloud2 per footprint with the named fields of the
     contract, the footprints the headless run writes to soil_map.csv (float32)."""
-    from monopod_msgs_py.cloud import cloud_to_columns
+    from monopod_msgs_py.point_cloud import from_cloud
 
     with BagReader(lockstep_bags[0]) as reader:
         clouds = [reader.decode(m) for m in reader.raw_messages([topics.SOIL_MAP.name])]
     assert clouds and all(c.width == 1 for c in clouds)
     assert [f.name for f in clouds[0].fields] == list(topics.SOIL_MAP_FIELDS)
-    points = [cloud_to_columns(c) for c in clouds]
+    points = [from_cloud(c) for c in clouds]
     headless = runner.run(_scenario(LOCKSTEP_DURATION_S)).soil_map
     assert len(points) == len(headless)
     for p, row in zip(points, headless):
