@@ -33,9 +33,11 @@ from rclpy.parameter import Parameter
 
 from monopod_msgs_py import topics as contract
 from monopod_bag import BagError, BagWriter
+from monopod_bag.writer import BagDiskFull
 from monopod_bag.completeness import StampSequence
 from monopod_bag.writer import DEFAULT_CHUNK_DURATION_S, DEFAULT_CHUNK_SIZE
-from monopod_msgs_py.node_main import run_node
+from monopod_msgs_py import files
+from monopod_msgs_py.node_main import run_node, spin
 from monopod_msgs_py.node_params import ParamError, console_main, declare
 from monopod_bag import log_time as bag_time
 
@@ -163,16 +165,29 @@ class BagRecorder(Node):
     def close(self) -> None:
         """Finish the bag (summary, metadata record, metadata.yaml)."""
         self.bag.close()
+        if self.bag.disk_full is not None:
+            self.get_logger().error(f"{self.bag.disk_full}; stopped recording: the bag holds "
+                                    f"every chunk written before the disk filled (`monopod "
+                                    f"bag recover {self.bag.path}` adds its summary)")
+            return
         lost = ", ".join(f"{n} {s.missing}" for n, s in self.sequences.items() if s.missing)
         self.get_logger().info(f"wrote {self.bag.message_count} messages to {self.bag.path}"
                                + (f"; sensor ticks lost: {lost}" if lost else
                                   "; no sensor tick lost"))
 
 
+def _record(node: BagRecorder, executor) -> int:
+    try:
+        return spin(node, executor)
+    except BagDiskFull:
+        return files.EXIT_DISK_FULL        # said by close(), which keeps what fitted
+
+
 def run(args: list[str] | None, overrides: list[Parameter]) -> int:
-    """Run the recorder with ROS arguments ``args`` and parameter ``overrides``; the exit code."""
+    """Run the recorder with ROS arguments ``args`` and parameter ``overrides``; the exit code
+    (:data:`monopod_msgs_py.files.EXIT_DISK_FULL` when the disk filled)."""
     return run_node(lambda: BagRecorder(parameter_overrides=overrides), label="error", args=args,
-                    executor="events", bad_input=(BagError, ParamError),
+                    body=_record, executor="events", bad_input=(BagError, ParamError),
                     close=BagRecorder.close)
 
 

@@ -34,8 +34,8 @@ from mcap.data_stream import RecordBuilder
 from mcap.records import DataEnd, Footer
 from mcap.writer import CompressionType, Writer
 
+from monopod_msgs_py import files, msgdef
 from monopod_msgs_py.topics import QosSpec
-from monopod_msgs_py import msgdef
 
 DEFAULT_CHUNK_SIZE = 32 * 1024
 DEFAULT_CHUNK_DURATION_S = 0.08
@@ -48,6 +48,11 @@ _ZERO_DURATION = {"sec": 0, "nsec": 0}  # rmw "unspecified" = the middleware def
 
 class BagError(Exception):
     """A bag cannot be read or written; ``str()`` is a one-line explanation for the user."""
+
+
+class BagDiskFull(BagError):
+    """The disk filled while writing: the bag holds the chunks written before, as a valid
+    (unclosed) MCAP file; :meth:`BagWriter.close` still tries to finish it."""
 
 
 class BagWriteError(BagError):
@@ -146,17 +151,42 @@ class _KernelSink:
             return
         data = memoryview(b"".join(self._pending) + (b"" if final else self._tail))
         offset = self._end
-        while data:
-            n = os.pwrite(self._fd, data, offset)
-            data, offset = data[n:], offset + n
+        try:
+            while data:
+                n = os.pwrite(self._fd, data, offset)
+                data, offset = data[n:], offset + n
+        except OSError:
+            # A full disk mid-chunk: drop what did not fit and put the provisional end back
+            # after the last whole record, so the file stays a valid MCAP file of every
+            # chunk written before (freeing the space the partial write took).
+            self._pending.clear()
+            self._pending_len = 0
+            self.restore_tail()
+            raise
         self._end += self._pending_len
         self._pending.clear()
         self._pending_len = 0
         if final:
             os.ftruncate(self._fd, self._end)  # drop the last provisional tail
 
+    def restore_tail(self) -> None:
+        """Cut the file back to the last whole record plus the provisional end (best
+        effort: the tail overwrites bytes already allocated)."""
+        try:
+            os.pwrite(self._fd, self._tail, self._end)
+            os.ftruncate(self._fd, self._end + len(self._tail))
+        except OSError:
+            pass
+
     def close(self) -> None:
-        self.commit(final=True)
+        try:
+            self.commit(final=True)
+        finally:
+            os.close(self._fd)
+
+    def abandon(self) -> None:
+        """Close, leaving the records on disk and the provisional end after them."""
+        self.restore_tail()
         os.close(self._fd)
 
 
@@ -290,6 +320,10 @@ class BagWriter:
         self._state = _State()
         self._serialize = None
         self.closed = False
+        self._file_path = self.path / self.relative_path
+        self.disk_full: str | None = None
+        """One line (path, free space) once the disk filled; the bag then keeps every chunk
+        written before and :meth:`close` leaves it a valid MCAP file without summary."""
 
     # -- topics --------------------------------------------------------------------------------
 
@@ -365,7 +399,20 @@ class BagWriter:
                 and builder.num_messages:
             mcap.close_chunk()
         if self._sink.pending:  # a chunk was closed (by size or span): on disk now
+            self._commit()
+
+    def _commit(self) -> None:
+        if self.disk_full is not None:
+            self._sink.pending.clear()
+            raise BagDiskFull(self.disk_full)
+        try:
             self._sink.commit()
+        except OSError as exc:
+            if not files.is_disk_full(exc):
+                raise
+            self.disk_full = (f"{files.disk_full_message(self._file_path)}: the bag keeps "
+                              f"what was written before")
+            raise BagDiskFull(self.disk_full) from None
 
     def flush_stale(self, now_ns: int) -> bool:
         """Write the open chunk if its first message is ``chunk_duration_s`` older than now.
@@ -386,7 +433,7 @@ class BagWriter:
         if self.closed:
             return
         self._mcap.close_chunk()
-        self._sink.commit()
+        self._commit()
 
     def write_message(self, topic: str, msg: Any, log_time_ns: int,
                       publish_time_ns: int | None = None) -> None:
@@ -414,13 +461,27 @@ class BagWriter:
         if self.closed:
             return
         self.closed = True
+        if self.disk_full is not None:
+            # The library's summary would index the chunk that did not fit: keep the file as
+            # it is on disk (every whole chunk, provisional end); `recover` closes it.
+            self._sink.abandon()
+            return
         info = self.metadata()
-        self._mcap.add_metadata("rosbag2", {"serialized_metadata": _dump(info)})
-        self._mcap.finish()
-        self._sink.close()
-        tmp = self.path / "metadata.yaml.tmp"
-        tmp.write_text(_dump({"rosbag2_bagfile_information": info}))
-        os.replace(tmp, self.path / "metadata.yaml")  # never a half-written metadata.yaml
+        try:
+            self._mcap.add_metadata("rosbag2", {"serialized_metadata": _dump(info)})
+            self._mcap.finish()
+            self._sink.close()
+        except OSError as exc:
+            if not files.is_disk_full(exc):
+                raise
+            # No room for the summary: the file keeps its provisional end (a valid MCAP
+            # file of every whole chunk; `monopod bag recover` adds the summary elsewhere).
+            self.disk_full = self.disk_full or files.disk_full_message(self._file_path)
+            return
+        if self.disk_full is not None:
+            return     # the counts would include the messages that did not fit
+        with files.atomic_write(self.path / "metadata.yaml") as f:  # never half-written
+            f.write(_dump({"rosbag2_bagfile_information": info}))
 
     def __enter__(self) -> "BagWriter":
         return self

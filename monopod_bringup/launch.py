@@ -271,7 +271,7 @@ def conclude(graph: Graph, problem: str | None, codes: dict[str, int],
         period = round(1e9 / graph.sensor_rate_hz)
         last = status.get("last_stamp_ns", -1)
         gaps = sensor_gaps(graph.files.bag, period, 0, last if last >= 0 else None)
-    return supervisor.conclude(problem, codes, status, gaps)
+    return supervisor.conclude(problem, codes, status, gaps, graph.files.bag)
 
 
 def launch(sc: scenario_mod.Scenario, out: str | Path, mode: str = "lockstep",

@@ -19,6 +19,7 @@ from monopod_bringup.metrics import stride_table, summarize
 from monopod_bringup.setups import build_plant, controller_setup, open_loop_command
 from monopod_control.controller import Controller
 from monopod_control.params import TargetSchedule
+from monopod_msgs_py.files import atomic_write
 from monopod_msgs_py.samples import SENSOR_FIELDS, StrideCommand
 from monopod_sim import engine
 from monopod_sim.scenario import Scenario
@@ -75,34 +76,46 @@ class RunResult:
     cpu_s: float = 0.0
 
     def write(self, out_dir: str | Path, trajectory_format: str = "npz") -> Path:
-        """Write trajectory (npz or csv), strides.csv, summary.json and scenario.yaml."""
+        """Write trajectory (npz or csv), strides.csv, summary.json and scenario.yaml.
+
+        Each file is complete or absent (:func:`monopod_msgs_py.files.atomic_write`): a full
+        disk raises OSError (``files.is_disk_full``) and leaves no half-written file.
+        """
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
         if trajectory_format == "npz":
-            np.savez_compressed(out / "trajectory.npz", truth=self.truth, sensors=self.sensors,
-                                events=self.events, truth_fields=np.array(engine.TRUTH_FIELDS),
-                                sensor_fields=np.array(SENSOR_FIELDS))
+            with atomic_write(out / "trajectory.npz", "wb") as f:
+                np.savez_compressed(f, truth=self.truth, sensors=self.sensors,
+                                    events=self.events,
+                                    truth_fields=np.array(engine.TRUTH_FIELDS),
+                                    sensor_fields=np.array(SENSOR_FIELDS))
         elif trajectory_format == "csv":
-            np.savetxt(out / "trajectory.csv", self.truth, delimiter=",",
-                       header=",".join(engine.TRUTH_FIELDS), comments="")
+            with atomic_write(out / "trajectory.csv") as f:
+                np.savetxt(f, self.truth, delimiter=",", header=",".join(engine.TRUTH_FIELDS),
+                           comments="")
         else:
             raise ValueError(f"trajectory format must be npz or csv, got {trajectory_format!r}")
         write_csv(out / "strides.csv", self.strides)
-        (out / "summary.json").write_text(json.dumps(self.summary, indent=2) + "\n")
-        (out / "scenario.yaml").write_text(self.scenario.to_yaml())
+        with atomic_write(out / "summary.json") as f:
+            f.write(json.dumps(self.summary, indent=2) + "\n")
+        with atomic_write(out / "scenario.yaml") as f:
+            f.write(self.scenario.to_yaml())
         return out
 
 
 def write_csv(path: Path, rows: list[dict]) -> None:
-    """Rows of dicts with the same keys as CSV (header from the first row)."""
+    """Rows of dicts with the same keys as CSV (header from the first row); complete or
+    absent (:func:`monopod_msgs_py.files.atomic_write`)."""
     if not rows:
-        path.write_text("")
+        with atomic_write(path):
+            pass
         return
     keys = list(rows[0])
     lines = [",".join(keys)]
     lines += [",".join("" if r.get(k) is None else repr(float(r[k])) if isinstance(
         r.get(k), (float, np.floating)) else str(r.get(k)) for k in keys) for r in rows]
-    path.write_text("\n".join(lines) + "\n")
+    with atomic_write(path) as f:
+        f.write("\n".join(lines) + "\n")
 
 
 def as_received(sensors: np.ndarray) -> np.ndarray:

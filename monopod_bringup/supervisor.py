@@ -16,6 +16,8 @@ Exit codes of ``monopod launch`` (also in the README):
 2    bad input (scenario, option, parameter), refused before anything started
 3    a node failed: died, hung, or stopped answering (named on the line)
 4    the bag is incomplete: sensor ticks missing (named per topic)
+5    the disk filled: the recorder stopped (path and free space on the line); the bag keeps
+     every chunk written before (``monopod bag recover`` closes it)
 130  interrupted (Ctrl-C / SIGINT, SIGTERM to ``monopod launch``): the graph was stopped
      (the line says whether every node stopped cleanly, else names those that did not)
 ===  ======================================================================================
@@ -24,8 +26,8 @@ A node stopped by a signal sent to *it* (not to launch) before the scenario's en
 failure (3): the simulator says so in its status file (``interrupted``), any other node by
 exiting while the run goes on.
 
-When several apply, the first in this order wins: interrupted, node failure, bag incomplete,
-robot failure.
+When several apply, the first in this order wins: interrupted, disk full, node failure, bag
+incomplete, robot failure.
 """
 from __future__ import annotations
 
@@ -36,11 +38,14 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Callable
 
+from monopod_msgs_py import files
+
 if TYPE_CHECKING:
     from monopod_bringup.launch import Graph
 
 EXIT_DONE, EXIT_ROBOT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
 EXIT_NODE_FAILED, EXIT_BAG_INCOMPLETE, EXIT_INTERRUPTED = 3, 4, 130
+EXIT_DISK_FULL = files.EXIT_DISK_FULL
 # What the simulator's own exit codes mean (monopod_sim.node).
 SIM_EXIT_RUN_FAILED, SIM_EXIT_PEER_LOST = 1, 3
 
@@ -165,7 +170,7 @@ def interrupted(codes: dict[str, int]) -> Outcome:
 
 
 def conclude(problem: str | None, codes: dict[str, int], status: dict,
-             bag_gaps: dict[str, int] | None) -> Outcome:
+             bag_gaps: dict[str, int] | None, bag: Path | None = None) -> Outcome:
     """The outcome of a run from what the supervisor saw and how each node exited.
 
     Parameters
@@ -178,7 +183,14 @@ def conclude(problem: str | None, codes: dict[str, int], status: dict,
         The simulator's status file (:func:`sim_status`).
     bag_gaps : dict or None
         Sensor ticks missing per topic (None: nothing recorded).
+    bag : Path, optional
+        The bag directory (named when the disk filled).
     """
+    if codes.get("recorder") == EXIT_DISK_FULL:
+        where = files.disk_full_message(bag) if bag is not None else "disk full"
+        return Outcome(EXIT_DISK_FULL, f"{where}: the recorder stopped; the bag keeps every "
+                                       f"chunk written before (`monopod bag recover` closes "
+                                       f"it); stopped the others")
     if problem is not None:
         return Outcome(EXIT_NODE_FAILED, f"node failure: {problem}; stopped the others")
     sim = codes.get("simulator")

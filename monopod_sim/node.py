@@ -425,10 +425,18 @@ class SimulatorNode(Node):
         if not self.status_file:
             return
         import json
-        with open(self.status_file, "w") as f:
-            json.dump({"status": status, "ticks": self._ticks_published,
-                       "last_stamp_ns": self._last_published_ns, "t_s": self.plant.t,
-                       "safe_holds": self.safe_holds, "late_ticks": self.late_ticks}, f)
+
+        from monopod_msgs_py import files
+        try:
+            with files.atomic_write(self.status_file) as f:      # complete or absent
+                json.dump({"status": status, "ticks": self._ticks_published,
+                           "last_stamp_ns": self._last_published_ns, "t_s": self.plant.t,
+                           "safe_holds": self.safe_holds, "late_ticks": self.late_ticks}, f)
+        except OSError as exc:
+            if not files.is_disk_full(exc):
+                raise
+            self.get_logger().error(f"{files.disk_full_message(self.status_file)}: no status "
+                                    f"file written")
 
     def _run_lockstep(self, executor: Executor) -> str:
         done, status = 0, "done"

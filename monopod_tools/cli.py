@@ -58,6 +58,14 @@ def main(argv: list[str] | None = None) -> int:
         except (ScenarioError, UsageError) as exc:
             print(f"monopod {args.command}: {exc}", file=sys.stderr)
             return 2
+        except OSError as exc:
+            from monopod_msgs_py import files
+            if not files.is_disk_full(exc):
+                raise
+            # Outputs are written complete or not at all (files.atomic_write).
+            print(f"monopod {args.command}: {files.disk_full_message(exc.filename or '')}; "
+                  f"nothing half-written left", file=sys.stderr)
+            return files.EXIT_DISK_FULL
     except KeyboardInterrupt:
         print(f"monopod{command}: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED

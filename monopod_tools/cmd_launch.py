@@ -11,7 +11,11 @@ from monopod_bringup.launch import DOMAIN_RANGE, HARDWARE, Graph, launch
 from monopod_msgs_py import topics as contract
 from monopod_sim import scenario as scenario_mod
 from monopod_tools.errors import UsageError
-from monopod_tools.outdir import check_writable
+from monopod_tools.outdir import check_free, check_writable
+
+MIN_BAG_BYTES_PER_S = 80_000
+"""A lower bound of a recorded graph's bag growth (the golden 1 kHz bags take 330 kB per
+simulated second): less free space than this times the duration is refused up front."""
 
 
 def _report(graph: Graph, codes: dict[str, int], record: bool) -> None:
@@ -28,6 +32,8 @@ def _run(args: argparse.Namespace) -> int:
     if args.duration is not None:
         sc = sc.replace(duration_s=args.duration)     # range-checked as in a file
     check_writable(args.out)
+    if not args.no_record:
+        check_free(args.out, int(MIN_BAG_BYTES_PER_S * sc.duration_s * sc.sensors.rate_hz / 1000))
     if args.domain_id is not None and not 0 <= args.domain_id <= 232:
         raise UsageError(f"--domain-id must be in 0..232, got {args.domain_id}")
     record = not args.no_record

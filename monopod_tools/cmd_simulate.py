@@ -7,7 +7,7 @@ from pathlib import Path
 
 from monopod_sim import scenario
 from monopod_tools.errors import UsageError
-from monopod_tools.outdir import check_writable
+from monopod_tools.outdir import check_free, check_writable
 
 
 def _open_loop(text: str) -> tuple[float, float]:
@@ -24,7 +24,22 @@ def _load(args: argparse.Namespace) -> scenario.Scenario:
     if args.duration is not None:
         sc = sc.replace(duration_s=args.duration)     # range-checked as in a file
     check_writable(args.out)
+    check_free(args.out, _min_output_bytes(sc, args))
     return sc
+
+
+def _min_output_bytes(sc: scenario.Scenario, args: argparse.Namespace) -> int:
+    """A lower bound of the bytes the run's trajectory file takes: 4 bytes per float64 in
+    the compressed npz, 12 characters per value in the CSV (both well below what is
+    measured), so a refusal up front is never wrong."""
+    from monopod_msgs_py.samples import N_SENSOR_FIELDS
+    from monopod_sim import engine
+    ticks = int(sc.duration_s * sc.sensors.rate_hz) + 1
+    rows = ticks // max(args.truth_every, 1) + 1
+    if args.format == "csv":
+        return rows * len(engine.TRUTH_FIELDS) * 12
+    sensors = 0 if args.no_sensors else ticks * N_SENSOR_FIELDS
+    return (rows * len(engine.TRUTH_FIELDS) + sensors) * 4
 
 
 def _report(result, out: Path, fmt: str) -> int:

@@ -5,6 +5,7 @@ import os
 import tempfile
 from pathlib import Path
 
+from monopod_msgs_py import files
 from monopod_tools.errors import UsageError
 
 
@@ -35,3 +36,22 @@ def check_writable(path: str | Path, option: str = "--out") -> Path:
     os.close(fd)
     os.unlink(probe)
     return path
+
+
+def check_free(path: str | Path, need_bytes: int, option: str = "--out") -> None:
+    """Refuse an output directory whose file system has less than ``need_bytes`` free.
+
+    ``need_bytes`` is a lower bound of what the command will write, so a refusal is certain
+    to be right; a disk that fills anyway is reported when it happens
+    (:data:`monopod_msgs_py.files.EXIT_DISK_FULL`).
+
+    Raises
+    ------
+    UsageError
+        ``--out /mnt/small: not enough free space: the run writes at least 12.0 MiB, 3.0 MiB
+        free``.
+    """
+    free = files.free_bytes(path)
+    if free is not None and free < need_bytes:
+        raise UsageError(f"{option} {path}: not enough free space: the run writes at least "
+                         f"{files.size_text(need_bytes)}, {files.size_text(free)} free")

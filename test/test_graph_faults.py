@@ -27,7 +27,7 @@ from monopod_bag.completeness import sensor_gaps
 from monopod_bringup import launch, supervisor
 from monopod_bringup.setups import controller_setup
 from monopod_control.params import to_parameters
-from monopod_msgs_py import topics
+from monopod_msgs_py import stop_signals, topics
 from monopod_sim import scenario as scenario_mod
 from processes import SIMULATOR_RUNNING, wait_for_log
 
@@ -190,15 +190,17 @@ def _node_commands(tmp_path: Path) -> dict[str, list[str]]:
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT], ids=["TERM", "INT"])
 @pytest.mark.parametrize("node", ["sim", "control", "record"])
 def test_node_stops_cleanly_on_a_signal_during_start_up(tmp_path, node, sig):
-    # Compiled modules cached first: a signal while the interpreter itself starts and
-    # compiles the module, before its first line runs, is Python's (documented limit).
+    # Compiled modules cached first (the delays are meant to fall into the imports). Started
+    # as launch starts nodes: with the stop signals blocked until the bootstrap's handler is
+    # in place (test_stop_signals.py covers every moment from the first microsecond).
     importlib.import_module({"sim": launch.SIM_MODULE, "control": launch.CONTROL_MODULE,
                              "record": launch.RECORD_MODULE}[node])
     env = launch.graph_env(next(_DOMAINS), tmp_path)
     for delay in (0.3, 1.0, 2.5):
         command = [a.replace("/bag", f"/bag{delay}") for a in _node_commands(tmp_path)[node]]
-        proc = subprocess.Popen(command, env=env, stdout=subprocess.PIPE,
-                                stderr=subprocess.PIPE, text=True)
+        with stop_signals.blocked():
+            proc = subprocess.Popen(command, env=env, stdout=subprocess.PIPE,
+                                    stderr=subprocess.PIPE, text=True)
         time.sleep(delay)
         proc.send_signal(sig)
         out, err = proc.communicate(timeout=60)
