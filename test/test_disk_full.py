@@ -113,3 +113,40 @@ def test_launch_says_the_disk_is_full_and_keeps_a_valid_bag(small_disk):
     assert _leftovers(out) == []
     saved = recover(out / "g" / "bag", out.parent / "saved")
     assert saved.message_count == kept
+
+
+WRITER_FILLS = """
+import sys
+from monopod_bag.writer import BagDiskFull, BagWriter
+from monopod_msgs_py import topics
+bag = BagWriter(sys.argv[1], chunk_size=64 * 1024)
+bag.add_topic(topics.IMU.name, topics.IMU.ros_type, topics.IMU.qos)
+n = 0
+try:
+    while True:
+        bag.write(topics.IMU.name, bytes(range(256)) * 4, n * 1_000_000)
+        n += 1
+except BagDiskFull as exc:
+    print(n, exc)
+bag.close()
+"""
+
+
+def test_bag_writer_keeps_a_valid_file_when_the_disk_fills(small_disk):
+    from mcap.reader import make_reader
+
+    from monopod_bag import recover
+    out, preexec, _ = small_disk
+    proc = subprocess.run([sys.executable, "-c", WRITER_FILLS, str(out / "bag")],
+                          capture_output=True, text=True, timeout=300, preexec_fn=preexec,
+                          env=dict(os.environ, PYTHONPATH=str(REPO)))
+    assert proc.returncode == 0, proc.stderr
+    written, message = proc.stdout.split(" ", 1)
+    assert f"disk full writing {out / 'bag' / 'bag_0.mcap'}" in message
+    with (out / "bag" / "bag_0.mcap").open("rb") as f:
+        kept = sum(1 for _ in make_reader(f).iter_messages())
+    # Every whole chunk before the one that did not fit (64 KiB of 1 KiB messages each).
+    assert 0.9 * int(written) - 64 <= kept <= int(written)
+    assert not (out / "bag" / "metadata.yaml").exists()   # its counts would be wrong
+    saved = recover(out / "bag", out.parent / "saved")
+    assert saved.message_count == kept
