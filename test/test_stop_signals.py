@@ -126,6 +126,7 @@ def _signal_launch(tmp: Path, delay: float, sig: int) -> tuple[int | None, float
     """``monopod launch`` signalled after ``delay``; (exit code, seconds from the signal
     until launch and every node it started are gone, its output, nodes' logs with a
     traceback)."""
+    tmp.mkdir(parents=True)
     log = tmp / "launch.log"
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     with log.open("w") as f:
