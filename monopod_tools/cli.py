@@ -67,6 +67,12 @@ def main(argv: list[str] | None = None) -> int:
                   f"nothing half-written left", file=sys.stderr)
             return files.EXIT_DISK_FULL
     except KeyboardInterrupt:
+        if main_thread:
+            # Stopping: a further signal (or one tripped twice while an import was cut
+            # short) must not raise again on the way out (measured: exit -2, not 130).
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                signal.signal(sig, signal.SIG_IGN)
+            previous = None
         print(f"monopod{command}: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
     finally:

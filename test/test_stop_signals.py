@@ -3,9 +3,9 @@
 * every node, started as ``monopod launch`` starts it, stops with exit code 0, no traceback,
   within :data:`STOP_BOUND_S` of a signal at a random moment of its life (20 moments per
   node, from its first microsecond on: interpreter start-up, imports, rclpy.init, running);
-* ``monopod launch`` signalled at a random moment of its life (its own imports, the nodes'
-  start-up, the run) exits 130 with one line and no traceback, and every node it started is
-  gone within :data:`STOP_BOUND_S` of the signal;
+* ``monopod launch`` signalled at a random moment of its life from its first line on (its own
+  imports, the nodes' start-up, the run) exits 130 with one line and no traceback, and every
+  node it started is gone within :data:`STOP_BOUND_S` of the signal;
 * a node stopped by a signal sent to *it* mid-run is a node failure named on launch's line
   (exit 3), the viz node like any other;
 * the outcome lines (pure): "stopped cleanly" only when every node exited with 0.
@@ -122,6 +122,17 @@ def _alive(pid: int) -> bool:
     return state != "Z"
 
 
+def _catches_sigterm(pid: int) -> bool:
+    """Whether process ``pid`` has a handler for SIGTERM (SigCgt in /proc/<pid>/status)."""
+    try:
+        status = Path(f"/proc/{pid}/status").read_text()
+    except OSError:
+        return False
+    mask = next((int(ln.split()[1], 16) for ln in status.splitlines()
+                 if ln.startswith("SigCgt:")), 0)
+    return bool(mask >> (signal.SIGTERM - 1) & 1)
+
+
 def _signal_launch(tmp: Path, delay: float, sig: int) -> tuple[int | None, float, str, list]:
     """``monopod launch`` signalled after ``delay``; (exit code, seconds from the signal
     until launch and every node it started are gone, its output, nodes' logs with a
@@ -135,6 +146,11 @@ def _signal_launch(tmp: Path, delay: float, sig: int) -> tuple[int | None, float
              "--out", str(tmp / "out"), "--domain-id", str(next(_DOMAINS))],
             stdout=f, stderr=subprocess.STDOUT, env=env)
     children: set[int] = set()
+    # Moment 0 is the CLI's first line (its SIGTERM handler in place): before it, the
+    # interpreter's own start-up (site, .pth files) follows Python's defaults, a window no
+    # program can close for a process a shell starts (README, docs/architecture.md).
+    while not _catches_sigterm(proc.pid) and proc.poll() is None:
+        time.sleep(0.001)
     start = time.monotonic()
     while time.monotonic() - start < delay:
         children |= _descendants(proc.pid)
