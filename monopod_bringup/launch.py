@@ -290,7 +290,7 @@ def conclude(graph: Graph, problem: str | None, codes: dict[str, int],
     if record and problem is None and codes.get("recorder") == 0 and status:
         last = status.get("last_stamp_ns", -1)
         gaps = sensor_gaps(graph.files.bag, period, first, last if last >= 0 else None)
-    return supervisor.conclude(problem, codes, status, gaps)
+    return supervisor.conclude(problem, codes, status, gaps, graph.files.bag)
 
 
 def launch(sc: scenario_mod.Scenario, out: str | Path, mode: str = "lockstep",

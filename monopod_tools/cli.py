@@ -76,7 +76,21 @@ def main(argv: list[str] | None = None) -> int:
         except UnreachableError as exc:
             print(f"monopod {args.command}: {exc}", file=sys.stderr)
             return EXIT_UNREACHABLE
+        except OSError as exc:
+            from monopod_msgs_py import files
+            if not files.is_disk_full(exc):
+                raise
+            # Outputs are written complete or not at all (files.atomic_write).
+            print(f"monopod {args.command}: {files.disk_full_message(exc.filename or '')}; "
+                  f"nothing half-written left", file=sys.stderr)
+            return files.EXIT_DISK_FULL
     except KeyboardInterrupt:
+        if main_thread:
+            # Stopping: a further signal (or one tripped twice while an import was cut
+            # short) must not raise again on the way out (measured: exit -2, not 130).
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                signal.signal(sig, signal.SIG_IGN)
+            previous = None
         print(f"monopod{command}: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
     finally:
