@@ -5,8 +5,11 @@ is the simulator's business). ``monopod launch`` builds a :class:`ControllerSetu
 scenario exactly as the headless runner does (:func:`monopod_bringup.setups.controller_setup`)
 and writes :func:`to_parameters` into a params file; the node rebuilds the identical setup
 with :func:`from_parameters`. Names are the dataclass fields joined by dots
-(``robot.body_mass_kg``, ``controller.xmp.solver.max_iterations``). An optional float that is
-unset (``None``) is stored as NaN, since ROS parameters have no null.
+(``robot.body_mass_kg``, ``controller.xmp.solver.max_iterations``); ``gravity_mps2``,
+``robot.*``, ``sensors.*`` and ``thresholds.*`` are the robot-and-contact section every node
+reads (:mod:`monopod_msgs_py.robot_section`). An optional float that is unset (``None``) is
+stored as NaN, since ROS parameters have no null; derived thresholds are left out. Values are
+checked by the one mechanism of :mod:`monopod_msgs_py.ranges` (``build``: types, then ranges).
 """
 from __future__ import annotations
 
