@@ -122,6 +122,13 @@ def _control_params(tmp_path: Path) -> Path:
     return path
 
 
+def _refused_on_one_line(result: subprocess.CompletedProcess, key: str) -> None:
+    assert result.returncode == 2, result.stderr
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and key in lines[0] and "Traceback" not in result.stderr, \
+        result.stderr
+
+
 SIM_PARAMS = [
     ("seed:=-1", "seed: must be in [0, "),
     ("gravity:=1.0e6", "gravity: must be in (0, 30] m/s^2"),
@@ -152,10 +159,7 @@ CONTROL_PARAMS = [
 @pytest.mark.parametrize("param, key", SIM_PARAMS, ids=[p for p, _ in SIM_PARAMS])
 def test_bad_simulator_parameter(tmp_path, param, key):
     result = _node(tmp_path, launch.SIM_MODULE, "-p", param)
-    assert result.returncode == 2, result.stderr
-    lines = result.stderr.strip().splitlines()
-    assert len(lines) == 1 and key in lines[0] and "Traceback" not in result.stderr, \
-        result.stderr
+    _refused_on_one_line(result, key)
 
 
 @pytest.mark.parametrize("param, key", CONTROL_PARAMS, ids=[p for p, _ in CONTROL_PARAMS])
@@ -163,10 +167,7 @@ def test_bad_controller_parameter(tmp_path, param, key):
     params = _control_params(tmp_path)
     result = _node(tmp_path, launch.CONTROL_MODULE, "--params-file", str(params), "-p",
                    f"{launch.CONTROL_NODE}:{param}")
-    assert result.returncode == 2, result.stderr
-    lines = result.stderr.strip().splitlines()
-    assert len(lines) == 1 and key in lines[0] and "Traceback" not in result.stderr, \
-        result.stderr
+    _refused_on_one_line(result, key)
 
 
 DRIVER_PARAMS = [
@@ -183,10 +184,7 @@ def test_bad_driver_parameter(tmp_path, param, key):
     mars = Path(launch.__file__).parent / "config" / "mars.yaml"
     result = _node(tmp_path, launch.DRIVER_MODULE, "--params-file", str(mars), "-p",
                    f"{launch.DRIVER_NODE}:{param}")
-    assert result.returncode == 2, result.stderr
-    lines = result.stderr.strip().splitlines()
-    assert len(lines) == 1 and key in lines[0] and "Traceback" not in result.stderr, \
-        result.stderr
+    _refused_on_one_line(result, key)
 
 
 @pytest.mark.parametrize("module, node", [(launch.CONTROL_MODULE, launch.CONTROL_NODE),
