@@ -137,6 +137,7 @@ SIM_PARAMS = [
     ("sensors.force_std_N:=.nan", "sensors.force_std_N: must be in [0, 100] N, got nan"),
     ("integrator.max_stance_s:=-1.0", "integrator.max_stance_s: must be > 0 s"),
     ("lockstep_timeout_s:=-1.0", "parameter lockstep_timeout_s"),
+    ("lockstep_timeout_s:=banana", "parameter lockstep_timeout_s: expected a number, got 'banana'"),
 ]
 CONTROL_PARAMS = [
     ("gravity_mps2:=1.0e6", "gravity_mps2: must be in (0, 30] m/s^2"),
