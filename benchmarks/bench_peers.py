@@ -40,6 +40,7 @@ COMMAND = (0.08, -1.0)       # gamma_td [rad], tau_s [N m], every stride
 RATE_HZ = 1000.0
 MUJOCO_DT = (1e-4, 1e-3)     # resolves the stance / the driver's own period
 SPHERE_M = 0.01
+TARGET_DT, TARGET_CLOSED = 1e-3, 5.0   # closed loop >= 5x MuJoCo at its driver's own period
 
 
 def _one_core() -> None:
@@ -148,8 +149,12 @@ def main() -> None:
     ours_closed = _figures("this engine, closed loop (x-MP), crater-mars",
                            *engine_runs(crater, None))
     for dt in MUJOCO_DT:
+        flag = ""
+        if dt == TARGET_DT:
+            flag = ("  OK" if ours_closed / rt[dt] >= TARGET_CLOSED else
+                    f"  closed loop below the {TARGET_CLOSED:.0f}x target")
         print(f"  ratio vs MuJoCo dt = {dt:g}: open loop {ours_open / rt[dt]:6.1f}x, "
-              f"closed loop {ours_closed / rt[dt]:6.1f}x")
+              f"closed loop {ours_closed / rt[dt]:6.1f}x{flag}")
 
 
 if __name__ == "__main__":

@@ -108,7 +108,7 @@ def identify(log: StanceLog, contact: GroundPoint, robot: RobotParams,
     return EquivalentModel(*values, identified=identified)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def identify_kernel(rows, cx, cy, k, b, rest, foot_mass, foot_velocity_td, min_samples):
     """:func:`identify` on the stance rows and the touchdown point ``(cx, cy)``.
 
@@ -124,7 +124,7 @@ def identify_kernel(rows, cx, cy, k, b, rest, foot_mass, foot_velocity_td, min_s
     return k_eq, b_eq, e_leg, e_ground, e_arrest, True
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _stance_integrals(rows, cx, cy, k, b, rest):
     """Least-squares k' and the trapezoid integrals of :func:`identify` in one pass.
 
@@ -223,7 +223,7 @@ class StridePrediction:
     status: int
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def _stance_rates(r, rd, gam, gd, k, b, tau, mass, rest, g):
     """Polar stance dynamics about the contact point (spec 4.2 step 2)."""
     spring = k * (rest - r) - b * rd
@@ -232,7 +232,7 @@ def _stance_rates(r, rd, gam, gd, k, b, tau, mass, rest, g):
     return rd, rdd, gd, gdd
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def _rk4(r, rd, gam, gd, h, k, b, tau, mass, rest, g):
     a1, b1, c1, d1 = _stance_rates(r, rd, gam, gd, k, b, tau, mass, rest, g)
     a2, b2, c2, d2 = _stance_rates(r + 0.5 * h * a1, rd + 0.5 * h * b1, gam + 0.5 * h * c1,
@@ -246,7 +246,7 @@ def _rk4(r, rd, gam, gd, h, k, b, tau, mass, rest, g):
             gam + s * (c1 + 2.0 * c2 + 2.0 * c3 + c4), gd + s * (d1 + 2.0 * d2 + 2.0 * d3 + d4))
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def stride(gamma, tau, com_y, com_vx, com_vy, ground_y, k, b, body_mass, foot_mass, rest, g,
            step, max_stance, min_leg_fraction, liftoff_iterations):
     """One equivalent-model stride, numba kernel of :func:`predict`.

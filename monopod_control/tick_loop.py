@@ -62,12 +62,12 @@ N_RECORD = len(RECORD_FIELDS)
 N_LOG_ROW = N_RECORD + N_POLICY_LOG
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _toward(now, goal, step):
     return now + min(step, max(-step, goal - now))
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def record_decision(cs, stride, t, gamma, tau, has_stance, log):
     """A decided stride: the command in force, its record (``log[:N_RECORD]``), grazes reset."""
     log[0], log[1], log[2], log[3] = stride, t, gamma, tau
@@ -86,7 +86,7 @@ def record_decision(cs, stride, t, gamma, tau, has_stance, log):
     cs[C_CMD_GAMMA], cs[C_CMD_TAU] = gamma, tau
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def decide(cs, cp, ps, pp, stride, t, body, foot, rows, has_stance, log):
     """Decision for ``stride`` at ``t``: targets ramped one bounded step toward the effective
     ones, then the kernel policy (DECIDED) or the facade's (DECIDE_IN_PYTHON)."""
@@ -109,7 +109,7 @@ def decide(cs, cp, ps, pp, stride, t, body, foot, rows, has_stance, log):
     return DECIDED
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _on_touchdown(ticks, est, i, cs):
     """Touchdown tick i: its ground point (eqs 18-19) and the foot velocity before it."""
     if i > 0:
@@ -122,7 +122,7 @@ def _on_touchdown(ticks, est, i, cs):
     cs[C_STANCE_N] = 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _on_liftoff(ticks, est, i, cs, cp, stance, ps, pp, log):
     """Liftoff tick i: a graze re-issues the pending command, a stance is decided on."""
     t = ticks[i, _T]
@@ -148,7 +148,7 @@ def _on_liftoff(ticks, est, i, cs, cp, stance, ps, pp, log):
                   est[i, EST_FOOT_X:EST_FOOT_X + 4], rows, has_stance, log)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def walk(ticks, est, start, cs, cp, stance, ps, pp, log):
     """Ticks ``start...`` with their estimates ``est`` (``(n, 9)``), up to the first command.
 
@@ -182,7 +182,7 @@ def walk(ticks, est, start, cs, cp, stance, ps, pp, log):
     return i, event
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def process(ticks, x, p, aux, k, initial, est, start, cs, cp, stance, ps, pp, log):
     """:func:`walk` on the body-state estimator's output of the batch (computed into ``est``
     on the first call of a batch, ``start == 0``; arguments after ``ticks`` up to

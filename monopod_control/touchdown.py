@@ -67,7 +67,7 @@ def ground_point(x_body: float, y_body: float, leg_length: float,
                                             float(leg_angle)))
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def ground_point_kernel(x_body, y_body, leg_length, leg_angle):
     """:func:`ground_point` as ``(x, y)``."""
     return (x_body + leg_length * math.sin(leg_angle),
@@ -89,7 +89,7 @@ def slope_estimate(previous: GroundPoint | None, last: GroundPoint | None,
     return chord_slope_kernel(previous.x, previous.y, last.x, last.y, min_dx_m, max_slope_rad)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def chord_slope_kernel(x_prev, y_prev, x_last, y_last, min_dx_m, max_slope_rad):
     """:func:`slope_estimate` of two points that exist."""
     dx = x_last - x_prev
@@ -106,7 +106,7 @@ def center_of_mass(body: np.ndarray, foot: np.ndarray, robot: RobotParams) -> np
                                  robot.foot_mass_kg)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def center_of_mass_kernel(body, foot, mass_m, mass_f):
     """:func:`center_of_mass` of two ``(4,)`` arrays and the two masses."""
     out = np.empty(4)
@@ -156,7 +156,7 @@ def predict_touchdown(com: np.ndarray, leg_angle: float, ground: GroundPoint,
     return TouchdownPrediction(x_td, y_td, t_flight, flagged)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def touchdown_kernel(x, y, vx, vy, leg_angle, ground_x, ground_y, slope_rad, leg_length_com,
                      gravity_mps2):
     """:func:`predict_touchdown` as ``(x_td, y_td, flight_time, flagged)``."""
@@ -186,7 +186,7 @@ def apex_from_liftoff(com: np.ndarray, robot: RobotParams,
                        robot.leg_rest_length_m, robot.total_mass_kg, float(gravity_mps2))
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def apex_kernel(com_y, com_vx, com_vy, foot_mass, rest_length, total_mass, gravity_mps2):
     """:func:`apex_from_liftoff` of the CoM's y, vx, vy."""
     vy = max(com_vy, 0.0)
@@ -194,7 +194,7 @@ def apex_kernel(com_y, com_vx, com_vy, foot_mass, rest_length, total_mass, gravi
             com_vx)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def desired_apex_height(clearance_m: float, ground_y: float) -> float:
     """Desired body apex height h_des = dh_cl,des + y_gnd,td^j (eq 24) [m]."""
     return clearance_m + ground_y

@@ -228,7 +228,7 @@ class XmpConfig:
         return min(self.stance_torque_limit_Nm, robot.torque_limit_Nm)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _residual(gamma, tau, h_target, v_target, h_scale, v_scale, par, liftoff_iterations):
     apex, speed, _, _, _, _, _, _, status = stride(
         gamma, tau, par[0], par[1], par[2], par[3], par[4], par[5], par[6], par[7], par[8],
@@ -236,7 +236,7 @@ def _residual(gamma, tau, h_target, v_target, h_scale, v_scale, par, liftoff_ite
     return (apex - h_target) / h_scale, (speed - v_target) / v_scale
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def solve_shooting(gamma0, tau0, gamma_min, gamma_max, tau_max, h_target, v_target, h_scale,
                    v_scale, par, liftoff_iterations, max_iterations, tolerance, fd_gamma,
                    fd_tau, initial_damping, max_damping_increases):
@@ -379,18 +379,18 @@ def initial_state(config: XmpConfig) -> np.ndarray:
     return s
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _clip(value, limit):
     return min(max(value, -limit), limit)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _chord_rho(s):
     """Learnt correlation of successive chord slopes, in [0, 1]."""
     return min(max(s[S_CHORD_COV] / s[S_CHORD_VAR], 0.0), 1.0)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def predicted_chord_slope(s, p):
     """Slope of the coming chord from the current estimate [rad]."""
     if p[P_PERSISTENCE] == 0.0:
@@ -398,7 +398,7 @@ def predicted_chord_slope(s, p):
     return s[S_CHORD_MEAN] + _chord_rho(s) * (s[S_SLOPE] - s[S_CHORD_MEAN])
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _learn_chords(s, p, chord, noise_var):
     """Running statistics of the measured chord slopes (see ``slope_persistence``)."""
     rate = CHORD_LEARNING_RATE
@@ -413,7 +413,7 @@ def _learn_chords(s, p, chord, noise_var):
     s[S_HAS_CHORD_LAST] = 1.0
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _filtered_slope(s, p, points, n_points, fresh):
     """Slope filter (see :class:`XmpConfig`), updated with the newest touchdown point
     (``fresh``: a stance was logged and was not disturbed by a graze)."""
@@ -445,7 +445,7 @@ def _filtered_slope(s, p, points, n_points, fresh):
     return s[S_SLOPE]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _neutral_angle(p, stiffness, speed_mps):
     """Touchdown angle of a symmetric spring-mass stance at this speed [rad]: the leg
     sweeps ``v T_s`` in the half period ``T_s = pi sqrt(M / k')``, half of it ahead."""
@@ -454,7 +454,7 @@ def _neutral_angle(p, stiffness, speed_mps):
     return math.asin(min(max(reach, -0.5), 0.5))
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _limited_model(s, p, k_id, b_id, grazes):
     """The identified k', b' rate-limited (see ``model_max_ratio_step``)."""
     if p[P_RATIO_ON] == 0.0:
@@ -473,7 +473,7 @@ def _limited_model(s, p, k_id, b_id, grazes):
     return s[S_MODEL_K], s[S_MODEL_B]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _stride_params(p, com_y, com_vx, com_vy, ground_y, k_eq, b_eq):
     """Argument pack of the stride kernel after (gamma, tau), see :func:`solve_shooting`."""
     par = np.empty(13)
@@ -484,7 +484,7 @@ def _stride_params(p, com_y, com_vx, com_vy, ground_y, k_eq, b_eq):
     return par
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _update_bias(s, p, fresh, ground_y, k_eq, b_eq, apex_h, apex_v):
     """Bias correction (spec 4.4): the coming apex is the outcome of the previous command."""
     if s[S_HAS_PREV] == 0.0:
@@ -505,7 +505,7 @@ def _update_bias(s, p, fresh, ground_y, k_eq, b_eq, apex_h, apex_v):
     s[S_BIAS_V] = _clip(s[S_BIAS_V] + p[P_BIAS_GAIN] * step_v, p[P_BIAS_LIM_V])
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def decide_kernel(s, p, body, foot, speed_target, clearance_target, points, n_points,
                   initial_ground_x, initial_ground_y, has_stance, rows, foot_velocity_td,
                   grazes, log):

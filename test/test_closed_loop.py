@@ -198,3 +198,58 @@ def test_robustness_campaign_is_complete_and_every_failure_has_a_status(robustne
     # "completed" short of the goal: the table lists every failure
     short = robustness[~_crossed(robustness)]
     assert (short["status"] != "completed").all(), _failures(robustness)
+
+
+class _EstimatorOnly:
+    """The default estimator behind the facade's generic path (update() per batch, then the
+    compiled contact/decision loop) instead of its one compiled call per batch."""
+
+    def __init__(self, estimator) -> None:
+        self._estimator = estimator
+
+    def update(self, ticks: np.ndarray) -> np.ndarray:
+        return self._estimator.update(ticks)
+
+
+@pytest.mark.parametrize("preset", ["crater-mars", "flat-soft"])
+def test_compiled_tick_loop_equals_generic_path_in_any_batching(preset):
+    """The controller's compiled loop over a simulated run, fed by liftoff segments, one tick
+    at a time and in random batches, equals the BodyEstimator.update path to the bit."""
+    from monopod_bringup.setups import build_plant, controller_setup
+    from monopod_control.controller import make_controller
+    from monopod_control.estimator import BodyEstimator
+
+    sc = scenario.load(preset).replace(duration_s=6.0)
+    res = run(sc)
+    setup = controller_setup(sc, build_plant(sc))
+    ticks = np.ascontiguousarray(res.sensors)
+
+    def replay(sizes, generic=False):
+        estimator = None
+        if generic:
+            estimator = _EstimatorOnly(BodyEstimator(setup.robot, setup.gravity_mps2,
+                                                     setup.thresholds, setup.initial,
+                                                     setup.controller.estimator))
+        ctrl = make_controller(setup.controller, setup.robot, setup.gravity_mps2,
+                               setup.thresholds, setup.initial, estimator)
+        commands, start = [ctrl.initial_command()], 0
+        for n in sizes:
+            commands += ctrl.process(ticks[start:start + n])
+            start += n
+        return commands, ctrl.stride_log, ctrl.estimate
+
+    rng = np.random.default_rng(1)
+    sizes = []
+    while sum(sizes) < len(ticks):
+        sizes.append(int(min(rng.integers(1, 700), len(ticks) - sum(sizes))))
+    reference = replay([len(ticks)], generic=True)
+    assert reference[0] == res.commands                  # as the runner's run
+    assert len(res.commands) > 10
+    for result in (replay(sizes), replay([1] * len(ticks)), replay(sizes, generic=True)):
+        assert result[0] == reference[0]
+        assert result[2] == reference[2]
+        assert len(result[1]) == len(reference[1])
+        for a, b in zip(result[1], reference[1]):
+            assert a.keys() == b.keys()
+            for key in a:
+                assert a[key] == b[key] or (a[key] != a[key] and b[key] != b[key]), key
