@@ -149,6 +149,14 @@ def _on_liftoff(ticks, est, i, cs, cp, stance, ps, pp, log):
 
 
 @njit(cache=True, error_model="numpy")
+def _log_stance(ticks, est, first, end, cs, stance):
+    """Stance ticks ``first..end-1`` appended to the stance log."""
+    k = int(cs[C_STANCE_N])
+    _fill_rows(ticks[first:end], est[first:end], stance[k:k + end - first])
+    cs[C_STANCE_N] = k + end - first
+
+
+@njit(cache=True, error_model="numpy")
 def walk(ticks, est, start, cs, cp, stance, ps, pp, log):
     """Ticks ``start...`` with their estimates ``est`` (``(n, 9)``), up to the first command.
 
@@ -158,21 +166,22 @@ def walk(ticks, est, start, cs, cp, stance, ps, pp, log):
     n = ticks.shape[0]
     event = END
     i = start
+    first = start              # first stance tick of this batch not yet in the stance log
     while i < n:
         contact = est[i, EST_CONTACT] > 0.5
         if contact != (cs[C_IN_CONTACT] != 0.0):
             cs[C_IN_CONTACT] = 1.0 if contact else 0.0
             if contact:
                 _on_touchdown(ticks, est, i, cs)
+                first = i
             else:
+                _log_stance(ticks, est, first, i, cs, stance)
                 event = _on_liftoff(ticks, est, i, cs, cp, stance, ps, pp, log)
                 i += 1
                 break
-        if contact:
-            k = int(cs[C_STANCE_N])
-            _fill_rows(ticks[i:i + 1], est[i:i + 1], stance[k:k + 1])
-            cs[C_STANCE_N] = k + 1
         i += 1
+    if event == END and cs[C_IN_CONTACT] != 0.0:
+        _log_stance(ticks, est, first, n, cs, stance)
     if i == n:
         cs[C_LAST_FV_X], cs[C_LAST_FV_Y] = est[n - 1, EST_FOOT_VX], est[n - 1, EST_FOOT_VY]
         cs[C_HAS_ESTIMATE], cs[C_EST_T] = 1.0, ticks[n - 1, _T]
