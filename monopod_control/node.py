@@ -34,18 +34,19 @@ from typing import Any
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import PointStamped, WrenchStamped
+from geometry_msgs.msg import PointStamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from sensor_msgs.msg import Imu, JointState
+from rclpy.serialization import deserialize_message
+from sensor_msgs.msg import JointState
 
 from monopod_control.feasibility import infeasible_targets
 from monopod_control.params import default_parameters, from_parameters
 from monopod_control.tick_stream import Stamped, TickStream
-from monopod_msgs_py import convert, topics
+from monopod_msgs_py import convert, sensor_registry, topics
 from monopod_msgs_py.contact_rule import ContactThresholds
 from monopod_msgs_py.diagnostics import DIAGNOSTICS_PERIOD_S, Level, RateMeter, Status
 from monopod_msgs_py.node_main import run_node
@@ -180,9 +181,10 @@ class ControllerNode(Node):
         rate = self.setup.sensor_rate_hz
         self._period_ns = round(1e9 / rate)
         self._estimate_every = max(1, round(rate / estimate_rate))
-        self._row = np.empty(N_SENSOR_FIELDS)
-        # Messages of ticks not yet complete, by stamp [ns]: [foot_force, joint_states, imu].
+        # Ticks not yet complete, by stamp [ns]: [row, mask of the sensors received]
+        # (bit i = sensor_registry.SENSORS[i]); rows are reused once a tick is done.
         self._pending: dict[int, list] = {}
+        self._spare_rows: list[np.ndarray] = []
         self.ticks = 0
         self.incomplete_ticks = 0
         self.malformed_ticks = 0
@@ -202,10 +204,12 @@ class ControllerNode(Node):
         self._diag_pub = self.create_publisher(
             DiagnosticArray, topics.DIAGNOSTICS.name, topics.DIAGNOSTICS.qos.profile())
         sensor_qos = dataclasses.replace(topics.SENSOR_QOS, depth=SENSOR_QUEUE_DEPTH).profile()
-        self._subs = [self.create_subscription(cls, topic.name, self._sensor_callback(slot),
-                                               sensor_qos)
-                      for slot, (topic, cls) in enumerate(zip(topics.SENSOR_TOPICS,
-                                                              (WrenchStamped, JointState, Imu)))]
+        # Serialized messages, decoded by the registry's fixed layouts (a few us a message
+        # instead of rclpy's message objects); another layout is decoded in full.
+        self._subs = [self.create_subscription(sensor.topic.msg_class(), sensor.topic.name,
+                                               self._sensor_callback(slot), sensor_qos,
+                                               raw=True)
+                      for slot, sensor in enumerate(sensor_registry.SENSORS)]
         self._seen = [0] * len(topics.SENSOR_TOPICS)
         self._last_seen = [time.monotonic()] * len(topics.SENSOR_TOPICS)
         self._silent: frozenset[str] = frozenset()
@@ -281,24 +285,38 @@ class ControllerNode(Node):
 
 # --- sensor ticks ------------------------------------------------------------------
     def _sensor_callback(self, slot: int):
-        def callback(msg: Any) -> None:
+        sensor, decoder = sensor_registry.SENSORS[slot], sensor_registry.DECODERS[slot]
+        cls, bit = sensor.topic.msg_class(), 1 << slot
+        cols = [COL[name] for name in sensor.column_names]
+        pending, spare, whole = self._pending, self._spare_rows, sensor_registry.COMPLETE_MASK
+
+        def callback(data: bytes) -> None:
             self._seen[slot] += 1
-            ns = convert.time_to_ns(msg.header.stamp)
-            parts = self._pending.setdefault(ns, [None, None, None])
-            parts[slot] = msg
-            if None not in parts:
-                self._complete(ns)
+            values = decoder.values(data)
+            if values is None:          # not the fixed layout (another frame id, ...)
+                try:
+                    ns, columns = convert.sensor_values(sensor, deserialize_message(data, cls))
+                except Exception as exc:    # rclpy raises bare Exceptions for malformed CDR
+                    self.malformed_ticks += 1
+                    self.get_logger().error(f"malformed {sensor.topic.name} message: {exc}")
+                    return
+            else:
+                ns, columns = values[0] * 1_000_000_000 + values[1], values[2:]
+            entry = pending.get(ns)
+            if entry is None:
+                entry = pending[ns] = [spare.pop() if spare else np.empty(N_SENSOR_FIELDS), 0]
+            row = entry[0]
+            for col, value in zip(cols, columns):
+                row[col] = value
+            entry[1] |= bit
+            if entry[1] == whole:
+                del pending[ns]
+                self._complete(ns, row)
+                spare.append(row)
         return callback
 
-    def _complete(self, ns: int) -> None:
-        wrench, joints, imu = self._pending.pop(ns)
+    def _complete(self, ns: int, row: np.ndarray) -> None:
         self._rate.add()
-        try:
-            row = convert.msgs_to_tick(wrench, joints, imu, out=self._row)
-        except ValueError as exc:
-            self.malformed_ticks += 1
-            self.get_logger().error(f"malformed sensor tick stamped {ns} ns: {exc}")
-            return
         used_before = self.stream.clock.accepted
         out = self.stream.push(ns, row)
         used = self.stream.clock.accepted != used_before and self.stream.fault is None
@@ -326,8 +344,9 @@ class ControllerNode(Node):
         newest = self.stream.clock.last_ns if self.stream.clock.last_ns is not None else ns
         horizon = newest - PENDING_KEEP_PERIODS * self._period_ns
         for old in [k for k in self._pending if k < horizon]:
-            missing = [t.name for t, m in zip(topics.SENSOR_TOPICS, self._pending.pop(old))
-                       if m is None]
+            _, mask = self._pending.pop(old)
+            missing = [s.topic.name for i, s in enumerate(sensor_registry.SENSORS)
+                       if not mask >> i & 1]
             self.incomplete_ticks += 1
             self.get_logger().warning(f"tick stamped {old} ns dropped: no message on "
                                       f"{', '.join(missing)}")

@@ -206,15 +206,33 @@ class DriverLoop:
         self.in_contact = next_in_contact(was, force_axial_N, self.thresholds.touchdown_N,
                                           self.thresholds.liftoff_N)
         if was and not self.in_contact:          # liftoff: the controller decides now
-            self.decisions += 1
-            if self.awaiting_ns is not None:
-                self.unanswered += 1
-            self.awaiting_ns = stamp_ns
-        elif (self.awaiting_ns is not None and not self.selector.safe
-              and stamp_ns - self.awaiting_ns > self.timeout_ns):
-            self.selector.hold_safe()
-            self.timeouts += 1
+            self.decision(stamp_ns)
+        else:
+            self.expire(stamp_ns)
         gamma_td, tau_s = self.selector.command
         return hip_torque(self.in_contact, gamma_td, tau_s, leg_angle, leg_angle_rate,
                           self.params.kp_Nm_per_rad, self.params.kd_Nms_per_rad,
                           self.torque_limit_Nm)
+
+    def decision(self, stamp_ns: int) -> None:
+        """The tick ``stamp_ns`` is a decision (liftoff) tick: wait for its command.
+
+        :meth:`step` calls it; a driver whose contact rule runs elsewhere (the simulator's
+        compiled engine) calls it for each liftoff tick instead.
+        """
+        self.decisions += 1
+        if self.awaiting_ns is not None:
+            self.unanswered += 1
+        self.awaiting_ns = stamp_ns
+
+    def expire(self, stamp_ns: int) -> bool:
+        """Safe hold if the tick ``stamp_ns`` is more than the timeout after a decision tick
+        still without its command; whether the hold began now. :meth:`step` calls it on every
+        tick that is not a decision tick; a driver whose torque is computed elsewhere calls
+        it before that tick's torque."""
+        if (self.awaiting_ns is not None and not self.selector.safe
+                and stamp_ns - self.awaiting_ns > self.timeout_ns):
+            self.selector.hold_safe()
+            self.timeouts += 1
+            return True
+        return False

@@ -37,7 +37,7 @@ from typing import Any
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import Vector3Stamped, WrenchStamped
+from geometry_msgs.msg import Vector3Stamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock as RosClock, ClockType
@@ -46,12 +46,11 @@ from rclpy.executors import Executor
 from rclpy.node import Node
 from builtin_interfaces.msg import Time
 from rosgraph_msgs.msg import Clock
-from sensor_msgs.msg import Imu, JointState
 from visualization_msgs.msg import MarkerArray
 
-from monopod_msgs_py import convert, topics
+from monopod_msgs_py import convert, sensor_registry, topics
 from monopod_msgs_py.diagnostics import DIAGNOSTICS_PERIOD_S, Level, RateMeter, Status
-from monopod_msgs_py.driver import SAFE_COMMAND, SAFE_STRIDE
+from monopod_msgs_py.driver import SAFE_COMMAND, SAFE_STRIDE, DriverLoop
 from monopod_msgs_py.node_main import EXIT_OK, run_node, running, spin_until
 from monopod_sim import engine, realtime, scenario as scenario_mod
 from monopod_sim.plant import Plant, Segment
@@ -189,15 +188,18 @@ class SimulatorNode(Node):
         self._marker_every = max(1, round(self.rate_hz / marker_rate))
         self._scene = TerrainScene(self.plant.terrain)
         noise = sc.sensors
-        self._imu_cov = convert.ImuCovariance(
+        imu_cov = convert.ImuCovariance(
             accel_variance=(noise.accel_std_mps2 ** 2, 0.0, noise.accel_std_mps2 ** 2),
             gyro_variance=(0.0, noise.gyro_std_radps ** 2, 0.0))
+        # Serialized sensor messages of the registry's fixed layouts (no message objects).
+        self._encoder = sensor_registry.TickEncoder({"imu": imu_cov.layout_constants()})
 
         # Lockstep flow control keeps the simulator close to the controller, not to a
         # recorder: the deeper writer history covers a recorder that falls behind.
         self._pubs = [self.create_publisher(
-            cls, t.name, dataclasses.replace(t.qos, depth=topics.SENSOR_WRITER_DEPTH).profile())
-            for cls, t in zip((WrenchStamped, JointState, Imu), topics.SENSOR_TOPICS)]
+            s.topic.msg_class(), s.topic.name,
+            dataclasses.replace(s.topic.qos, depth=topics.SENSOR_WRITER_DEPTH).profile())
+            for s in sensor_registry.SENSORS]
         # Reliable with a deep history, so that a recorder gets every tick (docs/bags.md).
         self._clock_pub = self.create_publisher(Clock, topics.CLOCK.name, dataclasses.replace(
             topics.CLOCK.qos, depth=topics.SENSOR_WRITER_DEPTH).profile())
@@ -209,26 +211,26 @@ class SimulatorNode(Node):
         # Deep writer history: a recorder that falls behind must not lose markers either.
         self._marker_pub = self.create_publisher(MarkerArray, topics.MARKERS.name, dataclasses.replace(
             topics.MARKERS.qos, depth=VIZ_WRITER_DEPTH).profile())
-        self.create_subscription(JointState, topics.STRIDE_COMMAND.name, self._on_command,
-                                 topics.STRIDE_COMMAND.qos.profile())
+        self.create_subscription(topics.STRIDE_COMMAND.msg_class(), topics.STRIDE_COMMAND.name,
+                                 self._on_command, topics.STRIDE_COMMAND.qos.profile())
         self.create_subscription(Odometry, topics.STATE_ESTIMATE.name, self._on_estimate,
                                  topics.STATE_ESTIMATE.qos.profile())
         self.create_subscription(Time, topics.RECORDER_PROGRESS.name, self._on_recorder,
                                  topics.RECORDER_PROGRESS.qos.profile())
         self._controller_ns = -1       # stamp of the controller's latest state estimate
         self._recorder_ns = -1         # stamp every sensor topic is recorded up to
-        # Commands received, by decision stamp [ns] (lockstep looks its decision tick up).
-        self._commands: dict[int, tuple[float, float]] = {}
-        self._applied_ns = -1          # stamp of the command in force (realtime)
-        self._awaiting_ns: int | None = None   # realtime: decision tick still without command
-        self._holding_safe = False
-        self._stride1: tuple[float, float] | None = None   # matched by stride index
+        # The contract's driver law for the commands (matching, decision ticks, timeout, safe
+        # hold); the engine runs the contact rule and the servo of the same law compiled.
+        self.law = DriverLoop(sc.driver, sc.contact_thresholds, sc.robot.torque_limit_Nm,
+                              self.command_timeout_s)
+        # Stamps of the commands received (lockstep waits for its decision tick's).
+        self._answered: set[int] = set()
+        self._started = False          # stride 1 is in force (the run began)
         self.late_ticks = 0            # realtime: ticks published more than a period late
         self._ticks_published = 0
         self._last_published_ns = -1
         self.safe_holds = 0
         self.commands_received = 0
-        self.late_commands = 0         # arrived after command_timeout_s (realtime)
         self._rate = RateMeter(time.monotonic())
         self._diag_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS.name,
                                                topics.DIAGNOSTICS.qos.profile())
@@ -260,7 +262,7 @@ class SimulatorNode(Node):
                                 f"keys are <section>.<key>, e.g. robot.body_mass_kg)")
         return scenario_mod.from_dict({**fixed, **_nest(leaves)})
 
-    def _on_command(self, msg: JointState) -> None:
+    def _on_command(self, msg: Any) -> None:
         try:
             cmd = convert.msg_to_command(msg)
         except ValueError as exc:
@@ -268,24 +270,19 @@ class SimulatorNode(Node):
             return
         ns = convert.time_to_ns(msg.header.stamp)
         self.commands_received += 1
+        was_safe = self.law.selector.safe
+        applied = self.law.on_command(cmd.stride, ns, cmd.touchdown_angle, cmd.stance_torque,
+                                      round(self.plant.t * 1e9))
         if cmd.stride == SAFE_STRIDE:       # the controller gave up (contract v2)
             self._hold_safe("safe command from the controller")
-            self._awaiting_ns = None
             return
-        if cmd.stride == 1:
-            self._stride1 = (cmd.touchdown_angle, cmd.stance_torque)
-        self._commands[ns] = (cmd.touchdown_angle, cmd.stance_torque)
-        if (self.mode == "realtime" and self._awaiting_ns is not None and ns >= self._awaiting_ns
-                and self.plant.t - self._awaiting_ns / 1e9 > self.command_timeout_s):
-            self.late_commands += 1
-        # Realtime: the newest command applies as soon as it arrives (from the next tick),
-        # but a late one for an older decision does not replace the wait for a newer one.
-        if self.mode == "realtime" and ns >= max(self._applied_ns, self._awaiting_ns or 0):
-            self._applied_ns = ns
-            self._awaiting_ns = None
-            self.plant.set_command(cmd.touchdown_angle, cmd.stance_torque)
-            if self._holding_safe:
-                self._holding_safe = False
+        if self.mode == "lockstep":
+            self._answered.add(ns)
+        # Realtime: a command applies as it arrives (from the next tick); lockstep applies
+        # its decision tick's command at that tick (run()).
+        if self.mode == "realtime" and applied:
+            self.plant.set_command(*self.law.selector.command)
+            if was_safe and self._started:
                 self.get_logger().info(f"stride commands resumed (stride {cmd.stride}) at "
                                        f"t={self.plant.t:.3f} s")
 
@@ -296,8 +293,8 @@ class SimulatorNode(Node):
         self._recorder_ns = max(self._recorder_ns, convert.time_to_ns(msg))
 
     def _hold_safe(self, why: str) -> None:
+        self.law.selector.hold_safe()
         self.plant.set_command(*SAFE_COMMAND)
-        self._holding_safe = True
         self.safe_holds += 1
         self.get_logger().warning(f"{why}; holding the safe command (gamma_td=0, tau_s=0) "
                                   f"from t={self.plant.t:.3f} s")
@@ -309,9 +306,10 @@ class SimulatorNode(Node):
                 self.startup_timeout_s):
             self.get_logger().warning(f"starting with fewer than {self.wait_for_subscribers} "
                                       f"subscribers on the sensor topics")
-        if spin_until(executor, lambda: self._stride1 is not None, self.startup_timeout_s):
-            self.plant.set_command(*self._stride1)
-            self._applied_ns = 0
+        if spin_until(executor, lambda: self.law.selector.stride is not None,
+                      self.startup_timeout_s):
+            self.plant.set_command(*self.law.selector.command)
+            self._started = True
         else:
             self._hold_safe(f"no stride-1 command within {self.startup_timeout_s:g} s of start")
 
@@ -323,9 +321,9 @@ class SimulatorNode(Node):
                    f"{rate:.0f} ticks/s ({self.mode})",
                    {"rate_hz": rate, "nominal_rate_hz": self.rate_hz, "sim_time_s": self.plant.t,
                     "ticks": self.plant.tick + 1, "ticks_late": self.late_ticks}),
-            Status(f"{name}: commands", Level.WARN if self._holding_safe else Level.OK,
-                   "holding the safe command" if self._holding_safe else "in force",
-                   {"received": self.commands_received, "late": self.late_commands,
+            Status(f"{name}: commands", Level.WARN if self.law.selector.safe else Level.OK,
+                   "holding the safe command" if self.law.selector.safe else "in force",
+                   {"received": self.commands_received, "late": self.law.late_commands,
                     "safe_holds": self.safe_holds, "liftoffs": self.plant.stride})]
         self._diag_pub.publish(convert.diagnostics_to_msg(time.time_ns(), statuses))
 
@@ -344,12 +342,14 @@ class SimulatorNode(Node):
         if len(seg.sensors):
             self._ticks_published += len(seg.sensors)
             self._last_published_ns = convert.seconds_to_ns(float(seg.sensors[-1, 0]))
-        for i, row in enumerate(seg.sensors):
-            for pub, msg in zip(self._pubs, convert.tick_to_msgs(
-                    row, (tau[i], spring[i]), self._imu_cov)):
-                pub.publish(msg)
-            t = float(row[0])
-            self._clock_pub.publish(convert.clock_msg(t))
+        encode, pubs, clock = self._encoder.encode, self._pubs, self._clock_pub.publish
+        for i, (row, extras) in enumerate(zip(seg.sensors.tolist(),
+                                              zip(tau.tolist(), spring.tolist()))):
+            t = row[0]
+            ns = convert.seconds_to_ns(t)
+            for pub, data in zip(pubs, encode(row, extras, ns)):
+                pub.publish(data)
+            clock(sensor_registry.time_bytes(ns))
             tick = first_tick + i
             if tick % self._truth_every == 0:
                 x, y, vx, vy = (float(tr[i, TR[k]]) for k in ("x", "y", "vx", "vy"))
@@ -456,9 +456,11 @@ class SimulatorNode(Node):
             executor.spin_once(timeout_sec=0)
             if status == "decision":
                 ns = convert.seconds_to_ns(float(seg.sensors[-1, 0]))
-                if spin_until(executor, lambda: ns in self._commands,
+                self.law.decision(ns)
+                if spin_until(executor, lambda: ns in self._answered,
                               self.lockstep_timeout_s):
-                    self.plant.set_command(*self._commands.pop(ns))
+                    self._answered.discard(ns)
+                    self.plant.set_command(*self.law.selector.command)
                 elif not running():
                     return "interrupted"
                 else:
@@ -474,12 +476,11 @@ class SimulatorNode(Node):
 
     def _run_realtime(self, executor: Executor) -> str:
         period_ns = round(1e9 / self.rate_hz)
-        timeout_ns = convert.seconds_to_ns(self.command_timeout_s)
         self.get_logger().info(f"realtime pacing: {realtime.set_realtime_priority(self.realtime_priority)}")
         with realtime.no_full_collections():
-            return self._realtime_ticks(executor, period_ns, timeout_ns)
+            return self._realtime_ticks(executor, period_ns)
 
-    def _realtime_ticks(self, executor: Executor, period_ns: int, timeout_ns: int) -> str:
+    def _realtime_ticks(self, executor: Executor, period_ns: int) -> str:
         start = time.monotonic_ns()
         for tick in range(self.n_ticks):
             if tick % GC_EVERY_TICKS == 0:
@@ -492,14 +493,16 @@ class SimulatorNode(Node):
             if time.monotonic_ns() - due > period_ns:
                 self.late_ticks += 1
             t_ns = tick * period_ns
-            if (self._awaiting_ns is not None and not self._holding_safe
-                    and t_ns - self._awaiting_ns >= timeout_ns):
+            # The contract's timeout, checked before the engine decides this tick's torque
+            # (the engine's contact rule marks a decision tick only once it has run it).
+            if self.law.expire(t_ns):
                 self._hold_safe(f"no stride command within {self.command_timeout_s:g} s of "
-                                f"sim time after the decision tick t={self._awaiting_ns / 1e9:.3f} s")
+                                f"sim time after the decision tick "
+                                f"t={self.law.awaiting_ns / 1e9:.3f} s")
             seg = self.plant.advance(1)
             self._publish(seg, tick)
             if seg.status == "decision":
-                self._awaiting_ns = convert.seconds_to_ns(float(seg.sensors[-1, 0]))
+                self.law.decision(t_ns)
             elif seg.status != "done":
                 return seg.status
         return "done"

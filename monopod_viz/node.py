@@ -38,7 +38,7 @@ from std_msgs.msg import String
 from tf2_msgs.msg import TFMessage
 from visualization_msgs.msg import MarkerArray
 
-from monopod_msgs_py import contact_rule, convert, topics
+from monopod_msgs_py import contact_rule, convert, sensor_registry, topics
 from monopod_msgs_py.robot import RobotParams
 from monopod_bag import cdr
 from monopod_viz import description, kinematics, markers
@@ -50,6 +50,10 @@ WRITER_DEPTH = 1000
 STARTUP_TIMEOUT_S = 60.0     # the simulator's own wait for its subscribers
 MAX_TOUCHDOWNS = 12          # touchdown points drawn (the latest ones)
 EXIT_OK, EXIT_BAD_PARAMETERS = 0, 2
+# Their values come in registry column order: (force_axial, force_lateral) and (leg_angle,
+# leg_length, leg_angle_rate, leg_length_rate).
+_FORCE = sensor_registry.DECODER_BY_TOPIC[topics.FOOT_FORCE.name]
+_JOINTS = sensor_registry.DECODER_BY_TOPIC[topics.JOINT_STATES.name]
 
 
 class RobotVizNode(Node):
@@ -187,7 +191,13 @@ class RobotVizNode(Node):
 
     def _on_joints(self, data: bytes) -> None:
         self.callbacks += 1
-        ns, angle, length, _, _ = cdr.joint_states(data)
+        # The registry's fixed layout (one struct unpack); any other layout in full.
+        values = _JOINTS.values(data)
+        if values is None:
+            ns, angle, length, _, _ = cdr.joint_states(data)
+        else:
+            sec, nanosec, angle, length, _, _ = values
+            ns = sec * 1_000_000_000 + nanosec
         self._joints = (angle, length)
         self._publish_poses(self._pairer.add_joints(ns, angle, length))
 
@@ -202,7 +212,12 @@ class RobotVizNode(Node):
 
     def _on_force(self, data: bytes) -> None:
         self.callbacks += 1
-        ns, axial, lateral = cdr.wrench(data)
+        values = _FORCE.values(data)
+        if values is None:
+            ns, axial, lateral = cdr.wrench(data)
+        else:
+            sec, nanosec, axial, lateral = values
+            ns = sec * 1_000_000_000 + nanosec
         touching = contact_rule.next_in_contact(self._in_contact, axial,
                                                 self._thresholds.touchdown_N,
                                                 self._thresholds.liftoff_N)

@@ -133,7 +133,10 @@ def test_killed_controller_makes_simulator_hold_safe_command(tmp_path):
                        r"\(gamma_td=0, tau_s=0\) from t=([\d.]+) s", text)
     assert holds, text
     t_decision, t_hold = map(float, holds[-1])
-    assert 0.0 < t_hold - t_decision <= 0.050 + 1e-3      # within 50 ms of sim time
+    # The contract's rule (driver.DriverLoop.expire): the first tick more than 50 ms of sim
+    # time after the decision tick, i.e. 51 ticks at 1 kHz (in whole ticks: the logged
+    # times are rounded to the ms).
+    assert round((t_hold - t_decision) * sc.sensors.rate_hz) == 51
     # From the hold on, the driver's torque is the safe command's: flight servo to gamma=0,
     # none in stance. effort[k+1] is the torque chosen at tick k (held over [k, k+1]).
     rows, effort = _sensor_ticks(files.bag)
