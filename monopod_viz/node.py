@@ -45,7 +45,7 @@ from std_msgs.msg import String
 from tf2_msgs.msg import TFMessage
 from visualization_msgs.msg import MarkerArray
 
-from monopod_msgs_py import contact_rule, convert, topics
+from monopod_msgs_py import contact_rule, convert, sensor_registry, topics
 from monopod_msgs_py.diagnostics import Level, RunClock, Status
 from monopod_msgs_py.node_main import EXIT_OK, run_node, running, spin
 from monopod_msgs_py.node_params import (ParamError, declare, declare_raw,
@@ -62,6 +62,10 @@ BODY_TOPICS = (topics.STATE_ESTIMATE.name, topics.GROUND_TRUTH.name)
 WRITER_DEPTH = 1000
 STARTUP_TIMEOUT_S = 60.0     # the simulator's own wait for its subscribers
 MAX_TOUCHDOWNS = 12          # touchdown points drawn (the latest ones)
+# Their values come in registry column order: (force_axial, force_lateral) and (leg_angle,
+# leg_length, leg_angle_rate, leg_length_rate).
+_FORCE = sensor_registry.DECODER_BY_TOPIC[topics.FOOT_FORCE.name]
+_JOINTS = sensor_registry.DECODER_BY_TOPIC[topics.JOINT_STATES.name]
 
 
 class RobotVizNode(Node):
@@ -221,7 +225,13 @@ class RobotVizNode(Node):
 
     def _on_joints(self, data: bytes) -> None:
         self.callbacks += 1
-        ns, angle, length, _, _ = cdr.joint_states(data)
+        # The registry's fixed layout (one struct unpack); any other layout in full.
+        values = _JOINTS.values(data)
+        if values is None:
+            ns, angle, length, _, _ = cdr.joint_states(data)
+        else:
+            sec, nanosec, angle, length, _, _ = values
+            ns = sec * 1_000_000_000 + nanosec
         if self.run_clock.now_ns() is None:       # the run's first tick
             self._description_pub.publish(String(data=self.urdf))
             self._static_pub.publish(static_tf_message(ns))
@@ -259,7 +269,12 @@ class RobotVizNode(Node):
 
     def _on_force(self, data: bytes) -> None:
         self.callbacks += 1
-        ns, axial, lateral = cdr.wrench(data)
+        values = _FORCE.values(data)
+        if values is None:
+            ns, axial, lateral = cdr.wrench(data)
+        else:
+            sec, nanosec, axial, lateral = values
+            ns = sec * 1_000_000_000 + nanosec
         touching = contact_rule.next_in_contact(self._in_contact, axial,
                                                 self._thresholds.touchdown_N,
                                                 self._thresholds.liftoff_N)
