@@ -45,6 +45,7 @@ VIZ_NODE = "monopod_viz"
 DOMAIN_RANGE = (100, 199)
 STOP_TIMEOUT_S = 15.0
 CONTROL_RT_PRIORITY = 45   # below the simulator's (monopod_sim.realtime.DEFAULT_PRIORITY)
+DRIVER_RT_PRIORITY = 50    # the mock driver: the simulator's (monopod_sim.realtime)
 RECORD_RT_PRIORITY = 40    # below the controller's: in real time nothing waits for it
 STOP_GRACE_S = 1.0
 # The recorder writes a chunk within ~0.1 s of its newest message (stale-chunk flush), so a
@@ -187,7 +188,8 @@ class Graph:
             else node_command(DRIVER_MODULE, "--params-file", str(f.driver_params), "-p",
                               f"wait_for_subscribers:="
                               f"{sensor_subscribers(record, foxglove_port is not None)}",
-                              "-p", f"report_file:={driver_report(f).resolve()}"))
+                              "-p", f"report_file:={driver_report(f).resolve()}",
+                              "-p", f"realtime_priority:={DRIVER_RT_PRIORITY}"))
         for name, cmd in commands.items():
             # Own session: a terminal's Ctrl-C reaches only us, and we stop the nodes in order.
             self.processes[name] = subprocess.Popen(cmd, env=self.env, start_new_session=True,

@@ -7,17 +7,17 @@ is the contract and stays:
 1. **Handshake.** Wait until every sensor topic has ``wait_for_subscribers`` subscribers and
    the stride-1 command has arrived (transient local: it may have been sent before we
    started). Then release the robot: that tick is tick 0, the run's start.
-2. **Tick loop** on the wall clock at ``sensors.rate_hz``, in a thread of its own: ``read``
-   the hardware, stamp the tick (the stamp is the sampling time on the driver's clock; here
+2. **Tick loop** on the wall clock at ``sensors.rate_hz``: ``read`` the hardware, stamp the tick (the stamp is the sampling time on the driver's clock; here
    the epoch clock of the release plus k periods, plus optional injected jitter), run the
    driver law (:class:`monopod_msgs_py.driver.DriverLoop`: contact rule, decision ticks,
    command matching, safe hold), ``write`` the torque, publish the three sensor messages
-   with one stamp. Ticks are due on absolute deadlines, the process runs in SCHED_FIFO
-   where permitted (``realtime_priority``, :mod:`monopod_msgs_py.rt_sched`).
-3. **Commands** are taken by the executor in the main thread (so a slow command callback or
-   diagnostics never delays a tick), dated on arrival with the driver's clock and handed to
-   the tick thread through a queue; they apply from the next tick, matched by stride index;
-   the safe command after ``command_timeout_s`` of tick stamps without one.
+   with one stamp. Ticks are due on absolute deadlines; the process runs in SCHED_FIFO
+   where permitted (``realtime_priority``, :mod:`monopod_msgs_py.rt_sched`), and a loop
+   that falls behind still sleeps a little each tick.
+3. **Commands** are taken straight from the subscription every tick (not by an executor
+   ``spin_once``, ~0.3 ms a call), dated on arrival with the driver's clock; they apply from
+   the next tick, matched by stride index; the safe command after ``command_timeout_s`` of
+   tick stamps without one.
 4. ``/diagnostics`` at 1 Hz: tick rate, late ticks, dropped ticks (injected), commands
    received, late and unanswered, safe holds, command latency.
 
@@ -41,7 +41,6 @@ import json
 import random
 import statistics
 import sys
-import threading
 import time
 from pathlib import Path
 from typing import Any, Callable
@@ -73,11 +72,9 @@ from monopod_msgs_py.sensors import SensorNoise
 NODE_NAME = "monopod_driver"
 EXIT_ROBOT_FAILED = 1
 ACK_TIMEOUT_S = 2.0
+BEHIND_SLEEP_S = 3e-4        # the CPU a late tick leaves to the rest of the graph
+TIMER_SPIN_TICKS = 20        # the executor spun for its timers every so many ticks
 GC_EVERY_TICKS = 100          # young-generation collections (rt_sched.no_full_collections)
-SWITCH_INTERVAL_S = 2e-4
-"""The interpreter's thread switch interval in the driver: how long the tick thread, woken
-for its deadline, waits at most for the executor thread to let go of the GIL (Python's
-default, 5 ms, is five ticks)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -116,7 +113,8 @@ class DriverNode(Node):
         Safe hold after a decision tick [s of tick stamps]; handshake wait [s, wall]; sensor
         subscribers needed before tick 0; run length (0: until Ctrl-C).
     realtime_priority : int
-        SCHED_FIFO priority of the driver process where permitted (0: normal scheduling).
+        SCHED_FIFO priority of the driver process where permitted (0, the default: normal
+        scheduling; ``monopod launch --hardware mock`` sets 50, as for the simulator).
     stamps.origin : str
         ``epoch`` (wall clock at the release) or ``zero``.
     stamps.jitter_s, stamps.drop_probability, stamps.late_probability : float
@@ -155,9 +153,10 @@ class DriverNode(Node):
                                       lambda v: v >= 0, ">= 0")
         self.duration_s = p("duration_s", 0.0, "run length [s] (0: until Ctrl-C)", float,
                             lambda v: v >= 0, ">= 0")
-        self.realtime_priority = p("realtime_priority", DEFAULT_PRIORITY,
-                                   "SCHED_FIFO priority where permitted (0: normal "
-                                   "scheduling)", int, lambda v: 0 <= v <= 99, "in [0, 99]")
+        self.realtime_priority = p("realtime_priority", 0,
+                                   f"SCHED_FIFO priority where permitted (0: normal "
+                                   f"scheduling; monopod launch sets {DEFAULT_PRIORITY})", int,
+                                   lambda v: 0 <= v <= 99, "in [0, 99]")
         self.origin = p("stamps.origin", "epoch", "stamp clock: epoch or zero", str,
                         lambda v: v in ("epoch", "zero"), "(epoch or zero)")
         probability = (lambda v: 0.0 <= v < 1.0, "in [0, 1)")
@@ -200,7 +199,8 @@ class DriverNode(Node):
         self._pubs = [self.create_publisher(
             cls, t.name, dataclasses.replace(t.qos, depth=topics.SENSOR_WRITER_DEPTH).profile())
             for cls, t in zip((WrenchStamped, JointState, Imu), topics.SENSOR_TOPICS)]
-        self.create_subscription(JointState, topics.STRIDE_COMMAND.name, self._on_command,
+        self._command_sub = self.create_subscription(
+            JointState, topics.STRIDE_COMMAND.name, self._on_command,
                                  topics.STRIDE_COMMAND.qos.profile())
         self._diag_pub = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS.name,
                                                topics.DIAGNOSTICS.qos.profile())
@@ -208,8 +208,7 @@ class DriverNode(Node):
                           clock=Clock(clock_type=ClockType.STEADY_TIME))
         self._rate = RateMeter(time.monotonic())
         self._published = self._published_read = 0
-        # Commands from the executor (main thread) to the tick thread: (command, stamp,
-        # arrival on the driver's clock). A deque's append and popleft are atomic.
+        # Commands as they arrived: (command, stamp, arrival on the driver's clock).
         self._inbox: collections.deque = collections.deque()
         self._origin_ns = 0
         self._tick = -1
@@ -238,7 +237,8 @@ class DriverNode(Node):
 
     # --- commands ----------------------------------------------------------------------
     def _on_command(self, msg: JointState) -> None:
-        """Executor thread: decode, date on arrival, hand over to the tick thread."""
+        """Decode and date a command on arrival (the executor's callback, or taken by the
+        tick loop); it applies from the next tick."""
         try:
             cmd = convert.msg_to_command(msg)
         except ValueError as exc:
@@ -248,8 +248,16 @@ class DriverNode(Node):
         self.commands_received += 1
         self._inbox.append((cmd, convert.time_to_ns(msg.header.stamp), self._now_ns()))
 
+    def _poll_commands(self) -> None:
+        """During the run: take the commands that arrived, without the executor's
+        ``spin_once`` (the executor, spun for its timers, may take one too: same handler)."""
+        sub = self._command_sub
+        with sub.handle:
+            while (taken := sub.handle.take_message(sub.msg_type, False)) is not None:
+                self._on_command(taken[0])
+
     def _take_commands(self) -> None:
-        """Tick thread (the main thread before tick 0): apply what arrived, in order."""
+        """Apply what arrived, in order (before a tick, or in the handshake)."""
         while self._inbox:
             cmd, stamp_ns, arrived_ns = self._inbox.popleft()
             if self.law.on_command(cmd.stride, stamp_ns, cmd.touchdown_angle,
@@ -274,9 +282,12 @@ class DriverNode(Node):
     def run(self, executor: Executor) -> int:
         """Handshake, then the tick loop until ``duration_s`` or Ctrl-C; exit code.
 
-        The main thread spins the executor (commands, diagnostics, heartbeat) while a thread
-        of its own runs the ticks: rclpy's executors are not thread-safe across one node, so
-        the tick thread only reads and writes the hardware and publishes.
+        One thread: the tick loop takes the commands straight from the subscription each
+        tick (a few us) and spins the executor only every :data:`TIMER_SPIN_TICKS` ticks, for
+        diagnostics and heartbeat (``spin_once`` costs ~0.3 ms a call on a slow machine).
+        A tick thread beside an executor thread was tried: on the loaded machine it did not
+        help (the ticks themselves, ~1 ms of message building and publishing each, were
+        the limit) and it added the GIL between the two.
         """
         if not spin_until(executor, lambda: min(
                 p.get_subscription_count() for p in self._pubs) >= self.wait_for_subscribers,
@@ -286,23 +297,13 @@ class DriverNode(Node):
             self.get_logger().warning(f"no stride-1 command within {self.startup_timeout_s:g} "
                                       f"s; starting on the safe command")
         self.get_logger().info(f"scheduling: {set_realtime_priority(self.realtime_priority)}")
-        sys.setswitchinterval(SWITCH_INTERVAL_S)
         n_ticks = round(self.duration_s * 1e9 / self.period_ns) + 1 if self.duration_s else None
-        outcome: dict[str, Any] = {}
         with no_full_collections():
             self._start_mono = time.monotonic_ns()
             self._origin_ns = time.time_ns() if self.origin == "epoch" else 0
             self.status = "running"
             self.get_logger().info(f"released: tick 0 stamped {self._origin_ns} ns")
-            ticks = threading.Thread(target=self._tick_thread, args=(n_ticks, outcome),
-                                     name="monopod_driver ticks", daemon=True)
-            ticks.start()
-            while ticks.is_alive():
-                executor.spin_once(timeout_sec=0.05)
-            ticks.join()
-        if "error" in outcome:
-            raise outcome["error"]
-        k, failure = outcome["ticks"], outcome["failure"]
+            k, failure = self._tick_loop(executor, n_ticks)
         for pub in self._pubs:
             pub.wait_for_all_acked(Duration(seconds=ACK_TIMEOUT_S))
         self.status = failure or "done"
@@ -317,30 +318,34 @@ class DriverNode(Node):
         self.get_logger().info(f"finished: {summary}")
         return EXIT_OK
 
-    def _tick_thread(self, n_ticks: int | None, outcome: dict[str, Any]) -> None:
-        """The tick loop (its own thread): ``outcome`` gets the ticks run and the hardware's
-        failure, or the exception that ended it."""
+    def _tick_loop(self, executor: Executor, n_ticks: int | None) -> tuple[int, str | None]:
+        """Ticks on absolute deadlines until ``n_ticks`` (None: until stopped) or the
+        hardware fails; (ticks run, the failure or None)."""
         k, failure = 0, None
-        try:
-            while running() and (n_ticks is None or k < n_ticks):
-                if k % GC_EVERY_TICKS == 0:
-                    gc.collect(0)
-                due = self._start_mono + k * self.period_ns
-                wait_until(due)
-                if time.monotonic_ns() - due > self.period_ns:
-                    self.late_wall_ticks += 1
-                # What arrived up to now applies from this tick, also when catching up after
-                # a stall (each command was dated when it arrived, not when taken here).
-                self._take_commands()
-                self._tick = k
-                self._on_tick(k)
-                failure = self.hardware.failed()
-                if failure:
-                    break
-                k += 1
-        except Exception as exc:     # re-raised by run() in the main thread
-            outcome["error"] = exc
-        outcome.update(ticks=k, failure=failure)
+        while running() and (n_ticks is None or k < n_ticks):
+            if k % GC_EVERY_TICKS == 0:
+                gc.collect(0)
+            if k % TIMER_SPIN_TICKS == 0:
+                executor.spin_once(timeout_sec=0)       # diagnostics, heartbeat
+            due = self._start_mono + k * self.period_ns
+            wait_until(due)
+            if time.monotonic_ns() - due > self.period_ns:
+                self.late_wall_ticks += 1
+                # Behind: catch up, but never flat out. A SCHED_FIFO loop that stops sleeping
+                # keeps the rest of the graph (the controller) off its core; measured on a
+                # loaded machine: 5 of 85 commands in time, the robot fell.
+                time.sleep(BEHIND_SLEEP_S)
+            # Every tick, also when catching up after a stall: a command that waits behind a
+            # burst of ticks would be late in the robot's time.
+            self._poll_commands()
+            self._take_commands()
+            self._tick = k
+            self._on_tick(k)
+            failure = self.hardware.failed()
+            if failure:
+                break
+            k += 1
+        return k, failure
 
     def _on_tick(self, k: int) -> None:
         reading: Reading = self.hardware.read(k * self.period_ns / 1e9)
@@ -378,7 +383,7 @@ class DriverNode(Node):
     # --- diagnostics -------------------------------------------------------------------
     def diagnostics(self) -> list[Status]:
         """This node's health."""
-        # The tick thread only counts; the meter is the executor thread's own.
+        # The tick loop only counts; the meter reads the count.
         published = self._published
         self._rate.add(published - self._published_read)
         self._published_read = published

@@ -28,10 +28,17 @@ SPIN_NS = 150_000
 def set_realtime_priority(priority: int) -> str:
     """Put this process in SCHED_FIFO at ``priority`` (0: leave it alone); what happened.
 
+    Every thread of the process gets ``priority`` (the middleware's receive threads too),
+    except the calling thread, the node's own loop, which gets one less: threads of equal
+    FIFO priority never preempt each other, so a loop that falls behind (and stops
+    sleeping) would otherwise keep its own receive threads off the CPU. Measured on a
+    loaded machine: a driver whose loop used its whole core took 4 of 85 stride commands.
+
     Returns
     -------
     str
-        One phrase for the log: ``SCHED_FIFO priority 50, memory locked``, or why not.
+        One phrase for the log: ``SCHED_FIFO priority 50 (loop 49), memory locked``, or why
+        not.
     """
     if priority <= 0:
         return "normal scheduling (realtime_priority 0)"
@@ -39,6 +46,8 @@ def set_realtime_priority(priority: int) -> str:
         # Every thread of the process: pid 0 is only the calling thread on Linux.
         for tid in map(int, os.listdir("/proc/self/task")):
             os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(priority))
+        loop = max(1, priority - 1)
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(loop))
     except (PermissionError, AttributeError, OSError) as exc:
         return f"normal scheduling (SCHED_FIFO not permitted: {exc})"
     locked = "memory locked"
@@ -48,7 +57,7 @@ def set_realtime_priority(priority: int) -> str:
             locked = f"memory not locked (errno {ctypes.get_errno()})"
     except OSError:
         locked = "memory not locked"
-    return f"SCHED_FIFO priority {priority}, {locked}"
+    return f"SCHED_FIFO priority {priority} (loop {loop}), {locked}"
 
 
 def wait_until(due_ns: int, spin: Callable[[float], None] = time.sleep,

@@ -11,7 +11,6 @@ import json
 import os
 import re
 import subprocess
-import time
 from pathlib import Path
 
 import numpy as np
@@ -46,8 +45,11 @@ def mock_run(tmp_path_factory):
             launch.RECORD_MODULE, "-p", f"output:={tmp / 'bag'}", "-p",
             f'topics:=["{topics.DIAGNOSTICS.name}", "{topics.STRIDE_COMMAND.name}"]'),
             env=env, stdout=logs["recorder"], stderr=subprocess.STDOUT),
+        # SCHED_FIFO as monopod launch runs it beside a real-time driver: on a loaded machine a
+        # normal-priority controller is starved for longer than its sensor queues hold.
         "controller": subprocess.Popen(launch.node_command(
-            launch.CONTROL_MODULE, "--params-file", params), env=env,
+            launch.CONTROL_MODULE, "--params-file", params, "-p",
+            f"realtime_priority:={launch.CONTROL_RT_PRIORITY}"), env=env,
             stdout=logs["controller"], stderr=subprocess.STDOUT),
     }
     # The recorder's subscriptions are up before the run starts (its diagnostics are counted).
