@@ -129,22 +129,67 @@ def test_both_nodes_publish_diagnostics(mock_run):
     assert "late" in statuses["monopod_driver: commands"][-1]
 
 
-def test_launch_on_mock_hardware_records_and_ends(tmp_path):
-    """``monopod launch --hardware mock`` with the recorder: the run ends, and the bag check
-    counts the driver's epoch-stamped ticks from its first one (it once counted from 0)."""
+def test_launch_bag_check_counts_a_drivers_epoch_ticks_from_its_first(tmp_path):
+    """``monopod launch --hardware mock``'s bag check: the driver's ticks carry epoch stamps
+    (~1.8e18 ns); launch counts them from the first tick in the driver's report (it once
+    counted from 0: ~1.8e12 ticks, and launch never ended)."""
+    from monopod_bag import BagWriter
+    from monopod_bringup import supervisor
+    from monopod_msgs_py.samples import N_SENSOR_FIELDS
     from monopod_sim import scenario as scenario_mod
-    sc = scenario_mod.load("crater-mars").replace(duration_s=3.0)
-    graph, codes = launch.launch(sc, tmp_path, record=True, hardware="mock",
-                                 domain_id=next(_DOMAINS))
-    assert codes == {"simulator": 0, "controller": 0, "viz": 0, "recorder": 0}, codes
-    assert graph.outcome.code == 0 and "bag complete" in graph.outcome.message, graph.outcome
-    report = json.loads(launch.driver_report(graph.files).read_text())
-    assert report["origin_ns"] > 1_600_000_000 * 10**9 and report["ticks"] == 3001
-    with BagReader(graph.files.bag) as bag:
-        stamps = sorted(convert.time_to_ns(bag.decode(m).header.stamp)
-                        for m in bag.raw_messages([topics.IMU.name]))
-    assert stamps[0] == report["origin_ns"] and len(stamps) == 3001
-    # launch gives the mock driver the simulator's real-time treatment
-    log = "\n".join(p.read_text() for p in graph.files.log_dir.glob("*.log"))
-    for node in ("monopod_driver", "monopod_control", "monopod_recorder"):
-        assert re.search(rf"\[{node}\]: scheduling: (SCHED_FIFO|normal)", log), node
+    sc = scenario_mod.load("crater-mars").replace(duration_s=1.0)
+    files = launch.write_params(sc, tmp_path, "realtime", record=True)
+    graph = launch.Graph(files, {}, hardware="mock")
+    origin, period, n = 1_797_000_000_123_456_789, 1_000_000, 50
+    files.log_dir.mkdir(parents=True, exist_ok=True)
+    launch.driver_report(files).write_text(json.dumps({"origin_ns": origin, "ticks": n}))
+    with BagWriter(files.bag) as bag:
+        for t in topics.SENSOR_TOPICS:
+            bag.add_topic(t.name, t.ros_type, t.qos)
+        for k in range(n):
+            msgs = convert.tick_to_msgs(np.zeros(N_SENSOR_FIELDS), (0.0, 0.0))
+            for t, msg in zip(topics.SENSOR_TOPICS, msgs):
+                msg.header.stamp = convert.ns_to_time(origin + k * period)
+                if not (t.name == topics.IMU.name and k == n - 1):   # the last IMU lost
+                    bag.write_message(t.name, msg, k + 1, k + 1)
+    codes = {"simulator": 0, "controller": 0, "viz": 0, "recorder": 0}
+    outcome = launch.conclude(graph, None, codes, record=True)
+    assert outcome.code == supervisor.EXIT_BAG_INCOMPLETE, outcome
+    assert outcome.message.endswith(f"{topics.IMU.name} 1"), outcome
+    # the driver's start is the report's, not the bag's: a lost first tick counts too
+    launch.driver_report(files).write_text(json.dumps({"origin_ns": origin - period,
+                                                       "ticks": n + 1}))
+    assert launch.conclude(graph, None, codes, record=True).message.endswith(
+        f"{topics.FOOT_FORCE.name} 1, {topics.IMU.name} 2, {topics.JOINT_STATES.name} 1")
+    # a driver that wrote no report: from the bag's first stamp
+    launch.driver_report(files).unlink()
+    assert launch.conclude(graph, None, codes, record=True).code == supervisor.EXIT_BAG_INCOMPLETE
+
+
+def test_launch_gives_the_mock_driver_real_time_scheduling(tmp_path):
+    """The driver, controller and recorder of ``--hardware mock`` get SCHED_FIFO, as the
+    simulator's graph in ``--mode realtime`` (whether the run keeps up is the benchmark's
+    business: benchmarks/bench_graph.py)."""
+    from monopod_sim import scenario as scenario_mod
+    sc = scenario_mod.load("crater-mars").replace(duration_s=1.0)
+    files = launch.write_params(sc, tmp_path, "realtime", record=True)
+    control = files.control_params.read_text()
+    assert f"realtime_priority: {launch.CONTROL_RT_PRIORITY}" in control
+    graph = launch.Graph(files, {}, hardware="mock", recorder_priority=launch.RECORD_RT_PRIORITY)
+    started = {}
+
+    class Recorded:
+        def __init__(self, cmd, **_):
+            started[cmd[2]] = cmd
+
+    import subprocess as sp
+    real, sp.Popen = sp.Popen, Recorded
+    try:
+        graph.start(record=True)
+    finally:
+        sp.Popen = real
+    driver = " ".join(started[launch.DRIVER_MODULE])
+    assert f"realtime_priority:={launch.DRIVER_RT_PRIORITY}" in driver
+    assert f"report_file:={launch.driver_report(files).resolve()}" in driver
+    assert f"realtime_priority:={launch.RECORD_RT_PRIORITY}" in " ".join(
+        started[launch.RECORD_MODULE])
