@@ -45,6 +45,7 @@ VIZ_MODULE, FOXGLOVE_MODULE = "monopod_viz.node", "monopod_viz.bridge_node"
 DOMAIN_RANGE = (100, 199)
 STOP_TIMEOUT_S = 15.0
 CONTROL_RT_PRIORITY = 45   # below the simulator's (monopod_sim.realtime.DEFAULT_PRIORITY)
+DRIVER_RT_PRIORITY = 50    # the mock driver: the simulator's (monopod_sim.realtime)
 RECORD_RT_PRIORITY = 40    # below the controller's: in real time nothing waits for it
 STOP_GRACE_S = 1.0
 # The recorder writes a chunk within ~0.1 s of its newest message (stale-chunk flush), so a
@@ -193,7 +194,8 @@ class Graph:
                               **({"topics": list(record_topics)} if record_topics else {})},
                  "foxglove": {"port": foxglove_port},
                  "simulator": {"status_file": str(f.sim_status.resolve())}
-                 if self.hardware == "sim" else {"report_file": str(driver_report(f).resolve())}}
+                 if self.hardware == "sim" else {"report_file": str(driver_report(f).resolve()),
+                                                 "realtime_priority": DRIVER_RT_PRIORITY}}
         commands = {}
         for spec in specs:
             args = ["--params-file", str(f.params_file(spec.name))] if spec.uses_params_file \
