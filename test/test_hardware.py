@@ -93,9 +93,14 @@ def test_mock_robot_hops_on_command_with_real_stamps(mock_run):
 
 
 def test_both_nodes_publish_diagnostics(mock_run):
-    _, _, bag = mock_run
+    report, _, bag = mock_run
     with BagReader(bag) as reader:
         arrays = [reader.decode(m) for m in reader.raw_messages([topics.DIAGNOSTICS.name])]
+    # On the driver's (epoch) clock, inside the run: never the wall clock before tick 0 or
+    # after the last tick (+ the 0.5 ms stamp jitter).
+    origin, last = report["origin_ns"], report["origin_ns"] + round(DURATION_S * 1e9)
+    stamps = [a.header.stamp.sec * 10**9 + a.header.stamp.nanosec for a in arrays]
+    assert all(origin - 500_000 <= ns <= last + 500_000 for ns in stamps), (origin, stamps[:3])
     statuses = {}
     for array in arrays:
         for status in array.status:
