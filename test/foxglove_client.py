@@ -11,6 +11,7 @@ from __future__ import annotations
 import json
 import struct
 import time
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 
 from websockets.exceptions import ConnectionClosed
@@ -78,3 +79,28 @@ def collect(url: str, topics: list[str], connect_timeout_s: float, listen_s: flo
             if want and all(len(out.messages.get(t, ())) >= n for t, n in want.items()):
                 break
     return out
+
+
+def free_port() -> int:
+    """A TCP port free on loopback now."""
+    import socket
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@contextmanager
+def headless_server(scenario, hold_s: float = 1.0, join_s: float = 300.0):
+    """Serve a headless run live (``monopod run --foxglove``) in a thread; yields (port, done):
+    ``done["result"]`` is the run's result once the block has ended."""
+    import threading
+    from monopod_viz import headless_live
+    port = free_port()
+    done: dict = {}
+    thread = threading.Thread(target=lambda: done.update(result=headless_live.serve_run(
+        scenario, port=port, speed=1.0, hold_s=hold_s)))
+    thread.start()
+    try:
+        yield port, done
+    finally:
+        thread.join(join_s)

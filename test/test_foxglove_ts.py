@@ -9,10 +9,8 @@ from __future__ import annotations
 
 import json
 import shutil
-import socket
 import subprocess
 import tarfile
-import threading
 from pathlib import Path
 
 import pytest
@@ -20,6 +18,8 @@ import yaml
 
 from monopod_msgs_py import topics
 from monopod_sim import scenario as scenario_mod
+
+from foxglove_client import headless_server
 
 ROOT = Path(__file__).resolve().parents[1]
 TOOL = ROOT / "tools" / "foxglove_check"
@@ -97,27 +97,14 @@ def test_layout_uses_foxglove_config_keys(tool, studio_base):
                                                       str(bad))["problems"]
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 @pytest.mark.timeout(600)
 def test_live_time_follows_sim_time(tool):
     from monopod_viz import headless_live
     sc = scenario_mod.load("crater-mars").replace(duration_s=2.0)
-    port = _free_port()
-    done: dict = {}
-    thread = threading.Thread(target=lambda: done.update(result=headless_live.serve_run(
-        sc, port=port, speed=1.0, hold_s=1.0)))
-    thread.start()
-    try:
+    with headless_server(sc) as (port, _):
         report = _node(tool, "live.mjs", f"ws://127.0.0.1:{port}", "120",
                        topics.DIAGNOSTICS.name, topics.STATE_ESTIMATE.name,
                        topics.TF_STATIC.name, topics.JOINT_STATES.name)
-    finally:
-        thread.join(300)
     times = [int(t) for t in report["times"]]
     assert report["errors"] == 0 and report["monotonic"]
     assert len(times) > 100 and 0 <= min(times) and max(times) <= round(sc.duration_s * 1e9)

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import math
 import os
-import socket
 import threading
 import xml.etree.ElementTree as ET
 from pathlib import Path
@@ -23,7 +22,7 @@ from monopod_bag import log_time as bag_time
 from monopod_viz import description, kinematics
 from monopod_viz.tf_stream import Pose, TfPairer, tf_message, transforms_of
 
-from foxglove_client import collect
+from foxglove_client import collect, free_port, headless_server
 
 TR = {name: i for i, name in enumerate(engine.TRUTH_FIELDS)}
 # Paper Table 2, as printed (not via RobotParams, which the URDF is generated from).
@@ -181,18 +180,12 @@ def test_log_time_readers():
 
 # -- the live graph, its Foxglove server and its bag --------------------------------------
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 @pytest.fixture(scope="module")
 def live(tmp_path_factory):
     """A 3 s lockstep graph with recorder and Foxglove bridge, and what a client saw."""
     sc = scenario_mod.load("crater-mars").replace(duration_s=3.0)
     out = tmp_path_factory.mktemp("viz")
-    port = _free_port()
+    port = free_port()
     done: dict = {}
     thread = threading.Thread(target=lambda: done.update(codes=launch.launch(
         sc, out, "lockstep", record=True, domain_id=_DOMAIN, foxglove_port=port)[1]))
@@ -322,17 +315,10 @@ def test_headless_run_is_served_live_and_unchanged():
     from tf2_msgs.msg import TFMessage
     from monopod_viz import headless_live
     sc = scenario_mod.load("crater-mars").replace(duration_s=1.5)
-    port = _free_port()
-    done: dict = {}
-    thread = threading.Thread(target=lambda: done.update(result=headless_live.serve_run(
-        sc, port=port, speed=1.0, hold_s=1.0)))
-    thread.start()
-    try:
+    with headless_server(sc, join_s=120) as (port, done):
         seen = collect(f"ws://127.0.0.1:{port}", [topics.TF.name, topics.ROBOT_DESCRIPTION.name,
                                                   topics.MARKERS.name], connect_timeout_s=30,
                        listen_s=60)
-    finally:
-        thread.join(120)
     assert [c for c in done["result"].commands] == runner.run(sc).commands
     assert {ch["topic"] for ch in seen.channels.values()} == \
         {t.name for t in headless_live.SERVED}
