@@ -58,16 +58,15 @@ class FoxgloveBridge(Node):
         unknown = [n for n in names if n not in topics.BY_NAME]
         if unknown:
             raise ValueError(f"parameter topics: not contract topics: {', '.join(unknown)}")
-        self.server = LiveServer(port=port, host=host)
+        served = [topics.BY_NAME[name] for name in names]
+        self.server = LiveServer(port=port, host=host, topics=[
+            (t.name, t.ros_type, t.qos.durability == "transient_local") for t in served])
         self._latest = [0]
-        for name in names:
-            topic = topics.BY_NAME[name]
+        for topic in served:
             qos = topic.qos
             if qos.durability != "transient_local":   # latched topics need reliable readers
                 qos = dataclasses.replace(qos, reliability="best_effort")
-            self.server.add_topic(name, topic.ros_type,
-                                  latched=qos.durability == "transient_local")
-            self.create_subscription(topic.msg_class(), name, self._forwarder(topic),
+            self.create_subscription(topic.msg_class(), topic.name, self._forwarder(topic),
                                      qos.profile(), raw=True)
         self.forwarded = 0
         self.get_logger().info(f"Foxglove WebSocket server on ws://{host}:{self.server.port} "

@@ -59,18 +59,26 @@ class LiveServer:
         Interface to bind (default loopback only).
     name : str
         Server name shown by the Foxglove app.
+    topics : list of (str, str, bool), optional
+        Topics to advertise from the start: (topic, ``pkg/msg/Type``, latched). Channels
+        made before the server starts are all in its first advertisement; a channel added
+        while a client was subscribing was seen refused as unknown (foxglove-sdk 0.30), so
+        that topic stayed empty in the viewer.
     """
 
     def __init__(self, port: int = DEFAULT_PORT, host: str = DEFAULT_HOST,
-                 name: str = "monopod") -> None:
+                 name: str = "monopod",
+                 topics: list[tuple[str, str, bool]] | None = None) -> None:
         self._context = foxglove.Context()
         self._listener = _Listener()
-        self._server = foxglove.start_server(
-            name=name, host=host, port=port, capabilities=[Capability.Time],
-            server_listener=self._listener, context=self._context)
         self._channels: dict[str, foxglove.Channel] = {}
         self._latched: dict[str, _Latched | None] = {}
         self._time_ns = -1
+        for topic, ros_type, latched in topics or ():
+            self.add_topic(topic, ros_type, latched)
+        self._server = foxglove.start_server(
+            name=name, host=host, port=port, capabilities=[Capability.Time],
+            server_listener=self._listener, context=self._context)
 
     @property
     def port(self) -> int:

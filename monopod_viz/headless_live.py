@@ -70,8 +70,6 @@ class HeadlessLive:
         self.server = server
         self.sc = scenario
         self.speed = speed
-        for t in SERVED:
-            server.add_topic(t.name, t.ros_type, latched=t.qos.durability == "transient_local")
         rate = scenario.sensors.rate_hz
         self._truth_every = max(1, round(rate / topics.TRUTH_RATE_HZ))
         self._marker_every = max(1, round(rate / topics.MARKER_RATE_HZ))
@@ -211,7 +209,8 @@ def serve_run(scenario, port: int = 8765, speed: float = 1.0, hold_s: float | No
         Keep serving this long after the run ends (None = until Ctrl-C).
     """
     from monopod_bringup.runner import run
-    server = LiveServer(port=port, host=host)
+    server = LiveServer(port=port, host=host, topics=[
+        (t.name, t.ros_type, t.qos.durability == "transient_local") for t in SERVED])
     print(f"Foxglove: open ws://{host}:{server.port} (Open connection -> Foxglove WebSocket)",
           flush=True)
     print(f"headless view: the graph's topics, but {DIFFERENCES} (monopod launch --foxglove "
