@@ -335,5 +335,14 @@ def summarize(result: "RunResult", terrain: Terrain) -> dict:
                                                    "max": float(dist.max()),
                                                    "mean_x": float(pred[:, 0].mean()),
                                                    "mean_y": float(pred[:, 1].mean())}
+    estimate = result.estimate
+    if estimate.shape[0] == truth.shape[0] and estimate.shape[0] > 0:
+        # the controller's body estimate against the truth (columns est_x, est_y first)
+        ex = estimate[:, 0] - truth[:, TR["x"]]
+        ey = estimate[:, 1] - truth[:, TR["y"]]
+        out["estimate_error"] = {"max_abs_x_m": float(np.max(np.abs(ex))),
+                                 "max_abs_height_m": float(np.max(np.abs(ey))),
+                                 "rms_height_m": float(np.sqrt(np.mean(ey * ey))),
+                                 "final_height_m": float(ey[-1])}
     out["infeasible"] = list(result.infeasible)
     return out

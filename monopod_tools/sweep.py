@@ -47,6 +47,7 @@ RESULT_COLUMNS = (
     "status", "g_mps2", "sim_s", "wall_s", "strides", "distance_m", "x_max_m",
     "mean_speed_mps", "work_abs_J", "work_pos_J", "work_net_J", "cot_abs", "cot_pos",
     "energy_balance_residual_J", "max_abs_speed_error_mps", "max_abs_clearance_error_m",
+    "estimate_max_abs_height_error_m",
 )
 WINDOW_COLUMNS = ("crossed", "window_d_m", "window_t_s", "window_work_abs_J",
                   "window_work_pos_J", "window_cot_abs", "window_cot_pos")
@@ -224,6 +225,8 @@ def run_point(scenario: Scenario | dict,
         "energy_balance_residual_J": s["energy_balance_residual_J"],
         "max_abs_speed_error_mps": tracking.get("max_abs_speed_error_mps"),
         "max_abs_clearance_error_m": tracking.get("max_abs_clearance_error_m"),
+        "estimate_max_abs_height_error_m": s.get("estimate_error", {}).get(
+            "max_abs_height_m"),
     }
     if window_m is not None:
         row.update(crossing(result, *window_m))

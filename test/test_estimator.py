@@ -305,6 +305,9 @@ def test_run_outputs_hold_the_controllers_estimate(plant_runs, tmp_path):
     truth_fields = list(data["truth_fields"])
     err = data["estimate"][:, fields.index("est_y")] - data["truth"][:, truth_fields.index("y")]
     assert np.abs(err).max() < 0.02
+    # summary.json and every sweep row carry the run's worst estimate error
+    assert result.summary["estimate_error"]["max_abs_height_m"] == pytest.approx(
+        np.abs(err).max(), rel=1e-12)
     result.write(tmp_path / "csv", trajectory_format="csv")
     header = (tmp_path / "csv" / "trajectory.csv").read_text().split("\n", 1)[0].split(",")
     assert header[-9:] == list(ESTIMATE_FIELDS)
