@@ -46,6 +46,13 @@ class ScenarioError(ValueError):
     """A scenario that cannot be run; the message names the offending key."""
 
 
+def key_name(key: Any, limit: int = 60) -> str:
+    """A key of a file as a message shows it: as written if short and printable, else
+    :func:`_show` (a key with a line break in it must not break the one-line message)."""
+    return key if isinstance(key, str) and key.isprintable() and len(key) <= limit \
+        else _show(key, limit)
+
+
 def _show(value: Any, limit: int = 60) -> str:
     """``repr(value)``, cut to ``limit`` characters: a message stays one short line whatever
     a file holds (a 50 MB string, a list of a million items)."""
@@ -78,6 +85,9 @@ class Scenario:
         try:
             check(self)
             resolve_gravity(self.gravity)
+        except OverflowError:              # resolve_gravity's float() of a 400-digit integer
+            raise ScenarioError("gravity: expected a body name or a number [m/s^2], got an "
+                                "integer too large for a float") from None
         except ValueError as exc:          # RangeError, or an unknown body
             text = str(exc)
             raise ScenarioError(text if len(text) <= 300 else text[:297] + "...") from None
@@ -170,7 +180,7 @@ def build_dataclass(cls: type, data: Any, where: str) -> Any:
     fields = {f.name: f for f in dataclasses.fields(cls)}
     unknown = sorted(set(data) - set(fields), key=str)
     if unknown:
-        raise ScenarioError(f"{where}.{str(unknown[0])[:60]}: unknown key; allowed: "
+        raise ScenarioError(f"{where}.{key_name(unknown[0])}: unknown key; allowed: "
                             + ", ".join(fields))
     kwargs = {k: _coerce(v, str(fields[k].type), f"{where}.{k}") for k, v in data.items()}
     try:
@@ -188,7 +198,7 @@ def from_dict(data: Any) -> Scenario:
     top = {f.name for f in dataclasses.fields(Scenario)}
     unknown = sorted(set(data) - top, key=str)
     if unknown:
-        raise ScenarioError(f"{str(unknown[0])[:60]}: unknown key; allowed: "
+        raise ScenarioError(f"{key_name(unknown[0])}: unknown key; allowed: "
                             f"{', '.join(sorted(top))}")
     sections = {"robot": RobotParams, "contact": ContactModel, "initial": InitialState,
                 "driver": DriverParams, "thresholds": ContactThresholds,

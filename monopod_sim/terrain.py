@@ -240,21 +240,24 @@ def from_csv(path: str | Path, default_soil: Soil, cell_m: float = 0.01) -> Terr
         if not ok.all():
             i = int(np.argmin(ok))
             raise ValueError(f"terrain csv {path}: row {i + 2}, column {name}: must be "
-                             f"{accepted_range.describe()}, got {values[i]!r}")
+                             f"{accepted_range.describe()}, got {float(values[i])!r}")
     if "mu_c" in columns or "mu_s" in columns:
         mu_s = columns.get("mu_s", np.full(rows.shape[0], default_soil.mu_s))
         mu_c = columns.get("mu_c", np.full(rows.shape[0], default_soil.mu_c))
         if np.any(mu_c > mu_s):
             i = int(np.argmax(mu_c > mu_s))
             raise ValueError(f"terrain csv {path}: row {i + 2}: mu_c must be <= mu_s, got "
-                             f"{mu_c[i]!r} > {mu_s[i]!r}")
+                             f"{float(mu_c[i])!r} > {float(mu_s[i])!r}")
     xs, ys = columns["x"], columns["y"]
     steps = np.diff(xs)
     if np.any(steps <= 0):
         i = int(np.argmax(steps <= 0)) + 1
         raise ValueError(f"terrain csv {path}: row {i + 2}: x must increase strictly, got "
-                         f"{xs[i]!r} after {xs[i - 1]!r}")
-    x = _grid(float(xs[0]), float(xs[-1] - xs[0]), cell_m)
+                         f"{float(xs[i])!r} after {float(xs[i - 1])!r}")
+    try:
+        x = _grid(float(xs[0]), float(xs[-1] - xs[0]), cell_m)
+    except ValueError as exc:
+        raise ValueError(f"terrain csv {path}: rows 2-{rows.shape[0] + 1}: {exc}") from None
     soil = {key: (np.interp(x, xs, columns[key]) if key in columns
                   else np.full(x.size, getattr(default_soil, key)))
             for key in SOIL_COLUMNS}

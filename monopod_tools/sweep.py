@@ -151,8 +151,8 @@ def load_spec(path: str | Path) -> SweepSpec:
         raise ScenarioError(f"sweep spec {path}: expected a mapping")
     unknown = sorted(set(data) - {"base", "set", "grid", "window_m", "out"}, key=str)
     if unknown:
-        raise ScenarioError(f"{str(unknown[0])[:60]}: unknown key; allowed: base, set, grid, "
-                            "window_m, out")
+        raise ScenarioError(f"{scenario_mod.key_name(unknown[0])}: unknown key; allowed: "
+                            "base, set, grid, window_m, out")
     if "base" not in data or "grid" not in data:
         raise ScenarioError("sweep spec needs base and grid")
     base_src = str(data["base"])
@@ -160,7 +160,8 @@ def load_spec(path: str | Path) -> SweepSpec:
         base_src = str(path.parent / base_src)
     if not isinstance(data["grid"], dict) or not data["grid"]:
         raise ScenarioError("grid: expected a mapping of dotted paths to values")
-    n_runs = math.prod(_axis_length(str(k), v) for k, v in data["grid"].items())
+    n_runs = math.prod(_axis_length(scenario_mod.key_name(k), v)
+                       for k, v in data["grid"].items())
     if n_runs > MAX_GRID_RUNS:
         raise ScenarioError(f"grid: {n_runs:.3g} runs; at most {MAX_GRID_RUNS} accepted in "
                             "one sweep (split it into several specs)")
@@ -176,7 +177,8 @@ def load_spec(path: str | Path) -> SweepSpec:
                                 f"got {window!r}")
         window = (float(window[0]), float(window[1]))
     spec = SweepSpec(base=scenario_mod.load(base_src), overrides=dict(overrides),
-                     grid={str(k): _axis(str(k), v) for k, v in data["grid"].items()},
+                     grid={str(k): _axis(scenario_mod.key_name(k), v)
+                           for k, v in data["grid"].items()},
                      window_m=window, out=path.parent / str(data.get("out", "results.csv")))
     points(spec)
     return spec
@@ -187,13 +189,14 @@ def with_fields(sc: Scenario, values: dict[str, Any]) -> Scenario:
     data = sc.to_dict()
     for dotted, value in values.items():
         node = data
-        parts = dotted.split(".")
+        parts = str(dotted).split(".")
         for part in parts[:-1]:
             child = node.get(part) if isinstance(node, dict) else None
             if child is None:
                 child = node[part] = {}  # e.g. controller.xmp.*: validated by from_dict
             if not isinstance(child, dict):
-                raise ScenarioError(f"{dotted}: {part} is not a section")
+                raise ScenarioError(f"{scenario_mod.key_name(dotted)}: "
+                                    f"{scenario_mod.key_name(part)} is not a section")
             node = child
         node[parts[-1]] = value
     return scenario_mod.from_dict(data)

@@ -196,8 +196,11 @@ HOSTILE_SCENARIOS = [
     ("duplicate-top", "seed: 1\nseed: 2\n", "line 3: duplicate key 'seed' (first at line 2"),
     ("bad-date", "description: 2001-13-45\n", "'2001-13-45' cannot be read as timestamp"),
     ("huge-int", "seed: " + "9" * 5000 + "\n", "cannot be read as int"),
-    ("huge-float-int", "gravity: 1" + "0" * 400 + "\n", "gravity: expected a number, got an "
-                                                         "integer too large for a float"),
+    ("huge-float-int", "gravity: 1" + "0" * 400 + "\n", "gravity: expected a body name or a "
+                                                         "number [m/s^2], got an integer too "
+                                                         "large for a float"),
+    ("huge-int-field", "robot: {body_mass_kg: 1" + "0" * 400 + "}\n",
+     "robot.body_mass_kg: expected a number, got an integer too large for a float"),
     ("unsorted-commands", "commands: [{t_s: 10.0, speed_mps: 0.3}, {t_s: 1.0, speed_mps: 0.5}]\n",
      "commands[1].t_s: 1 s comes before commands[0].t_s 10 s; list the commands in time order"),
     ("command-after-end", "duration_s: 5.0\ncommands: [{t_s: 6.0, speed_mps: 0.3}]\n",
