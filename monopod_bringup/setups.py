@@ -15,7 +15,7 @@ from monopod_control.feasibility import infeasible_targets
 from monopod_control.params import ControllerSetup
 from monopod_msgs_py.samples import StateEstimate
 from monopod_sim.plant import Plant
-from monopod_sim.scenario import Scenario, ScenarioError, build_dataclass
+from monopod_sim.scenario import Scenario, ScenarioError, build_dataclass, key_name
 
 OPEN_LOOP = "open_loop"
 CONTROLLER_KINDS = (*ALGORITHMS, OPEN_LOOP)
@@ -53,19 +53,19 @@ def controller_config(scenario: Scenario) -> ControllerConfig:
     """
     data = dict(scenario.controller)
     kind = data.pop("kind", "xmp")
-    if kind not in CONTROLLER_KINDS:
-        raise ScenarioError(f"controller.kind: unknown controller {kind!r}; known: "
+    if not isinstance(kind, str) or kind not in CONTROLLER_KINDS:
+        raise ScenarioError(f"controller.kind: unknown controller {key_name(kind)}; known: "
                             + ", ".join(CONTROLLER_KINDS))
     for key in _OPEN_LOOP_KEYS:
         data.pop(key, None)
     sections = {name: data.pop(name, None) for name in _config_sections()}
     targets = {target: data.pop(key) for key, target in _TARGET_KEYS if key in data}
-    if targets:
+    if targets and isinstance(sections["xmp"] or {}, dict):  # else refused just below
         sections["xmp"] = {**(sections["xmp"] or {}), **targets}
     built = {name: build_dataclass(cls, sections[name], f"controller.{name}")
              for name, cls in _config_sections().items()}
     if data:
-        raise ScenarioError(f"controller.{sorted(data)[0]}: unknown key")
+        raise ScenarioError(f"controller.{key_name(sorted(data, key=str)[0])}: unknown key")
     try:
         return ControllerConfig(algorithm=kind if kind != OPEN_LOOP else "xmp", **built)
     except ValueError as exc:

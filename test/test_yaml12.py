@@ -61,3 +61,49 @@ def test_binary_scenario_is_one_line_error(tmp_path):
     with pytest.raises(scenario.ScenarioError, match="invalid YAML") as err:
         scenario.load(path)
     assert "\n" not in str(err.value)
+
+
+# -- bounds ----------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("style", ["flow", "block"])
+def test_depth_bound_is_exact(style):
+    def doc(depth):
+        if style == "flow":
+            return "[" * depth + "1" + "]" * depth
+        return "".join("  " * i + "-\n" for i in range(depth - 1)) + "  " * (depth - 1) + "- 1\n"
+    assert yaml12.load(doc(yaml12.MAX_DEPTH)) is not None
+    with pytest.raises(yaml12.InputError, match="nested deeper than 100 levels"):
+        yaml12.load(doc(yaml12.MAX_DEPTH + 1))
+
+
+def test_aliases_within_the_bound_expand():
+    text = "base: &b {k_g: 4e5, mu_s: 0.7}\nsoils: [*b, *b, *b]\n"
+    assert yaml12.load(text)["soils"] == [{"k_g": 4e5, "mu_s": 0.7}] * 3
+    wide = "a: &a [" + ", ".join(["1"] * 1000) + "]\nb: [" + ", ".join(["*a"] * 99) + "]\n"
+    assert len(yaml12.load(wide)["b"]) == 99            # 99,000 nodes added: accepted
+    with pytest.raises(yaml12.InputError, match="aliases expand the document by 1.01e\\+05"):
+        yaml12.load(wide.replace("*a]", "*a, *a, *a]"))
+
+
+def test_duplicate_key_names_both_lines():
+    with pytest.raises(yaml12.InputError) as err:
+        yaml12.load("a: 1\nb:\n  c: 2\n  d: 3\n  c: 4\n")
+    assert str(err.value) == ("line 5: duplicate key 'c' (first at line 3; a key may appear once "
+                              "per mapping)")
+    assert yaml12.load("a: &a {x: 1}\nb: {<<: *a, x: 2}\n")["b"] == {"x": 2}
+
+
+def test_errors_are_one_line():
+    for text in ["a: [1, 2", "a: b: c", "\t- x", "a: 2001-13-45", "a: &x [*x]", "- a\nb: 1"]:
+        with pytest.raises(yaml12.InputError) as err:
+            yaml12.load(text)
+        assert "\n" not in str(err.value) and str(err.value)
+
+
+def test_size_is_checked_before_reading(tmp_path, monkeypatch):
+    path = tmp_path / "big.yaml"
+    path.write_text("".join(f"a{i}: 1\n" for i in range(100)))
+    assert len(yaml12.load_file(path)) == 100
+    monkeypatch.setattr(yaml12, "MAX_FILE_BYTES", 100)
+    with pytest.raises(yaml12.InputError, match="YAML file is 0.00069 MB; at most 0.0001 MB"):
+        yaml12.load_file(path)
