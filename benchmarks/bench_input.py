@@ -1,5 +1,6 @@
 """Large and hostile input files: how long a valid 50 MB file takes to load, and how fast the
-hostile ones are refused (issue 22). Prints min / median / max of 3 runs each.
+hostile ones are refused (issue 22). Prints wall min / median / max of 3 runs (1 for the
+slow ones) and the CPU time.
 
     python benchmarks/bench_input.py
 """
@@ -20,15 +21,19 @@ from monopod_sim.terrain import from_csv
 
 
 def _time(fn, repeat: int = 3) -> str:
-    times = []
+    """Wall min / median / max and the median CPU time of ``fn`` (a refusal counts as done);
+    on a shared machine the CPU time is the figure that does not depend on the others' load."""
+    wall, cpu = [], []
     for _ in range(repeat):
-        start = time.perf_counter()
+        start, start_cpu = time.perf_counter(), time.process_time()
         try:
             fn()
         except (yaml12.InputError, ValueError):
             pass
-        times.append(time.perf_counter() - start)
-    return (f"{min(times):.3f} / {statistics.median(times):.3f} / {max(times):.3f} s")
+        wall.append(time.perf_counter() - start)
+        cpu.append(time.process_time() - start_cpu)
+    return (f"wall {min(wall):.3f} / {statistics.median(wall):.3f} / {max(wall):.3f} s, "
+            f"CPU {statistics.median(cpu):.3f} s")
 
 
 def main() -> None:

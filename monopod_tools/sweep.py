@@ -77,8 +77,9 @@ class SweepSpec:
 
 MAX_GRID_RUNS = 100_000
 """Most runs one sweep may have (the grid's product, computed before any value is built):
-every point is checked (scenario and terrain built) before the first run, ~10 ms each, and
-100,000 runs of 30 s take ~1 h on two workers. Split a larger campaign into several specs."""
+every point is checked (scenario, terrain and plant built) and kept before the first run,
+6 ms of CPU and 3.7 kB each (measured), so the bound is ~10 min of checks and ~370 MB; its
+runs of 30 s take ~1 h on two workers. Split a larger campaign into several specs."""
 SCHEDULER_TIMEOUT_S = 3.0
 """How long ``--scheduler`` may take to answer before the sweep gives up [s]."""
 _ADDRESS = re.compile(r"^(?:(?:tcp|tls)://)?(\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9][A-Za-z0-9.-]*):"
