@@ -152,6 +152,8 @@ class MockHopper:
                         params.friction, params.friction_damping_Ns_per_m, r.body_mass_kg,
                         r.foot_mass_kg, params.gravity_mps2)
         self.apexes: list[tuple[float, float, float, float]] = []
+        # Compile (or load the cached) step now, not in the first tick of a real-time run.
+        _advance(s.copy(), self._apex_rows.copy(), 1, 1e-6, 0.0, *self._consts)
 
     @property
     def t(self) -> float:
