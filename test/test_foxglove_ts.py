@@ -100,7 +100,9 @@ def test_layout_uses_foxglove_config_keys(tool, studio_base):
 @pytest.mark.timeout(600)
 def test_live_time_follows_sim_time(tool):
     from monopod_viz import headless_live
-    sc = scenario_mod.load("crater-mars").replace(duration_s=2.0)
+    # 4 s of sim time at 1x: the client (node's start-up on a loaded machine) joins in time
+    # to see several diagnostics and estimates.
+    sc = scenario_mod.load("crater-mars").replace(duration_s=4.0)
     with headless_server(sc) as (port, _):
         report = _node(tool, "live.mjs", f"ws://127.0.0.1:{port}", "120",
                        topics.DIAGNOSTICS.name, topics.STATE_ESTIMATE.name,
