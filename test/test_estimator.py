@@ -311,3 +311,23 @@ def test_run_outputs_hold_the_controllers_estimate(plant_runs, tmp_path):
     result.write(tmp_path / "csv", trajectory_format="csv")
     header = (tmp_path / "csv" / "trajectory.csv").read_text().split("\n", 1)[0].split(",")
     assert header[-9:] == list(ESTIMATE_FIELDS)
+
+
+@pytest.mark.parametrize("body", ["earth", "mars", "moon"])
+def test_plant_soft_rough_5deg_height_within_2cm(body):
+    """Soft ±5° ground (the campaign's hardest cell), 20 m: the body height within 2 cm on
+    every body (it drifted 18-44 mm over 17 m before the estimator's slope terms)."""
+    import dataclasses
+
+    from monopod_bringup.runner import run
+    from monopod_sim import scenario
+
+    base = scenario.load("fig4-mars-rough")
+    sc = base.replace(gravity=body, duration_s=RUN_DURATION_S, terrain=dataclasses.replace(
+        base.terrain, soil="soft", seed=0, max_inclination_deg=5.0))
+    result = run(sc)
+    assert result.status == "completed", result.status
+    e = plant_errors(result)
+    print(f"soft rough {body}: x {e['x'] * 1e3:.2f} mm, y {e['y'] * 1e3:.2f} mm")
+    assert e["y"] < 0.02
+    assert e["x"] < 0.02
