@@ -359,9 +359,10 @@ NODE_EXECUTABLES = {"monopod_sim": "monopod_sim.node", "monopod_control": "monop
 def test_node_help_starts_nothing(tmp_path, name):
     """``NODE --help`` (the console script's ``main()``): help, exit 0, no rclpy.init (which
     would write a log file into ROS_LOG_DIR)."""
-    logs = tmp_path / "log"
-    env = launch.graph_env(next(_DOMAINS), logs)
-    logs.mkdir(parents=True, exist_ok=True)
+    env = launch.graph_env(next(_DOMAINS), tmp_path)       # writes its FastDDS profile here
+    logs = tmp_path / "ros-log"
+    logs.mkdir()
+    env["ROS_LOG_DIR"] = str(logs)
     result = subprocess.run(
         [sys.executable, "-c", f"import sys; from {NODE_EXECUTABLES[name]} import main; "
                                "sys.exit(main())", "--help"],
