@@ -348,10 +348,10 @@ def run(scenario: Scenario, open_loop: tuple[float, float] | None = None,
     if open_loop is None:
         setup = controller_setup(scenario, plant)
         if controller is None:
-            tap = EstimateTap(BodyEstimator(setup.robot, setup.gravity_mps2, setup.thresholds,
+            tap = EstimateTap(BodyEstimator(setup.robot, setup.gravity_mps2, setup.contact_thresholds,
                                             setup.initial, setup.controller.estimator))
             ctrl = make_controller(setup.controller, setup.robot, setup.gravity_mps2,
-                                   setup.thresholds, setup.initial, estimator=tap)
+                                   setup.contact_thresholds, setup.initial, estimator=tap)
             mapper = SoilMapper(SoilModel.of_estimator(setup.robot, setup.gravity_mps2,
                                                        setup.controller.estimator),
                                 setup.controller.min_stance_s)
