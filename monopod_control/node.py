@@ -299,7 +299,7 @@ class ControllerNode(Node):
             self.ticks += 1
             self.run_clock.observe(ns)
             est = self.controller.estimate
-            footprint = self._soil.push(self._row, est.x, est.y, est.vx, est.vy,
+            footprint = self._soil.push(row, est.x, est.y, est.vx, est.vy,
                                         est.in_contact)
             if footprint is not None:
                 self._publish_footprint(footprint)
