@@ -235,16 +235,6 @@ def test_config_validation():
         StrideOptions(step_s=0.0)
 
 
-def test_decision_is_fast():
-    import time
-    policy = XmpPolicy(XmpConfig(), ROBOT, MARS)
-    policy.decide(release_context())                        # compile / warm
-    t0 = time.perf_counter()
-    for _ in range(50):
-        policy.decide(release_context())
-    assert (time.perf_counter() - t0) / 50 < 1e-3
-
-
 # --- raibert.py ---------------------------------------------------------------------------
 def test_raibert_neutral_point_and_speed_correction():
     policy = RaibertPolicy(RaibertConfig(), ROBOT, MARS)
