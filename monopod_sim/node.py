@@ -240,6 +240,11 @@ class SimulatorNode(Node):
         self._rate = RateMeter(time.monotonic())
         self.get_logger().info(sc.robot_section.describe())
         self.run_clock = RunClock(origin_ns=0)     # sim time: the run starts at 0
+        # Load the compiled kernels now, while the node is built (a realtime run must not
+        # stall in its first tick): compiling them with a cold cache takes longer than the
+        # supervisor's 10 s between heartbeats, which start once the node is built; before
+        # its first heartbeat a node is given the start-up deadline.
+        Plant(self.plant.params, self.plant.terrain.copy(), sc.initial).advance(1)
 
     # --- set-up ------------------------------------------------------------------------
     def _declare(self, name: str, default: Any, description: str) -> Any:
@@ -373,8 +378,6 @@ class SimulatorNode(Node):
     # --- the run -----------------------------------------------------------------------
     def run(self, executor: Executor) -> int:
         """Simulate the whole scenario; exit code (0 done, 1 the robot failed)."""
-        # Load the compiled kernels before t0 (a realtime run must not stall in its first tick).
-        Plant(self.plant.params, self.plant.terrain.copy(), self.scenario.initial).advance(1)
         self._start(executor)
         wall0 = time.monotonic()
         self.get_logger().info(f"running {self.scenario.name} in {self.mode} mode for "
