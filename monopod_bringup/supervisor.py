@@ -59,11 +59,12 @@ HANG_TIMEOUT_S = 10.0
 """A heartbeat older than this is a hung node. Long, because a node beats only from its
 executor, and a simulator legitimately spends up to ``lockstep_timeout_s`` (2 s) in one wait
 and a loaded machine stalls processes for a second or more."""
-STARTUP_TIMEOUT_S = 90.0
+STARTUP_TIMEOUT_S = 240.0
 """A node whose first heartbeat has not come this long after its start never came up (hung
 while it was built). Above what start-up legitimately takes: the viz node waits up to 60 s
-for the recorder on ``/tf`` before it beats, and the controller compiles its kernels
-(seconds on a cold cache, more on a loaded machine)."""
+for the recorder on ``/tf`` before it beats, and the simulator and the controller compile
+their kernels while they are built: on a cold numba cache (a fresh clone) that took 90 s of
+CPU, 133 s wall on a loaded 2-core machine (2026-12-17); seconds once cached."""
 
 
 @dataclass(frozen=True)
