@@ -273,10 +273,10 @@ def test_compiled_tick_loop_equals_generic_path_in_any_batching(preset):
         estimator = None
         if generic:
             estimator = _EstimatorOnly(BodyEstimator(setup.robot, setup.gravity_mps2,
-                                                     setup.thresholds, setup.initial,
+                                                     setup.contact_thresholds, setup.initial,
                                                      setup.controller.estimator))
         ctrl = make_controller(setup.controller, setup.robot, setup.gravity_mps2,
-                               setup.thresholds, setup.initial, estimator)
+                               setup.contact_thresholds, setup.initial, estimator)
         commands, start = [ctrl.initial_command()], 0
         for n in sizes:
             commands += ctrl.process(ticks[start:start + n])

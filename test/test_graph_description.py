@@ -19,7 +19,10 @@ from monopod_viz.foxglove_live import DEFAULT_PORT
 ROOT = Path(__file__).resolve().parents[1]
 # What only monopod launch knows and passes: its copy of the scenario, its status file, the
 # run's tick rate for the recorder.
-LAUNCH_ONLY = {"scenario", "status_file", "sensor_rate_hz"}
+# What only `monopod launch` knows: the run (scenario, tick rate), its plumbing (status and
+# report files) and the SCHED_FIFO priorities of its --mode realtime / --hardware mock runs
+# (the launch file runs every node at normal scheduling).
+LAUNCH_ONLY = {"scenario", "status_file", "sensor_rate_hz", "report_file", "realtime_priority"}
 
 
 class _Recorder:
@@ -115,7 +118,7 @@ def test_both_launchers_start_the_same_graph(tmp_path, hardware, record, foxglov
     scripts = _console_scripts()
     # the same nodes, in the same order, each run by the same code
     assert [(scripts[n["executable"]], n["name"]) for n in declared] == \
-        [(cmd[2], graph.names[role]) for role, cmd in commands.items()]
+        [(cmd[cmd.index("--ros-args") - 1], graph.names[role]) for role, cmd in commands.items()]
     config = yaml.safe_load((params_files.CONFIG_DIR / f"{body}.yaml").read_text())
     for node, (role, cmd) in zip(declared, commands.items()):
         name = node["name"]

@@ -185,7 +185,7 @@ def test_launch_gives_the_mock_driver_real_time_scheduling(tmp_path):
 
     class Recorded:
         def __init__(self, cmd, **_):
-            started[cmd[2]] = cmd
+            started[cmd[cmd.index("--ros-args") - 1]] = cmd
 
     import subprocess as sp
     real, sp.Popen = sp.Popen, Recorded
