@@ -48,17 +48,6 @@ the contact model (``contact_damping_s_per_m``). Touchdown thus corrects the fli
 stance constraint reveals the CoM velocity, and the filter's position-velocity correlation
 built up over the flight carries that correction back to the position.
 
-On inclined ground (eqs 12-17: the contact acts in the local frame) the soil pushes along the
-surface normal n = (-sin s, cos s) and the foot sinks along -n and slides along the surface.
-The slope s under a stance is the chord from the previous touchdown point to this one (eq
-20's two points, known at the touchdown tick); the sink law takes the normal force
-``-F_x sin s + F_y cos s``, the vertical constraint the normal sink ``cos s`` and the slide
-of the contact point along the surface ``dx tan s`` (dx from the horizontal axis), and the
-horizontal one the sink's share ``sin s`` (at the current sink estimate, so the axes stay
-separate). With the vertical force as normal force and a vertical sink, soft ±5 deg ground
-drifted the height by 18-44 mm over 17 m (30 s) on Earth, Mars and Moon; a uniform 3 deg
-incline by 0.3 (uphill) to 1.9 (downhill) mm per stride.
-
 Limits: absolute height is unobservable (design note 5); what the stance fixes is the vertical
 velocity, so the height makes a random walk of ~0.1-0.2 mm per stride with a small bias
 (< 0.05 mm/stride on the flat presets). The bias is sensitive to ``b``: a 30 % error of it
@@ -105,13 +94,7 @@ N_AXES = 2
 
 # Auxiliary scalars of the estimator state (slots of the aux part of the state buffer).
 (A_INIT, A_T, A_CONTACT, A_FX, A_FY, A_U0, A_UMAX, A_REST) = range(8)
-# The ground's inclination under the stance (chord from the previous touchdown point):
-# previous touchdown point, touchdowns so far, sin and cos of the slope.
-(A_TD_X, A_TD_Y, A_N_TD, A_SIN, A_COS) = range(8, 13)
-A_OUT = 13                    # last output row, N_OUTPUT slots
-# Touchdown points closer than this give no slope (a re-landing in the same footprint).
-MIN_CHORD_M = 0.05
-MAX_SLOPE_TAN = math.tan(math.radians(15.0))
+A_OUT = 8                     # last output row, N_OUTPUT slots
 N_AUX = A_OUT + N_OUTPUT
 
 # Layout of the flat state buffer: x (2, 5) | P (2, 5, 5) | aux.
@@ -391,7 +374,6 @@ def _run(ticks: np.ndarray, X: np.ndarray, P: np.ndarray, aux: np.ndarray, k: np
             aux[A_T] = initial[0]
             aux[A_FX], aux[A_FY] = fx, fy
             aux[A_U0], aux[A_UMAX] = 0.0, 0.0
-            aux[A_SIN], aux[A_COS], aux[A_N_TD] = 0.0, 1.0, 0.0
             aux[A_INIT] = 1.0
 
         was_contact = aux[A_CONTACT] != 0.0
@@ -413,29 +395,10 @@ def _run(ticks: np.ndarray, X: np.ndarray, P: np.ndarray, aux: np.ndarray, k: np
         # lambda = 1; unloading (after the stance's peak of u) keeps a permanent set:
         # d = alpha u + beta (u_max - u), lambda^(-1/n) = 1 - beta / alpha from the
         # estimates. ydot = sink rate = -(foot velocity) = -(w + rf dr_y/dt).
-        if touchdown:
-            # the chord from the previous touchdown point to this one (the foot predicted to
-            # this tick) is the slope under the stance (eq 20's two-point slope)
-            pcx = X[0, S_C] + X[0, S_W] * dt + rf * r_ax[0]
-            pcy = X[1, S_C] + X[1, S_W] * dt - 0.5 * g * dt * dt + rf * r_ax[1]
-            chord = pcx - aux[A_TD_X]
-            if aux[A_N_TD] > 0.0 and chord > MIN_CHORD_M:
-                tan_s = (pcy - aux[A_TD_Y]) / chord
-                tan_s = min(MAX_SLOPE_TAN, max(-MAX_SLOPE_TAN, tan_s))
-                aux[A_COS] = 1.0 / math.sqrt(1.0 + tan_s * tan_s)
-                aux[A_SIN] = tan_s * aux[A_COS]
-            aux[A_TD_X], aux[A_TD_Y] = pcx, pcy
-            aux[A_N_TD] += 1.0
-        sn, cs = aux[A_SIN], aux[A_COS]
-        # the soil pushes along the surface normal n = (-sin, cos) and the foot sinks along
-        # -n: on a 3 deg downhill the vertical force as normal force and a vertical sink
-        # biased the vertical velocity at every stance (height drift 1.9 mm per stride)
-        f_normal = fy * cs - fx * sn
-        f_tangent = fx * cs + fy * sn
-        fn = f_normal if f_normal > 0.0 else 0.0
+        fn = fy if fy > 0.0 else 0.0
         u = 0.0
         if contact:
-            ydot = -(X[1, S_W] + rf * rdot_ax[1]) / cs
+            ydot = -(X[1, S_W] + rf * rdot_ax[1])
             den = 1.0 + k[K_DAMP] * ydot
             u_load = (fn / (den if den > 0.1 else 0.1)) ** k[K_SINK_EXP]
             if touchdown:
@@ -460,7 +423,7 @@ def _run(ticks: np.ndarray, X: np.ndarray, P: np.ndarray, aux: np.ndarray, k: np
         # sticking only where the measured forces say so beyond their noise: at a soft
         # low-g touchdown (2 N of normal force against 0.2 N of noise) a noisy ratio
         # below the cone let one zero-velocity update stop a foot still sliding at 0.5 m/s
-        slipping = abs(f_tangent) > k[K_SLIP_RATIO] * fn - k[K_SLIP_MARGIN]
+        slipping = abs(fx) > k[K_SLIP_RATIO] * fn - k[K_SLIP_MARGIN]
 
         for a in range(N_AXES):
             x = X[a]
@@ -504,29 +467,23 @@ def _run(ticks: np.ndarray, X: np.ndarray, P: np.ndarray, aux: np.ndarray, k: np
                 _update_v(x, Pa, S_W, 1.0, S_V, -1.0, S_W, 0.0, S_W, 0.0, rb * rdot_ax[a],
                           rb * rb * vr_ax[a], ph)
             if contact and not touchdown:
-                # foot = p_c - sink n, sink = alpha (u - u0) + beta (u_max - u), both
-                # coefficients estimated (vertical axis); horizontally the sink's share
-                # sink sin(slope) is taken at the current estimate (the axes stay apart)
+                # foot = p_c - sink: horizontally sink = 0; vertically
+                # sink = alpha (u - u0) + beta (u_max - u), both coefficients estimated
                 r_pos = rf * rf * vq_ax[a]
-                du = u - aux[A_U0]
-                dv = aux[A_UMAX] - u
                 if a == 1:
-                    depth = abs(X[1, S_AL] * du) + abs(X[1, S_BE] * dv)
+                    du = u - aux[A_U0]
+                    dv = aux[A_UMAX] - u
+                    depth = abs(x[S_AL] * du) + abs(x[S_BE] * dv)
                     r_pos += k[K_SINK_VAR] + (k[K_SINK_FRAC] * depth) ** 2
-                    # a foot sliding along the slope by dx also moves by dx tan(slope)
-                    slide = (X[0, S_P] - aux[A_TD_X]) * sn / cs
-                    _update_v(x, Pa, S_P, 1.0, S_C, -1.0, S_AL, -cs * du, S_BE, -cs * dv,
-                            rf * r_ax[a] - slide, r_pos, ph)
+                    _update_v(x, Pa, S_P, 1.0, S_C, -1.0, S_AL, -du, S_BE, -dv,
+                            rf * r_ax[a], r_pos, ph)
                 else:
-                    sink = X[1, S_AL] * du + X[1, S_BE] * dv
                     _update_h(x, Pa, S_P, 1.0, S_C, -1.0, S_P, 0.0, S_P, 0.0,
-                              rf * r_ax[a] - sn * sink, r_pos, ph)
+                              rf * r_ax[a], r_pos, ph)
                 if a == 0 and not slipping:
-                    # foot velocity ((M+m) w - M v_b) / m: along the normal only while it
-                    # sticks, i.e. -tan(slope) times its vertical velocity
-                    vy_foot = (mt * X[1, S_W] - mb * X[1, S_V]) / mf
-                    _update_h(x, Pa, S_W, mt / mf, S_V, -mb / mf, S_W, 0.0, S_W, 0.0,
-                              -sn / cs * vy_foot, k[K_ZUPT_STD], ph)
+                    # foot velocity ((M+m) w - M v_b) / m = 0 while it sticks
+                    _update_h(x, Pa, S_W, mt / mf, S_V, -mb / mf, S_W, 0.0, S_W, 0.0, 0.0,
+                              k[K_ZUPT_STD], ph)
 
         for a in range(N_AXES):
             x = X[a]
