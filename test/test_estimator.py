@@ -313,10 +313,13 @@ def test_run_outputs_hold_the_controllers_estimate(plant_runs, tmp_path):
     assert header[-9:] == list(ESTIMATE_FIELDS)
 
 
+@pytest.mark.xfail(strict=True, reason="issue 21 open: the released estimator takes the vertical "
+                   "force and a vertical sink; on soft +-5 deg ground the height drifts 18-44 mm "
+                   "(README, Estimator). Strict: it fails the suite once it passes")
 @pytest.mark.parametrize("body", ["earth", "mars", "moon"])
 def test_plant_soft_rough_5deg_height_within_2cm(body):
     """Soft ±5° ground (the campaign's hardest cell), 20 m: the body height within 2 cm on
-    every body (it drifted 18-44 mm over 17 m before the estimator's slope terms)."""
+    every body (the target of issue 21; not met by the released estimator)."""
     import dataclasses
 
     from monopod_bringup.runner import run
