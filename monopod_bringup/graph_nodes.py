@@ -84,7 +84,10 @@ def graph_nodes(hardware: str, record: bool, bag: str = "",
     if foxglove:
         nodes.append(NodeSpec("foxglove", "monopod_foxglove", FOXGLOVE_NODE,
                               "monopod_viz.bridge_node", False, sensor_subscriber=True))
+    # Stride 1 waits for the robot's side and the recorder on the command topic: a bag
+    # without it does not replay.
     nodes.append(NodeSpec("controller", "monopod_control", CONTROL_NODE, "monopod_control.node",
+                          True, {"wait_for_command_subscribers": 1 + int(record)},
                           sensor_subscriber=True))
     robot = (NodeSpec("simulator", "monopod_sim", SIM_NODE, "monopod_sim.node", ends_run=True)
              if hardware == "sim" else

@@ -64,6 +64,7 @@ HANDSHAKE_POLL_S = 0.02
 RATE_HZ = Range(0.0, 1e5, lo_open=True, unit="Hz")
 TIMEOUT_S = Range(0.0, 3600.0, lo_open=True, unit="s")
 PRIORITY = Range(0, 99)
+SUBSCRIBERS = Range(0, 64)
 # Pending ticks older than the newest accepted one by this many periods can never be used.
 PENDING_KEEP_PERIODS = 50
 
@@ -129,6 +130,11 @@ class ControllerNode(Node):
         Wall time without messages on a sensor topic after which the node warns, naming it.
     executor : str
         ``events`` (default) or ``single_threaded``; read by :func:`main`.
+    wait_for_command_subscribers : int
+        Stride 1 goes out once the command topic has this many subscribers as well (default
+        1, the driver; ``monopod launch`` adds its recorder): a transient-local sample is
+        not reliably delivered to a reader that matches after it was written (Fast DDS),
+        and a bag without stride 1 does not replay.
     """
 
     def __init__(self, **kwargs: Any) -> None:
@@ -144,6 +150,9 @@ class ControllerNode(Node):
         sensor_timeout = declare_raw(self, "sensor_timeout_s", 2.0,
                                      "warn when a sensor topic is silent this long [s, wall]")
         declare_raw(self, "executor", "events", "executor: events or single_threaded")
+        command_subscribers = declare_raw(
+            self, "wait_for_command_subscribers", 1,
+            "subscribers the command topic needs before stride 1 goes out")
         priority = declare_raw(self, "realtime_priority", 0,
                                "SCHED_FIFO priority where permitted (0 = normal scheduling;"
                                " monopod launch sets it in realtime mode)")
@@ -160,6 +169,8 @@ class ControllerNode(Node):
         estimate_rate = checked("estimate_rate_hz", estimate_rate, float, RATE_HZ)
         self.sensor_timeout_s = checked("sensor_timeout_s", sensor_timeout, float, TIMEOUT_S)
         priority = checked("realtime_priority", priority, int, PRIORITY)
+        self.wait_for_command_subscribers = checked(
+            "wait_for_command_subscribers", command_subscribers, int, SUBSCRIBERS)
         rule = self.setup.contact_thresholds
         values = {**raw, "thresholds.touchdown_N": rule.touchdown_N,
                   "thresholds.liftoff_N": rule.liftoff_N}
@@ -228,7 +239,8 @@ class ControllerNode(Node):
             f"controller {self.setup.controller.algorithm} ready (contract "
             f"{topics.CONTRACT_VERSION}): speed target {self.controller.targets.speed_mps} "
             f"m/s, clearance {self.controller.targets.clearance_m} m, ticks at {rate:g} Hz; "
-            f"stride 1 goes out once every sensor topic has a publisher")
+            f"stride 1 goes out once every sensor topic has a publisher and the command "
+            f"topic {self.wait_for_command_subscribers} subscribers")
         self._try_start()
 
     # --- parameters --------------------------------------------------------------------
@@ -248,10 +260,11 @@ class ControllerNode(Node):
 
     # --- start-up handshake --------------------------------------------------------------
     def _try_start(self) -> None:
-        """Send stride 1 once this node's sensor subscriptions have matched a publisher each:
-        the driver starts the run (tick 0) when it has stride 1, so tick 0 cannot be sent
-        before the controller listens."""
-        if self._started or min(s.get_publisher_count() for s in self._subs) == 0:
+        """Send stride 1 once this node's sensor subscriptions have matched a publisher each
+        and the command topic has its subscribers: the driver starts the run (tick 0) when it
+        has stride 1, so tick 0 cannot be sent before the controller listens."""
+        if self._started or min(s.get_publisher_count() for s in self._subs) == 0 \
+                or self._command_pub.get_subscription_count() < self.wait_for_command_subscribers:
             return
         self._started = True
         self._handshake.cancel()

@@ -1,4 +1,5 @@
-"""The nodes' raw (serialized) sensor path with a driver that sends another layout.
+"""The nodes' raw (serialized) sensor path with a driver that sends another layout (and the
+controller's start-up handshake: stride 1 waits for a subscriber on the command topic).
 
 The controller decodes the registry's fixed layouts from the bytes; a driver with other frame
 ids, another joint order or an extra joint must still be understood (the full decode), and a
@@ -53,9 +54,17 @@ def test_controller_reads_a_foreign_layout_in_full_and_refuses_malformed(tmp_pat
         while min(p.get_subscription_count() for p in pubs) < 1:
             assert time.monotonic() < deadline and proc.poll() is None, log_path.read_text()
             time.sleep(0.05)
-        while "stride 1 sent" not in log_path.read_text():
+        # Sensor readers matched, but no one on the command topic yet: stride 1 waits.
+        time.sleep(1.0)
+        assert "stride 1 sent" not in log_path.read_text(), log_path.read_text()
+        commands = []
+        node.create_subscription(topics.STRIDE_COMMAND.msg_class(), topics.STRIDE_COMMAND.name,
+                                 commands.append, topics.STRIDE_COMMAND.qos.profile())
+        while not commands:
             assert time.monotonic() < deadline and proc.poll() is None, log_path.read_text()
-            time.sleep(0.05)
+            rclpy.spin_once(node, timeout_sec=0.05)
+        assert convert.msg_to_command(commands[0]).stride == 1
+        assert "stride 1 sent" in log_path.read_text()
         row = np.zeros(N_SENSOR_FIELDS)
         row[COL["leg_length"]] = 0.3
         for k in range(N_TICKS + 1):

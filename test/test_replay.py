@@ -210,7 +210,9 @@ def lockstep_replay(tmp_path_factory):
         _wait_for_line(logs["recorder"], "recording", procs["recorder"], 60.0)
         with logs["controller"].open("w") as out:
             procs["controller"] = subprocess.Popen(launch.node_command(
-                launch.CONTROL_MODULE, "--params-file", str(files.control_params)),
+                launch.CONTROL_MODULE, "--params-file", str(files.control_params),
+                # the recorder and the player: stride 1 must reach the bag
+                "-p", "wait_for_command_subscribers:=2"),
                 env=env, stdout=out, stderr=subprocess.STDOUT)
         player = subprocess.run(
             [sys.executable, "-m", "monopod_tools.cli", "play", str(prefix), "--lockstep",
