@@ -303,8 +303,14 @@ def _damaged(tmp_path: Path, how: str) -> Path:
     elif how == "header_only":
         data = data[:12]
     elif how == "corrupted_chunk":
+        # A chunk that holds sensor ticks: what a replay reads (it skips chunks of other
+        # topics, so damage there cannot reach it).
         with BagReader(golden) as reader:
-            chunks = sorted(reader._summary.chunk_indexes, key=lambda c: c.chunk_start_offset)
+            summary = reader._summary
+            force = next(cid for cid, ch in summary.channels.items()
+                         if ch.topic == topics.FOOT_FORCE.name)
+            chunks = sorted((c for c in summary.chunk_indexes if force in c.message_index_offsets),
+                            key=lambda c: c.chunk_start_offset)
         chunk = chunks[len(chunks) // 2]
         start = chunk.chunk_start_offset + chunk.chunk_length // 2
         data[start:start + 64] = bytes(64)
@@ -320,7 +326,6 @@ def _damaged(tmp_path: Path, how: str) -> Path:
 DAMAGE = ("truncated", "header_only", "corrupted_chunk", "bad_metadata")
 
 
-@pytest.mark.xfail(strict=False, reason="known defect, open (issue 22): a corrupted chunk no longer raises BagError in replay since the recover/reader rework")
 @pytest.mark.parametrize("how", DAMAGE)
 def test_damaged_bag_replay_raises_one_line_bag_error(tmp_path, how):
     bag = _damaged(tmp_path, how)
