@@ -253,31 +253,32 @@ def _third_party_decodes(bag: Path) -> None:
                   if i % 97 == 0 or m.topic == topics.STRIDE_COMMAND.name}
         mcap_file = ours.path
     store = get_typestore(Stores.EMPTY)   # only the bag's own schemas: they must be complete
-    checked = 0
+    # By key, not by count: a node repeats an unchanged /diagnostics status at the same stamp
+    # once the run's clock stands (after the last tick, while the graph stops), byte for byte.
+    checked = set()
     with Reader(bag) as reader:
         for conn in reader.connections:
             store.register(get_types_from_msg(conn.msgdef.data, conn.msgtype))
         assert reader.message_count == count
         for conn, t, raw in reader.messages():
             decoded = store.deserialize_cdr(raw, conn.msgtype)
-            ref = sample.get((conn.topic, t, bytes(raw)))
-            if ref is not None:
-                assert_same(ref, decoded)
-                checked += 1
-    assert checked == len(sample)
-    checked = 0
+            key = (conn.topic, t, bytes(raw))
+            if key in sample:
+                assert_same(sample[key], decoded)
+                checked.add(key)
+    assert checked == sample.keys()
+    checked = set()
     with mcap_file.open("rb") as f:
         for _, channel, message, decoded in make_reader(
                 f, decoder_factories=[DecoderFactory()]).iter_decoded_messages(
                     log_time_order=False):
-            ref = sample.get((channel.topic, message.log_time, message.data))
-            if ref is not None:
-                assert_same(ref, decoded)
-                checked += 1
-    assert checked == len(sample)
+            key = (channel.topic, message.log_time, message.data)
+            if key in sample:
+                assert_same(sample[key], decoded)
+                checked.add(key)
+    assert checked == sample.keys()
 
 
-@pytest.mark.xfail(strict=False, reason="known defect, open (issue 20): a topic count of the regenerated fig4/crater-mars bags differs from the expected (530 vs 499, 575 vs 545); the viewer's /tf count in lockstep bags is short or long of the estimates")
 @pytest.mark.parametrize("name", PRESETS)
 def test_golden_bag_opens_with_rosbags_and_mcap(name):
     _third_party_decodes(_golden(name))
