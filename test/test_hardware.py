@@ -97,22 +97,23 @@ def test_mock_robot_hops_on_command_with_real_stamps(mock_run):
     assert "released: tick 0" in text["driver"]
 
 
-@pytest.mark.xfail(strict=False, reason="known defect, open (issue 18): the driver's reported rate read 0.77 of its counted ticks per second in the merged release's fresh-clone run")
 def test_both_nodes_publish_diagnostics(mock_run):
     report, _, bag = mock_run
     with BagReader(bag) as reader:
-        arrays = [reader.decode(m) for m in reader.raw_messages([topics.DIAGNOSTICS.name])]
+        messages = list(reader.raw_messages([topics.DIAGNOSTICS.name]))
+        arrays = [reader.decode(m) for m in messages]
     # On the driver's (epoch) clock, inside the run: never the wall clock before tick 0 or
     # after the last tick (+ the 0.5 ms stamp jitter).
     origin, last = report["origin_ns"], report["origin_ns"] + round(DURATION_S * 1e9)
     stamps = [a.header.stamp.sec * 10**9 + a.header.stamp.nanosec for a in arrays]
     assert all(origin - 500_000 <= ns <= last + 500_000 for ns in stamps), (origin, stamps[:3])
     statuses = {}
-    for array in arrays:
+    for message, array in zip(messages, arrays):
         for status in array.status:
             statuses.setdefault(status.name, []).append(
                 {kv.key: kv.value for kv in status.values} | {
-                    "stamp_ns": convert.time_to_ns(array.header.stamp)})
+                    "stamp_ns": convert.time_to_ns(array.header.stamp),
+                    "received_ns": message.publish_time_ns})
     for name in ("monopod_control: sensors", "monopod_control: time base",
                  "monopod_control: estimator", "monopod_driver: sensors",
                  "monopod_driver: commands"):
@@ -121,12 +122,14 @@ def test_both_nodes_publish_diagnostics(mock_run):
     assert len(statuses["monopod_control: sensors"]) >= 0.7 * DURATION_S
     sensors = statuses["monopod_control: sensors"]
     assert int(sensors[-1]["ticks_missing"]) > 0                   # the dropped ticks
-    # The wall-clock rate is the ticks used per second between two reports (how fast the
-    # machine keeps the ticks is the benchmark's business, not this test's), and never far
-    # above the nominal 1 kHz (bursts after a stall average out in the median).
+    # The wall-clock rate is the ticks used per wall second between two reports, here timed
+    # by the recorder's receive clock (the mock's stamps are its nominal tick grid, which
+    # falls behind the wall clock on a loaded machine; how fast the machine keeps the ticks
+    # is the benchmark's business, not this test's), and never far above the nominal 1 kHz
+    # (bursts after a stall average out in the median).
     rates = [float(s["rate_hz"]) for s in sensors]
-    counted = [(int(b["ticks_used"]) - int(a["ticks_used"])) / ((b["stamp_ns"] - a["stamp_ns"])
-                                                               / 1e9)
+    counted = [(int(b["ticks_used"]) - int(a["ticks_used"])) / ((b["received_ns"]
+                                                                - a["received_ns"]) / 1e9)
                for a, b in zip(sensors, sensors[1:])]
     pairs = [(r, c) for r, c in zip(rates[1:], counted) if c > 50]
     assert len(pairs) >= 0.5 * DURATION_S
