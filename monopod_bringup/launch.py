@@ -282,14 +282,18 @@ def conclude(graph: Graph, problem: str | None, codes: dict[str, int],
     if graph.hardware != "sim" and not status and codes.get("simulator") in (0, 1):
         # The mock driver writes no status file: its exit code and its report (epoch stamps:
         # tick 0 is the release's wall clock) are all there is.
-        status = {"status": "driver finished" if codes["simulator"] == 0 else "driver failed"}
         report = supervisor.sim_status(driver_report(graph.files))
+        status = {"status": "interrupted" if report.get("status") == "interrupted" else
+                  "driver finished" if codes["simulator"] == 0 else "driver failed",
+                  "node": DRIVER_NODE}
         first = None                       # without a report: the bag's earliest stamp
         if report.get("ticks", 0) > 0:
             first = int(report["origin_ns"])
             status["last_stamp_ns"] = first + (int(report["ticks"]) - 1) * period
+            status["t_s"] = (int(report["ticks"]) - 1) * period / 1e9
     gaps = None
-    if record and problem is None and codes.get("recorder") == 0 and status:
+    if record and problem is None and codes.get("recorder") == 0 and status \
+            and status["status"] != "interrupted":      # an interrupted run is not checked
         last = status.get("last_stamp_ns", -1)
         gaps = sensor_gaps(graph.files.bag, period, first, last if last >= 0 else None)
     return supervisor.conclude(problem, codes, status, gaps, graph.files.bag)

@@ -217,7 +217,8 @@ def conclude(problem: str | None, codes: dict[str, int], status: dict,
     if run_status == "interrupted":
         # Launch stops the simulator only after the run (interrupted runs are concluded by
         # interrupted()): someone else's signal ended it early.
-        return Outcome(EXIT_NODE_FAILED, f"node failure: monopod_sim (simulator) was stopped "
+        who = status.get("node", NODE_NAMES["simulator"])
+        return Outcome(EXIT_NODE_FAILED, f"node failure: {who} (simulator) was stopped "
                                          f"by a signal before the scenario's end"
                                          f"{_at(status)}; stopped the others")
     # Without its status file the simulator did not end the run itself: it crashed (an

@@ -274,11 +274,16 @@ class DriverNode(Node):
         """
         if not spin_until(executor, lambda: min(
                 p.get_subscription_count() for p in self._pubs) >= self.wait_for_subscribers,
-                self.startup_timeout_s):
+                self.startup_timeout_s) and running():
             self.get_logger().warning("starting with too few sensor subscribers")
-        if not spin_until(executor, self._has_stride1, self.startup_timeout_s):
+        if not spin_until(executor, self._has_stride1, self.startup_timeout_s) and running():
             self.get_logger().warning(f"no stride-1 command within {self.startup_timeout_s:g} "
                                       f"s; starting on the safe command")
+        if not running():
+            # Stopped in the handshake: the robot was never released, no tick published.
+            self.status = "interrupted"
+            self.get_logger().info("stopped before the release: no tick sent")
+            return EXIT_OK
         self.get_logger().info(f"scheduling: {set_realtime_priority(self.realtime_priority)}")
         n_ticks = round(self.duration_s * 1e9 / self.period_ns) + 1 if self.duration_s else None
         with no_full_collections():
@@ -290,7 +295,7 @@ class DriverNode(Node):
             k, failure = self._tick_loop(executor, n_ticks)
         for pub in self._pubs:
             pub.wait_for_all_acked(Duration(seconds=ACK_TIMEOUT_S))
-        self.status = failure or "done"
+        self.status = failure or ("done" if running() else "interrupted")
         law = self.law
         summary = (f"{k} ticks, {self.dropped} dropped, {self.late_sent} sent late, "
                    f"{law.decisions} decisions, {self.commands_received} commands, "

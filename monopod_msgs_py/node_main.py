@@ -202,7 +202,8 @@ def _build(make_node, label, executor, bad_input) -> tuple[Node | None, str | No
     a stop, (node or None, None, exit code)."""
     node = None
     try:
-        node = make_node()
+        with stop_signals.interruptible():
+            node = make_node()
         kind = executor
         if kind == EXECUTOR_FROM_PARAMETER:
             kind = node.get_parameter("executor").value
@@ -210,7 +211,7 @@ def _build(make_node, label, executor, bad_input) -> tuple[Node | None, str | No
             raise ParamError(f"parameter executor: one of {', '.join(EXECUTORS)}, "
                              f"got {kind!r}")
         return node, kind, None
-    except (KeyboardInterrupt, ExternalShutdownException):
+    except (KeyboardInterrupt, ExternalShutdownException, stop_signals.Stop):
         return node, None, EXIT_OK
     except (*bad_input, ParamError, ParameterException) as exc:
         if _stopping():

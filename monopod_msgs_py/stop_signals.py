@@ -18,9 +18,16 @@ Three pieces close every window:
   imported;
 * the handler -- until the node's main has taken over (:func:`install` with ``deferred``,
   called by :func:`monopod_msgs_py.node_main.run_node` just before ``rclpy.init``) nothing is
-  open, so a stop ends the process at once with exit code 0; from then on it only records the
+  open, so a stop ends the process at once with exit code 0; from then on it records the
   signal and :func:`monopod_msgs_py.node_main.run_node` ends the node with exit code 0 after
-  its normal clean-up (a bag is closed).
+  its normal clean-up (a bag is closed). While the node is built (:func:`interruptible`:
+  loading compiled kernels takes seconds on a loaded machine) the handler also raises
+  :class:`Stop`, so the constructor is abandoned instead of finished.
+
+Once the node's main has returned, :func:`run_module` ends the process with ``os._exit``:
+everything is closed by then, and the interpreter's own finalization (module teardown, the
+DDS participant's threads) took another 0.55 s on a quiet machine -- a quarter of the 2 s a
+stopped node has.
 
 A node started by hand with ``python -m`` installs the handler from its module's first line
 (``if __name__ == "__main__": stop_signals.install()``); only the interpreter's own start-up
@@ -43,13 +50,37 @@ handler installed first (:func:`run_module`)."""
 
 _received: list[int] = []
 _deferred = False
+_interruptible = False
+
+
+class Stop(BaseException):
+    """A stop signal during an :func:`interruptible` phase (not an ``Exception``: nothing in
+    the interrupted code should catch it)."""
 
 
 def _note(signum: int, frame: FrameType | None) -> None:
+    global _interruptible
     if not _deferred:
         # Start-up: nothing is open yet (no ROS context, no file), nothing to clean up.
         os._exit(0)
     _received.append(signum)
+    if _interruptible:
+        _interruptible = False          # once: the caller's clean-up runs undisturbed
+        raise Stop
+
+
+@contextlib.contextmanager
+def interruptible() -> Iterator[None]:
+    """A phase that a stop signal abandons by raising :class:`Stop` in it (one already
+    received raises at once); the caller catches it and cleans up."""
+    global _interruptible
+    if _received:
+        raise Stop
+    _interruptible = True
+    try:
+        yield
+    finally:
+        _interruptible = False
 
 
 def install(deferred: bool | None = None) -> None:
@@ -80,11 +111,31 @@ def blocked() -> Iterator[None]:
 
 def run_module() -> None:
     """``python -c BOOTSTRAP MODULE ARGS...``: install the handler, then run ``MODULE`` as
-    ``python -m MODULE ARGS...`` would."""
+    ``python -m MODULE ARGS...`` would; its ``sys.exit`` ends the process at once
+    (:func:`exit_now`). An uncaught exception takes Python's usual way out (a traceback)."""
     install()
     import runpy
     del sys.argv[0]                         # "-c"; run_module puts the module's path there
-    runpy.run_module(sys.argv[0], run_name="__main__", alter_sys=True)
+    try:
+        runpy.run_module(sys.argv[0], run_name="__main__", alter_sys=True)
+    except SystemExit as done:
+        exit_now(done.code)
+    exit_now(0)
+
+
+def exit_now(code: int | str | None) -> None:
+    """End the process with ``code`` (as ``sys.exit`` would read it) after flushing standard
+    output and error, without the interpreter's finalization: for a node whose clean-up is
+    done."""
+    if code is not None and not isinstance(code, int):
+        print(code, file=sys.stderr)
+        code = 1
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):
+            pass
+    os._exit(code or 0)
 
 
 def requested() -> bool:

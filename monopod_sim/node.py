@@ -308,14 +308,14 @@ class SimulatorNode(Node):
         """Wait for the subscribers and the stride-1 command, then set it."""
         if not spin_until(executor, lambda: min(
                 p.get_subscription_count() for p in self._pubs) >= self.wait_for_subscribers,
-                self.startup_timeout_s):
+                self.startup_timeout_s) and running():
             self.get_logger().warning(f"starting with fewer than {self.wait_for_subscribers} "
                                       f"subscribers on the sensor topics")
         if spin_until(executor, lambda: self.law.selector.stride is not None,
                       self.startup_timeout_s):
             self.plant.set_command(*self.law.selector.command)
             self._started = True
-        else:
+        elif running():
             self._hold_safe(f"no stride-1 command within {self.startup_timeout_s:g} s of start")
 
     def diagnostics(self) -> list[Status]:

@@ -83,7 +83,6 @@ def _signal_node(command: list[str], env: dict[str, str], delay: float,
     return proc.returncode, time.monotonic() - sent, err
 
 
-@pytest.mark.xfail(strict=False, reason="known defect, open (issue 22): a node's stop took 2.4-3.0 s (bound 2 s) on the quiet fresh-clone run")
 @pytest.mark.parametrize("node", ["sim", "control", "record", "viz", "driver"])
 def test_node_stops_cleanly_at_any_moment(tmp_path, node):
     seed = ["sim", "control", "record", "viz", "driver"].index(node)
@@ -170,7 +169,6 @@ def _signal_launch(tmp: Path, delay: float, sig: int) -> tuple[int | None, float
     return code, took, log.read_text(), logs
 
 
-@pytest.mark.xfail(strict=False, reason="known defect, open (issue 22): a SIGTERM at 0.96 s left a child to be killed after 30 s in the fresh-clone run")
 def test_launch_stops_at_any_moment_with_exit_130(tmp_path):
     runs = []
     with concurrent.futures.ThreadPoolExecutor(2) as pool:
@@ -189,23 +187,29 @@ def test_launch_stops_at_any_moment_with_exit_130(tmp_path):
     assert not bad, bad
 
 
-def _start_launch(tmp_path: Path) -> tuple[subprocess.Popen, Path]:
+DRIVER_RELEASED = "[monopod_driver]: released: "
+
+
+def _start_launch(tmp_path: Path, hardware: str = "sim") -> tuple[subprocess.Popen, Path]:
     log = tmp_path / "launch.log"
     with log.open("w") as f:
         proc = subprocess.Popen(
             [sys.executable, "-m", "monopod_tools.cli", "launch", SCENARIO, "--duration", "30",
-             "--out", str(tmp_path / "out"), "--domain-id", str(next(_DOMAINS))],
+             "--out", str(tmp_path / "out"), "--domain-id", str(next(_DOMAINS)),
+             "--hardware", hardware],
             stdout=f, stderr=subprocess.STDOUT, env=dict(os.environ, PYTHONUNBUFFERED="1"))
-    wait_for_log(log, SIMULATOR_RUNNING, 120.0, alive=lambda: proc.poll() is None)
+    wait_for_log(log, SIMULATOR_RUNNING if hardware == "sim" else DRIVER_RELEASED, 120.0,
+                 alive=lambda: proc.poll() is None)
     time.sleep(0.7)
     return proc, log
 
 
-@pytest.mark.parametrize("role", ["simulator", "viz", "controller"])
+@pytest.mark.parametrize("role", ["simulator", "viz", "controller", "mock driver"])
 def test_a_node_stopped_by_its_own_signal_is_a_named_failure(tmp_path, role):
     module = {"simulator": launch.SIM_MODULE, "viz": launch.VIZ_MODULE,
-              "controller": launch.CONTROL_MODULE}[role]
-    proc, log = _start_launch(tmp_path)
+              "controller": launch.CONTROL_MODULE, "mock driver": launch.DRIVER_MODULE}[role]
+    hardware = "mock" if role == "mock driver" else "sim"
+    proc, log = _start_launch(tmp_path, hardware)
     try:
         pid = next(p for p in _descendants(proc.pid)
                    if module.encode() in Path(f"/proc/{p}/cmdline").read_bytes().split(b"\0"))
@@ -218,7 +222,10 @@ def test_a_node_stopped_by_its_own_signal_is_a_named_failure(tmp_path, role):
     text = log.read_text()
     last = [ln for ln in text.splitlines() if ln.startswith("monopod launch: ")][-1]
     assert code == supervisor.EXIT_NODE_FAILED, text
-    name = supervisor.NODE_NAMES[role]
+    if hardware == "mock":      # the robot's side (role "simulator") is the driver
+        name, role = launch.DRIVER_NODE, "simulator"
+    else:
+        name = supervisor.NODE_NAMES[role]
     assert last.startswith(f"monopod launch: node failure: {name} ({role})"), last
     assert "Traceback" not in text
 
