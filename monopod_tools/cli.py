@@ -19,7 +19,7 @@ import sys
 import threading
 
 # Light (no numpy): the commands' modules are imported only once the stop handlers are in.
-from monopod_tools.errors import EXIT_BAD_INPUT, EXIT_UNREACHABLE
+from monopod_tools.errors import EXIT_BAD_INPUT, EXIT_UNREACHABLE, OneLineParser
 
 EXIT_INTERRUPTED = 130
 
@@ -30,16 +30,6 @@ def _command_modules() -> tuple:
                                cmd_simulate, contract_check, experiments, sweep)
     return (cmd_scenarios, cmd_simulate, cmd_bag, sweep, experiments, animate, cmd_launch,
             cmd_config, contract_check)
-
-
-class OneLineParser(argparse.ArgumentParser):
-    """An argument parser whose errors are one line (argparse prints its whole usage first):
-    ``monopod play: error: argument --rate: invalid float value: 'abc' (see monopod play
-    --help)``, exit code 2. Subparsers inherit the class."""
-
-    def error(self, message: str) -> None:  # type: ignore[override]
-        self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {' '.join(message.split())} "
-                                  f"(see {self.prog} --help)\n")
 
 
 def build_parser() -> argparse.ArgumentParser:

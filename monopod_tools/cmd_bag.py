@@ -14,7 +14,7 @@ from monopod_bag.info import __doc__ as info_doc
 from monopod_bag.info import bag_info
 from monopod_bag.reader import recover
 from monopod_bag.writer import DEFAULT_CHUNK_DURATION_S, DEFAULT_CHUNK_SIZE, BagError
-from monopod_tools.errors import UsageError
+from monopod_tools.errors import OneLineParser, UsageError
 
 RECORD_DESCRIPTION = "Record contract topics into a rosbag2 bag (Ctrl-C or SIGTERM ends it)."
 PLAY_DESCRIPTION = "Play a rosbag2 bag: republish its messages with their recorded timing."
@@ -37,7 +37,7 @@ def info_run(args: argparse.Namespace) -> int:
 
 def bag_info_main(argv: list[str] | None = None) -> int:
     """Command line: ``bag_info BAG``; exit 0, or 2 with a one-line error."""
-    parser = argparse.ArgumentParser(prog="monopod bag info", description=info_doc)
+    parser = OneLineParser(prog="monopod bag info", description=info_doc)
     info_arguments(parser)
     return info_run(parser.parse_args(argv))
 
@@ -75,7 +75,7 @@ def record_run(args: argparse.Namespace) -> int:
 
 def record_main(argv: list[str] | None = None) -> int:
     """Command line ``monopod record [-o BAG] [TOPIC ...]``; exit 0, or 2 on bad input."""
-    parser = argparse.ArgumentParser(prog="monopod record", description=RECORD_DESCRIPTION)
+    parser = OneLineParser(prog="monopod record", description=RECORD_DESCRIPTION)
     record_arguments(parser)
     return record_run(parser.parse_args(argv))
 
@@ -124,7 +124,7 @@ def play_run(args: argparse.Namespace) -> int:
 
 def play_main(argv: list[str] | None = None) -> int:
     """Command line ``monopod play BAG [--rate R] [--clock] [--loop] ...``; exit 2 on bad input."""
-    parser = argparse.ArgumentParser(prog="monopod play", description=PLAY_DESCRIPTION)
+    parser = OneLineParser(prog="monopod play", description=PLAY_DESCRIPTION)
     play_arguments(parser)
     return play_run(parser.parse_args(argv))
 

@@ -460,3 +460,20 @@ def test_sensor_gaps_count_from_the_first_tick(tmp_path, origin_ns):
     # Without the first stamp: from the earliest recorded (tick 0 of foot_force)
     assert sensor_gaps(tmp_path / "b", period, None) == {topics.IMU.name: 2,
                                                           topics.JOINT_STATES.name: 1}
+
+
+@pytest.mark.parametrize("main, argv", [
+    ("play_main", ["BAG", "--rate", "fast"]),
+    ("record_main", ["--chunk-size", "big"]),
+    ("bag_info_main", []),
+])
+def test_standalone_scripts_refuse_bad_options_on_one_line(tmp_path, capsys, main, argv):
+    """The console scripts' argparse errors are one line naming the option, exit 2 (argparse
+    prints its whole usage first)."""
+    from monopod_tools import cmd_bag
+    with pytest.raises(SystemExit) as done:
+        getattr(cmd_bag, main)([str(tmp_path) if a == "BAG" else a for a in argv])
+    err = capsys.readouterr().err.strip()
+    assert done.value.code == 2
+    assert len(err.splitlines()) == 1 and "error:" in err and "--help" in err, err
+    assert argv[-1] in err if argv else "required" in err, err
