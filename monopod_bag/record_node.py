@@ -4,7 +4,10 @@ Messages are stored as received (raw CDR, no decoding), with ``log_time`` = the 
 header stamp (sim time on a simulator graph), read straight from the CDR bytes, so that viewers
 (Foxglove's timeline, ``ros2 bag play``) show the signals of one instant together; arrays of
 stamped messages (``MarkerArray``, ``TFMessage``) use their first element's stamp, messages
-without any stamp (``/robot_description``) the newest stamp recorded so far. ``publish_time`` =
+without any stamp (``/robot_description``) the newest stamp recorded so far. What arrives
+before the run's first sensor tick (stride 1, stamped 0 by the contract: no tick exists yet) is
+held and logged at that tick's stamp when it is earlier or unstamped, so that a bag of a driver
+on an epoch clock spans its run, not the years since 1970. ``publish_time`` =
 the recorder's wall-clock receive time (:mod:`monopod_bag.log_time`). The EventsExecutor cannot
 deliver rmw message info, hence no source timestamps.
 
@@ -50,6 +53,8 @@ _RECORD_DEPTH = 10_000
 # Wall-clock period of the stale-chunk check; the timer runs on the system clock also when
 # the graph uses sim time (LogClock carries the log-time clock on by the wall clock).
 _FLUSH_PERIOD_S = 0.02
+PRE_RUN_LIMIT = 10_000
+"""Messages held before the first sensor tick at most (a run that never starts)."""
 PROGRESS_EVERY_TICKS = 50
 """Recorder progress is published every this many ticks (well inside the simulator's
 allowed lead over the recorder, ``max_recorder_lead_ticks``)."""
@@ -111,6 +116,10 @@ class BagRecorder(Node):
         self._progress_ns = -1
         self.run_clock = RunClock()
         self._log_clock = bag_time.LogClock()
+        # (topic, CDR, stamp or None, receive time) of what arrives before the first sensor
+        # tick; None once it came (or when no sensor topic is recorded: nothing to wait for).
+        self._pre_run: list[tuple[str, bytes, int | None, int]] | None = \
+            [] if self.sequences else None
         # Sensor topics last: the simulator starts once the recorder is on them, and the
         # earlier subscriptions (stride commands above all) have then had time to match.
         for name in sorted(names, key=lambda n: contract.BY_NAME[n].direction
@@ -148,12 +157,17 @@ class BagRecorder(Node):
         if sequence is None:
             def on_message(data: bytes) -> None:
                 wall = clock()
+                if self._pre_run is not None:
+                    self._hold(name, data, stamp_of(data), wall)
+                    return
                 write(name, data, log_clock.log_time(stamp_of(data), wall), wall)
             return on_message
 
         def on_sensor(data: bytes) -> None:
             wall = clock()
             ns = stamp_of(data)
+            if self._pre_run is not None:
+                self._write_pre_run(ns)
             write(name, data, log_clock.log_time(ns, wall), wall)
             gap = sequence.add(ns)
             if gap:
@@ -161,6 +175,22 @@ class BagRecorder(Node):
                                         f"(the bag is incomplete)")
             self._report_progress()
         return on_sensor
+
+    def _hold(self, name: str, data: bytes, stamp_ns: int | None, wall_ns: int) -> None:
+        """Keep a message that came before the first sensor tick (bounded: beyond
+        :data:`PRE_RUN_LIMIT` they are written at their own stamps)."""
+        self._pre_run.append((name, bytes(data), stamp_ns, wall_ns))
+        if len(self._pre_run) >= PRE_RUN_LIMIT:
+            self._write_pre_run(None)
+
+    def _write_pre_run(self, origin_ns: int | None) -> None:
+        """Write the held messages, at ``origin_ns`` (the first tick's stamp) if they are
+        stamped earlier or not at all; at their own stamps without one."""
+        held, self._pre_run = self._pre_run or [], None
+        for name, data, stamp, wall in held:
+            if origin_ns is not None and (stamp is None or stamp < origin_ns):
+                stamp = origin_ns
+            self.bag.write(name, data, self._log_clock.log_time(stamp, wall), wall)
 
     def _report_progress(self, every_ticks: int = PROGRESS_EVERY_TICKS) -> None:
         """Publish the stamp every sensor topic has reached, if ``every_ticks`` newer."""
@@ -188,6 +218,11 @@ class BagRecorder(Node):
 
     def close(self) -> None:
         """Finish the bag (summary, metadata record, metadata.yaml)."""
+        if self._pre_run:                       # no sensor tick came: their own stamps
+            try:
+                self._write_pre_run(None)
+            except BagDiskFull:
+                pass                            # reported below, from bag.disk_full
         self.bag.close()
         if self.bag.disk_full is not None:
             self.get_logger().error(f"{self.bag.disk_full}; stopped recording: the bag holds "

@@ -477,3 +477,43 @@ def test_standalone_scripts_refuse_bad_options_on_one_line(tmp_path, capsys, mai
     assert done.value.code == 2
     assert len(err.splitlines()) == 1 and "error:" in err and "--help" in err, err
     assert argv[-1] in err if argv else "required" in err, err
+
+
+def _cdr(msg) -> bytes:
+    from rclpy.serialization import serialize_message
+    return serialize_message(msg)
+
+
+def test_recorder_logs_what_precedes_the_run_at_its_first_tick(tmp_path):
+    """Stride 1 is stamped 0 (the contract: no tick exists yet); on a driver's epoch clock the
+    recorder logs it at the first tick's stamp, so the bag spans the run, not 56 years."""
+    import rclpy
+    from rclpy.parameter import Parameter
+
+    from monopod_bag.record_node import BagRecorder
+    origin = 1_797_000_000_123_456_789
+    names = [topics.FOOT_FORCE.name, topics.STRIDE_COMMAND.name]
+    rclpy.init(args=[])
+    try:
+        recorder = BagRecorder(parameter_overrides=[
+            Parameter("output", value=str(tmp_path / "bag")), Parameter("topics", value=names)])
+        command = convert.command_to_msg(StrideCommand(0.0, 1, 0.1, -2.0))
+        command.header.stamp = convert.ns_to_time(0)
+        recorder._writer_for(topics.STRIDE_COMMAND.name)(_cdr(command))
+        force = convert.tick_to_msgs(np.zeros(N_SENSOR_FIELDS), (0.0, 0.0))[0]
+        for k in range(3):
+            force.header.stamp = convert.ns_to_time(origin + k * 1_000_000)
+            recorder._writer_for(topics.FOOT_FORCE.name)(_cdr(force))
+        recorder.close()
+        recorder.destroy_node()
+    finally:
+        rclpy.try_shutdown()
+    with BagReader(tmp_path / "bag") as reader:
+        times = {m.topic: m.log_time_ns for m in reader.raw_messages()}
+        stride1 = convert.msg_to_command(reader.decode(next(
+            reader.raw_messages([topics.STRIDE_COMMAND.name]))))
+    assert times[topics.STRIDE_COMMAND.name] == origin      # logged at tick 0 ...
+    assert stride1.stride == 1                              # ... as sent (stamp 0)
+    with BagReader(tmp_path / "bag") as reader:
+        stamps = [m.log_time_ns for m in reader.raw_messages()]
+    assert min(stamps) == origin and max(stamps) == origin + 2_000_000
