@@ -225,9 +225,12 @@ class BagRecorder(Node):
                 pass                            # reported below, from bag.disk_full
         self.bag.close()
         if self.bag.disk_full is not None:
-            self.get_logger().error(f"{self.bag.disk_full}; stopped recording: the bag holds "
-                                    f"every chunk written before the disk filled (`monopod "
-                                    f"bag recover {self.bag.path}` adds its summary)")
+            self.get_logger().error(
+                f"{self.bag.disk_full}; stopped recording: " + (
+                    f"closed the bag with the {self.bag.message_count} messages written before "
+                    f"the disk filled" if self.bag.summary_written else
+                    f"the bag holds every chunk written before the disk filled, without its "
+                    f"summary (`monopod bag recover {self.bag.path}` adds it)"))
             return
         lost = ", ".join(f"{n} {s.missing}" for n, s in self.sequences.items() if s.missing)
         self.get_logger().info(f"wrote {self.bag.message_count} messages to {self.bag.path}"

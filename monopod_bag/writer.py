@@ -20,6 +20,12 @@ chunk, so after a SIGKILL the file is a valid MCAP file holding every closed chu
 The open chunk is lost: at most 32 KiB and about 100 ms of receive time. The killed bag has
 no summary and no ``metadata.yaml``; :func:`monopod_bag.reader.recover` rewrites its
 chunks into a new closed bag.
+
+A full disk: the writer keeps a reserve file in the bag directory (:class:`_Reserve`, twice
+what the summary and ``metadata.yaml`` would need, grown as chunks accumulate). When a chunk
+does not fit, the writer forgets it (chunk index, statistics, data CRC and counts back to the
+last chunk on disk), deletes the reserve and closes the bag in the room it made: a closed bag
+of every chunk written before, ``metadata.yaml`` included.
 """
 from __future__ import annotations
 
@@ -131,6 +137,7 @@ class _KernelSink:
         self._pending: list[bytes] = []
         self._pending_len = 0
         self._tail = _provisional_tail()
+        self.closed = False
 
     def write(self, data: bytes) -> int:
         self._pending.append(bytes(data))
@@ -182,12 +189,62 @@ class _KernelSink:
         try:
             self.commit(final=True)
         finally:
+            self.closed = True
             os.close(self._fd)
 
     def abandon(self) -> None:
         """Close, leaving the records on disk and the provisional end after them."""
+        if self.closed:
+            return
+        self.closed = True
         self.restore_tail()
         os.close(self._fd)
+
+
+_RESERVE_BASE = 256 * 1024
+"""Reserve for the summary's fixed part (schemas, channels, statistics, the metadata record)
+and ``metadata.yaml`` [bytes], before it scales with the chunks."""
+_RESERVE_PER_CHUNK = 64
+_RESERVE_PER_CHUNK_CHANNEL = 16
+"""Summary bytes per chunk index: fixed fields, plus a message-index offset per channel."""
+
+
+class _Reserve:
+    """A preallocated file whose deletion gives a full disk back the room to close a bag."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self.size = 0
+
+    def ensure(self, size: int) -> None:
+        """Grow the reserve to at least ``size`` bytes (to twice that, so that it grows
+        rarely); OSError when the disk has no room."""
+        if size <= self.size:
+            return
+        target = 2 * size
+        fd = os.open(self.path, os.O_WRONLY | os.O_CREAT, 0o644)
+        try:
+            os.posix_fallocate(fd, 0, target)
+        finally:
+            os.close(fd)
+        self.size = target
+
+    def release(self) -> None:
+        """Delete the reserve (idempotent)."""
+        self.path.unlink(missing_ok=True)
+        self.size = 0
+
+
+@dataclass(frozen=True)
+class _Committed:
+    """What the writer knew when its last chunk reached the disk (see :meth:`_ChunkWriter.
+    snapshot`): a full disk rolls back to it."""
+
+    chunk_count: int
+    statistics: dict[str, Any]
+    data_crc: int
+    topic_counts: dict[str, int]
+    span: tuple[int | None, int, int]
 
 
 class _ChunkWriter(Writer):
@@ -215,6 +272,28 @@ class _ChunkWriter(Writer):
     def close_chunk(self) -> None:
         """Write the open chunk now (no-op when it holds no message)."""
         self._Writer__finalize_chunk()
+
+    @property
+    def chunk_count(self) -> int:
+        """Chunks indexed so far (in the summary to be)."""
+        return len(self._Writer__chunk_indices)
+
+    def snapshot(self) -> tuple[int, dict[str, Any], int]:
+        """(chunks indexed, statistics fields, data-section CRC) as of now."""
+        stats = self._Writer__statistics
+        fields = dict(vars(stats))
+        fields["channel_message_counts"] = dict(stats.channel_message_counts)
+        return self.chunk_count, fields, self._Writer__data_section_crc
+
+    def roll_back(self, chunk_count: int, statistics: dict[str, Any], data_crc: int) -> None:
+        """Forget the chunks after the first ``chunk_count`` and the open chunk: the summary
+        then indexes only what reached the disk."""
+        del self._Writer__chunk_indices[chunk_count:]
+        stats = self._Writer__statistics
+        for name, value in statistics.items():
+            setattr(stats, name, dict(value) if isinstance(value, dict) else value)
+        self._Writer__data_section_crc = data_crc
+        self.chunk_builder.reset()
 
 
 def bag_metadata(relative_path: str, topics: list[TopicInfo], span_start_ns: int | None,
@@ -323,7 +402,21 @@ class BagWriter:
         self._file_path = self.path / self.relative_path
         self.disk_full: str | None = None
         """One line (path, free space) once the disk filled; the bag then keeps every chunk
-        written before and :meth:`close` leaves it a valid MCAP file without summary."""
+        written before, and :meth:`close` closes it in the room of the reserve."""
+        self.summary_written = False
+        """Whether :meth:`close` wrote the summary (also after a full disk, in the reserve's
+        room); False: a valid MCAP file without summary (``monopod bag recover``)."""
+        self._reserve = _Reserve(self.path / f".{self.path.name}.reserve")
+        self._schema_bytes = 0
+        self._committed = self._snapshot()
+        try:
+            self._reserve.ensure(_RESERVE_BASE)
+        except OSError as exc:
+            self._reserve.release()
+            shutil.rmtree(self.path, ignore_errors=True)
+            raise BagWriteError(f"{files.disk_full_message(self.path)}: no room to start a "
+                                f"bag" if files.is_disk_full(exc) else
+                                f"cannot create {self._reserve.path}: {exc.strerror}") from None
 
     # -- topics --------------------------------------------------------------------------------
 
@@ -356,6 +449,7 @@ class BagWriter:
         if ros_type not in state.schemas:
             state.schemas[ros_type] = self._mcap.register_schema(
                 name=ros_type, encoding="ros2msg", data=definition.encode())
+            self._schema_bytes += len(definition)
         if offered_qos is None:
             offered_qos = [qos_dict(qos)] if qos is not None else []
         info = TopicInfo(name, ros_type, offered_qos,
@@ -389,6 +483,8 @@ class BagWriter:
             raise BagWriteError(f"topic {topic} was not added to the bag") from None
         if self.closed:
             raise BagWriteError(f"bag {self.path} is closed")
+        if self.disk_full is not None:
+            raise BagDiskFull(self.disk_full)
         mcap = self._mcap
         mcap.add_message(channel, log_time_ns, data,
                          log_time_ns if publish_time_ns is None else publish_time_ns)
@@ -407,12 +503,38 @@ class BagWriter:
             raise BagDiskFull(self.disk_full)
         try:
             self._sink.commit()
+            self._committed = self._snapshot()
+            self._reserve.ensure(self._summary_bound())
         except OSError as exc:
             if not files.is_disk_full(exc):
                 raise
-            self.disk_full = (f"{files.disk_full_message(self._file_path)}: the bag keeps "
-                              f"what was written before")
+            self._on_disk_full()
             raise BagDiskFull(self.disk_full) from None
+
+    def _snapshot(self) -> _Committed:
+        chunks, statistics, crc = self._mcap.snapshot()
+        span = self._state.span
+        return _Committed(chunks, statistics, crc,
+                          {name: t.message_count for name, t in self._state.topics.items()},
+                          (span.start_ns, span.end_ns, span.count))
+
+    def _summary_bound(self) -> int:
+        """Bytes the summary and ``metadata.yaml`` need at most with the chunks so far."""
+        channels = len(self._state.channels)
+        return (_RESERVE_BASE + 2 * self._schema_bytes + self._mcap.chunk_count
+                * (_RESERVE_PER_CHUNK + _RESERVE_PER_CHUNK_CHANNEL * channels))
+
+    def _on_disk_full(self) -> None:
+        """Roll back to the last chunk on disk and free the reserve for closing."""
+        self.disk_full = (f"{files.disk_full_message(self._file_path)}: the bag keeps what "
+                          f"was written before")
+        done = self._committed
+        self._mcap.roll_back(done.chunk_count, done.statistics, done.data_crc)
+        for name, topic in self._state.topics.items():
+            topic.message_count = done.topic_counts.get(name, 0)
+        span = self._state.span
+        span.start_ns, span.end_ns, span.count = done.span
+        self._reserve.release()
 
     def flush_stale(self, now_ns: int) -> bool:
         """Write the open chunk if its first message is ``chunk_duration_s`` older than now.
@@ -461,25 +583,33 @@ class BagWriter:
         if self.closed:
             return
         self.closed = True
-        if self.disk_full is not None:
-            # The library's summary would index the chunk that did not fit: keep the file as
-            # it is on disk (every whole chunk, provisional end); `recover` closes it.
-            self._sink.abandon()
-            return
-        info = self.metadata()
         try:
-            self._mcap.add_metadata("rosbag2", {"serialized_metadata": _dump(info)})
-            self._mcap.finish()
-            self._sink.close()
+            self._finish()
         except OSError as exc:
             if not files.is_disk_full(exc):
                 raise
-            # No room for the summary: the file keeps its provisional end (a valid MCAP
-            # file of every whole chunk; `monopod bag recover` adds the summary elsewhere).
-            self.disk_full = self.disk_full or files.disk_full_message(self._file_path)
-            return
-        if self.disk_full is not None:
-            return     # the counts would include the messages that did not fit
+            # No room even so: the file keeps its provisional end (a valid MCAP file of every
+            # whole chunk; `monopod bag recover` adds the summary elsewhere).
+            if self.disk_full is None:
+                self.disk_full = files.disk_full_message(self._file_path)
+            self._sink.abandon()            # a no-op if the failure closed it already
+        finally:
+            self._reserve.release()
+
+    def _finish(self) -> None:
+        """Close the open chunk (it fits in the reserve's room or is rolled back), write
+        the summary and ``metadata.yaml``."""
+        try:
+            self._mcap.close_chunk()
+            self._commit()
+        except BagDiskFull:
+            pass                        # rolled back to the last chunk on disk
+        self._reserve.release()         # its room is the summary's
+        info = self.metadata()
+        self._mcap.add_metadata("rosbag2", {"serialized_metadata": _dump(info)})
+        self._mcap.finish()
+        self._sink.close()
+        self.summary_written = True
         with files.atomic_write(self.path / "metadata.yaml") as f:  # never half-written
             f.write(_dump({"rosbag2_bagfile_information": info}))
 

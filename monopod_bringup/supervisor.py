@@ -16,8 +16,8 @@ Exit codes of ``monopod launch`` (also in the README):
 2    bad input (scenario, option, parameter), refused before anything started
 3    a node failed: died, hung, or stopped answering (named on the line)
 4    the bag is incomplete: sensor ticks missing (named per topic)
-5    the disk filled: the recorder stopped (path and free space on the line); the bag keeps
-     every chunk written before (``monopod bag recover`` closes it)
+5    the disk filled: the recorder stopped (path and free space on the line) and closed the
+     bag with every chunk written before, in the room it had reserved for that
 130  interrupted (Ctrl-C / SIGINT, SIGTERM to ``monopod launch``): the graph was stopped
      (the line says whether every node stopped cleanly, else names those that did not)
 ===  ======================================================================================
@@ -201,9 +201,8 @@ def conclude(problem: str | None, codes: dict[str, int], status: dict,
     """
     if codes.get("recorder") == EXIT_DISK_FULL:
         where = files.disk_full_message(bag) if bag is not None else "disk full"
-        return Outcome(EXIT_DISK_FULL, f"{where}: the recorder stopped; the bag keeps every "
-                                       f"chunk written before (`monopod bag recover` closes "
-                                       f"it); stopped the others")
+        return Outcome(EXIT_DISK_FULL, f"{where}: the recorder stopped and closed the bag "
+                                       f"with every chunk written before; stopped the others")
     if problem is not None:
         return Outcome(EXIT_NODE_FAILED, f"node failure: {problem}; stopped the others")
     sim = codes.get("simulator")

@@ -15,6 +15,7 @@ import sys
 from pathlib import Path
 
 import pytest
+import yaml
 
 from monopod_msgs_py import files
 
@@ -95,7 +96,7 @@ def test_launch_says_the_disk_is_full_and_keeps_a_valid_bag(small_disk):
 
     from monopod_bag import recover
     from monopod_bringup import supervisor
-    out, preexec, _ = small_disk
+    out, preexec, mounted = small_disk
     proc = _monopod(["launch", "fig4-mars-rough", "--duration", "20", "--out", str(out / "g"),
                      "--domain-id", str(40 + 69)], preexec, timeout=900)
     text = proc.stdout + proc.stderr
@@ -111,6 +112,8 @@ def test_launch_says_the_disk_is_full_and_keeps_a_valid_bag(small_disk):
     status = out / "g" / "log" / "monopod_sim.status.json"
     assert not status.exists() or status.stat().st_size > 0
     assert _leftovers(out) == []
+    if mounted:
+        _assert_closed(out / "g" / "bag", kept)
     saved = recover(out / "g" / "bag", out.parent / "saved")
     assert saved.message_count == kept
 
@@ -136,7 +139,7 @@ def test_bag_writer_keeps_a_valid_file_when_the_disk_fills(small_disk):
     from mcap.reader import make_reader
 
     from monopod_bag import recover
-    out, preexec, _ = small_disk
+    out, preexec, mounted = small_disk
     proc = subprocess.run([sys.executable, "-c", WRITER_FILLS, str(out / "bag")],
                           capture_output=True, text=True, timeout=300, preexec_fn=preexec,
                           env=dict(os.environ, PYTHONPATH=str(REPO)))
@@ -147,6 +150,23 @@ def test_bag_writer_keeps_a_valid_file_when_the_disk_fills(small_disk):
         kept = sum(1 for _ in make_reader(f).iter_messages())
     # Every whole chunk before the one that did not fit (64 KiB of 1 KiB messages each).
     assert 0.9 * int(written) - 64 <= kept <= int(written)
-    assert not (out / "bag" / "metadata.yaml").exists()   # its counts would be wrong
+    assert [p.name for p in (out / "bag").iterdir() if "reserve" in p.name] == []
+    if mounted:     # a full disk (not a file size limit): the reserve's room closes the bag
+        _assert_closed(out / "bag", kept)
     saved = recover(out / "bag", out.parent / "saved")
     assert saved.message_count == kept
+
+
+def _assert_closed(bag: Path, kept: int) -> None:
+    """A closed bag of ``kept`` messages: summary (every CRC checks), ``metadata.yaml`` with
+    the same count, readable by rosbags."""
+    from rosbags.rosbag2 import Reader
+
+    from monopod_bag import BagReader
+    with BagReader(bag) as reader:
+        reader.verify()
+        assert reader.message_count == kept
+    meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert meta["message_count"] == kept
+    with Reader(bag) as reader:
+        assert reader.message_count == kept

@@ -202,3 +202,23 @@ def test_launch_gives_the_mock_driver_real_time_scheduling(tmp_path):
     assert f"report_file:={launch.driver_report(files).resolve()}" in driver
     assert f"realtime_priority:={launch.RECORD_RT_PRIORITY}" in " ".join(
         started[launch.RECORD_MODULE])
+
+
+def test_mock_launch_bag_spans_its_run_on_the_drivers_clock(tmp_path):
+    """``monopod launch --hardware mock``: every message on the driver's epoch clock, stride 1
+    (stamped 0 by the contract) logged at tick 0, so the bag spans the run (issue 20)."""
+    import sys
+    out = tmp_path / "out"
+    proc = subprocess.run([sys.executable, "-m", "monopod_tools.cli", "launch", "crater-mars",
+                           "--hardware", "mock", "--duration", "3", "--out", str(out),
+                           "--domain-id", str(next(_DOMAINS))],
+                          capture_output=True, text=True, timeout=600)
+    assert "Traceback" not in proc.stdout + proc.stderr
+    report = json.loads((out / "log" / f"{launch.DRIVER_NODE}.report.json").read_text())
+    origin, last = report["origin_ns"], report["origin_ns"] + (report["ticks"] - 1) * 1_000_000
+    assert origin > 1_600_000_000 * 10**9 and report["ticks"] == 3001, report
+    with BagReader(out / "bag") as reader:
+        times = [m.log_time_ns for m in reader.raw_messages()]
+        first_command = next(reader.raw_messages([topics.STRIDE_COMMAND.name])).log_time_ns
+    assert min(times) == origin == first_command
+    assert last - 50_000_000 <= max(times) <= last + 1_000_000, (max(times) - last)
