@@ -27,7 +27,7 @@ setup(
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
-            "monopod = monopod_tools.cli:main",
+            "monopod = monopod_tools.cli:console",
             "monopod_record = monopod_bag.record_node:main",
             "monopod_play = monopod_bag.play_node:main",
             "monopod_sim = monopod_sim.node:main",

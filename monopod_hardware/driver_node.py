@@ -60,17 +60,15 @@ from monopod_msgs_py.node_params import (ParamError, console_main, declare, decl
                                          declare_robot_section, refuse_unknown,
                                          robot_section_from)
 from monopod_msgs_py.robot import RobotParams
-from monopod_msgs_py.rt_sched import (DEFAULT_PRIORITY, no_full_collections,
-                                      set_realtime_priority, wait_until)
+from monopod_msgs_py.rt_sched import (BEHIND_SLEEP_S, DEFAULT_PRIORITY, GC_EVERY_TICKS,
+                                      TIMER_SPIN_TICKS, no_full_collections,
+                                      set_realtime_priority, take_messages, wait_until)
 from monopod_msgs_py.samples import COL, N_SENSOR_FIELDS, SENSOR_FIELDS
 from monopod_msgs_py.sensors import SensorNoise
 
 NODE_NAME = "monopod_driver"
 EXIT_ROBOT_FAILED = 1
 ACK_TIMEOUT_S = 2.0
-BEHIND_SLEEP_S = 3e-4        # the CPU a late tick leaves to the rest of the graph
-TIMER_SPIN_TICKS = 20        # the executor spun for its timers every so many ticks
-GC_EVERY_TICKS = 100          # young-generation collections (rt_sched.no_full_collections)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -234,10 +232,7 @@ class DriverNode(Node):
     def _poll_commands(self) -> None:
         """During the run: take the commands that arrived, without the executor's
         ``spin_once`` (the executor, spun for its timers, may take one too: same handler)."""
-        sub = self._command_sub
-        with sub.handle:
-            while (taken := sub.handle.take_message(sub.msg_type, False)) is not None:
-                self._on_command(taken[0])
+        take_messages(self._command_sub, self._on_command)
 
     def _take_commands(self) -> None:
         """Apply what arrived, in order (before a tick, or in the handshake)."""

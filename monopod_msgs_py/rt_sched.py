@@ -23,6 +23,30 @@ DEFAULT_PRIORITY = 50
 _MCL_CURRENT, _MCL_FUTURE = 1, 2
 SPIN_NS = 150_000
 """The last part of a wait spent polling the clock instead of sleeping [ns]."""
+TIMER_SPIN_TICKS = 20
+"""A tick loop spins its executor (timers: diagnostics, heartbeat) every so many ticks only:
+``spin_once`` costs ~0.3 ms a call on a slow machine; the messages a tick needs are taken
+straight from their subscriptions (:func:`take_messages`)."""
+GC_EVERY_TICKS = 100
+"""A tick loop collects the young generation every so many ticks
+(:func:`no_full_collections`)."""
+BEHIND_SLEEP_S = 3e-4
+"""What a tick loop that fell behind sleeps before each tick while it catches up: a
+SCHED_FIFO loop that stops sleeping keeps the rest of the graph off its core [s]."""
+
+
+def take_messages(subscription, handler: Callable) -> int:
+    """Hand every message waiting on ``subscription`` (an rclpy ``Subscription``) to
+    ``handler``, without the executor: a few us a message instead of a ``spin_once``. The
+    executor, when spun for its timers, may take one too (the same handler). Returns how
+    many were taken."""
+    n = 0
+    with subscription.handle:
+        while (taken := subscription.handle.take_message(subscription.msg_type,
+                                                         subscription.raw)) is not None:
+            handler(taken[0])
+            n += 1
+    return n
 
 
 def set_realtime_priority(priority: int) -> str:

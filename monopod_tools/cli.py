@@ -88,5 +88,18 @@ def main(argv: list[str] | None = None) -> int:
             signal.signal(signal.SIGTERM, previous)
 
 
+def console() -> None:
+    """Console script ``monopod``: :func:`main` on the command line, then exit. After
+    ``launch`` the process ends at once (:func:`~monopod_msgs_py.stop_signals.exit_now`): the
+    graph is stopped and its files closed by then, and the interpreter's finalization took
+    0.7 s of the 2 s in which a stopped launch must be gone."""
+    argv = sys.argv[1:]
+    code = main(argv)
+    if argv[:1] == ["launch"]:
+        from monopod_msgs_py.stop_signals import exit_now
+        exit_now(code)
+    sys.exit(code)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    console()

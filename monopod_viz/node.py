@@ -193,7 +193,7 @@ class RobotVizNode(Node):
         # sensor topic before its first tick, and this node must count on all three.
         self.create_subscription(Imu, topics.IMU.name, lambda data: None, qos, raw=True)
 
-    def drain(self, executor, idle_s: float = 0.5, limit_s: float = 1.5) -> None:
+    def drain(self, executor, idle_s: float = 0.2, limit_s: float = 1.5) -> None:
         """Process what is still queued (a node behind a finished lockstep run), then wait
         until the transforms and markers are acknowledged (a recorder gets them all). Bounded
         by ``limit_s``: a node stopped mid-run would drain a live stream forever (launch stops

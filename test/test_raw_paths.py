@@ -21,7 +21,7 @@ from monopod_bringup import launch
 from monopod_bringup.params_files import CONFIG_DIR
 from monopod_msgs_py import convert, topics
 from monopod_msgs_py.samples import COL, N_SENSOR_FIELDS
-from processes import stop
+from processes import stop, wait_for_log
 
 N_TICKS = 300
 
@@ -64,7 +64,7 @@ def test_controller_reads_a_foreign_layout_in_full_and_refuses_malformed(tmp_pat
             assert time.monotonic() < deadline and proc.poll() is None, log_path.read_text()
             rclpy.spin_once(node, timeout_sec=0.05)
         assert convert.msg_to_command(commands[0]).stride == 1
-        assert "stride 1 sent" in log_path.read_text()
+        wait_for_log(log_path, "stride 1 sent", 30.0, alive=lambda: proc.poll() is None)
         row = np.zeros(N_SENSOR_FIELDS)
         row[COL["leg_length"]] = 0.3
         for k in range(N_TICKS + 1):
