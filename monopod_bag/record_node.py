@@ -41,7 +41,7 @@ from monopod_bag.completeness import StampSequence
 from monopod_msgs_py.rt_sched import set_realtime_priority
 from monopod_bag.writer import DEFAULT_CHUNK_DURATION_S, DEFAULT_CHUNK_SIZE
 from monopod_msgs_py import files
-from monopod_msgs_py.diagnostics import Level, RunClock, Status
+from monopod_msgs_py.diagnostics import Level, RunClock, Status, ThrottledLog
 from monopod_msgs_py.node_main import run_node, spin
 from monopod_msgs_py.node_params import ParamError, console_main, declare
 from monopod_bag import log_time as bag_time
@@ -116,6 +116,7 @@ class BagRecorder(Node):
         self._progress_ns = -1
         self.run_clock = RunClock()
         self._log_clock = bag_time.LogClock()
+        self._gap_log = ThrottledLog(self.get_logger().error)   # lost ticks, once a second
         # (topic, CDR, stamp or None, receive time) of what arrives before the first sensor
         # tick; None once it came (or when no sensor topic is recorded: nothing to wait for).
         self._pre_run: list[tuple[str, bytes, int | None, int]] | None = \
@@ -171,8 +172,9 @@ class BagRecorder(Node):
             write(name, data, log_clock.log_time(ns, wall), wall)
             gap = sequence.add(ns)
             if gap:
-                self.get_logger().error(f"{name}: {gap} ticks lost before t={ns / 1e9:.3f} s "
-                                        f"(the bag is incomplete)")
+                self._gap_log.event(name, gap, lambda total: (
+                    f"{name}: {total} ticks lost up to t={ns / 1e9:.3f} s (the bag is "
+                    f"incomplete)"))
             self._report_progress()
         return on_sensor
 

@@ -44,7 +44,7 @@ from monopod_control.params import CHANGE_KEYS, default_parameters, from_paramet
 from monopod_control.soil_map import Footprint, SoilMapper, SoilModel
 from monopod_control.tick_stream import Stamped, TickStream
 from monopod_msgs_py import convert, sensor_registry, topics
-from monopod_msgs_py.diagnostics import Level, RateMeter, RunClock, Status
+from monopod_msgs_py.diagnostics import Level, RateMeter, RunClock, Status, ThrottledLog
 from monopod_msgs_py.point_cloud import to_cloud
 from monopod_msgs_py.node_main import run_node
 from monopod_msgs_py.node_params import (ParamError, checked, declare_raw,
@@ -230,6 +230,7 @@ class ControllerNode(Node):
         self._silent: frozenset[str] = frozenset()
         self._rate = RateMeter(time.monotonic())
         self.run_clock = RunClock()     # the driver's clock, from its first tick
+        self._drop_log = ThrottledLog(self.get_logger().warning)   # incomplete ticks
         self._reported_fault = False
         # Wall clock on purpose: these must fire even when no sim time flows.
         steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -342,8 +343,9 @@ class ControllerNode(Node):
             missing = [s.topic.name for i, s in enumerate(sensor_registry.SENSORS)
                        if not mask >> i & 1]
             self.incomplete_ticks += 1
-            self.get_logger().warning(f"tick stamped {old} ns dropped: no message on "
-                                      f"{', '.join(missing)}")
+            self._drop_log.event(", ".join(missing), 1, lambda total, old=old, missing=missing: (
+                f"{total} ticks dropped up to the one stamped {old} ns: no message on "
+                f"{', '.join(missing)}"))
 
     def _publish_command(self, stamped: Stamped) -> None:
         msg = convert.command_to_msg(stamped.command)

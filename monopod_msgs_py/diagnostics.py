@@ -12,7 +12,9 @@ from __future__ import annotations
 
 import enum
 import math
+import time
 from dataclasses import dataclass, field
+from typing import Callable
 
 DIAGNOSTICS_PERIOD_S = 1.0
 """Publishing period of ``/diagnostics`` [s, wall clock]."""
@@ -77,6 +79,39 @@ class RateMeter:
         rate = self._count / span if span > 0 else 0.0
         self._count, self._since = 0, now_s
         return rate
+
+
+class ThrottledLog:
+    """At most one log line per ``period_s`` of wall time and key; the events in between are
+    summed into the next line.
+
+    An rclpy log call costs ~1 ms (caller inspection, console and file sinks): a node that
+    logged every lost tick of a loaded run fell further behind with each line it wrote.
+
+    Parameters
+    ----------
+    emit : callable
+        ``line -> None``, e.g. a node logger's ``error``.
+    period_s : float
+        Minimum wall time between two lines of one key [s].
+    """
+
+    def __init__(self, emit: Callable[[str], None], period_s: float = 1.0) -> None:
+        self._emit = emit
+        self._period_s = period_s
+        self._pending: dict[str, tuple[int, float]] = {}   # key: (events, last line's time)
+
+    def event(self, key: str, count: int, line: Callable[[int], str]) -> None:
+        """``count`` events of ``key``; ``line(total)`` is logged when the period is up (the
+        first event at once)."""
+        total, since = self._pending.get(key, (0, -math.inf))
+        total += count
+        now = time.monotonic()
+        if now - since < self._period_s:
+            self._pending[key] = (total, since)
+            return
+        self._pending[key] = (0, now)
+        self._emit(line(total))
 
 
 class RunClock:

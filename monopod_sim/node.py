@@ -54,7 +54,7 @@ from monopod_msgs_py.node_main import EXIT_OK, run_node, running, spin_until
 from monopod_msgs_py.node_params import ParamError, declare, declare_raw, refuse_unknown
 from monopod_msgs_py.point_cloud import to_cloud
 from monopod_sim import engine, realtime, scenario as scenario_mod, soil_truth
-from monopod_sim.realtime import BEHIND_SLEEP_S, GC_EVERY_TICKS, TIMER_SPIN_TICKS, take_messages
+from monopod_sim.realtime import GC_EVERY_TICKS
 from monopod_sim.plant import Plant, Segment
 from monopod_sim.scenario import Scenario, ScenarioError
 
@@ -217,9 +217,8 @@ class SimulatorNode(Node):
         self._footprints_pub = self.create_publisher(
             PointCloud2, topics.SIM_FOOTPRINTS.name, dataclasses.replace(
                 topics.SIM_FOOTPRINTS.qos, depth=SOIL_WRITER_DEPTH).profile())
-        self._command_sub = self.create_subscription(
-            topics.STRIDE_COMMAND.msg_class(), topics.STRIDE_COMMAND.name, self._on_command,
-            topics.STRIDE_COMMAND.qos.profile())
+        self.create_subscription(topics.STRIDE_COMMAND.msg_class(), topics.STRIDE_COMMAND.name,
+                                 self._on_command, topics.STRIDE_COMMAND.qos.profile())
         self.create_subscription(Odometry, topics.STATE_ESTIMATE.name, self._on_estimate,
                                  topics.STATE_ESTIMATE.qos.profile())
         self.create_subscription(Time, topics.RECORDER_PROGRESS.name, self._on_recorder,
@@ -499,26 +498,20 @@ class SimulatorNode(Node):
             return self._realtime_ticks(executor, period_ns)
 
     def _realtime_ticks(self, executor: Executor, period_ns: int) -> str:
-        """The ticks on absolute deadlines. Commands are taken straight from their
-        subscription before each tick (they apply from it, as on arrival); the executor is
-        spun only every :data:`TIMER_SPIN_TICKS` ticks, for timers and the slow topics: one
-        ``spin_once`` a tick cost a fifth of a core."""
         start = time.monotonic_ns()
         for tick in range(self.n_ticks):
             if tick % GC_EVERY_TICKS == 0:
                 gc.collect(0)
-            if tick % TIMER_SPIN_TICKS == 0:
-                executor.spin_once(timeout_sec=0)
             due = start + tick * period_ns
-            realtime.wait_until(due)
+            # Sleep in the executor until the tick is due, so commands apply as they arrive.
+            # (Taking commands straight from the subscription before each tick instead, with
+            # the executor spun every 20 ticks as the driver does, was tried: no fewer late
+            # ticks on the slow machine, where the DDS writes are the cost.)
+            realtime.wait_until(due, lambda timeout: executor.spin_once(timeout_sec=timeout))
             if not running():
                 return "interrupted"
             if time.monotonic_ns() - due > period_ns:
                 self.late_ticks += 1
-                # Behind: catch up, but never flat out (a SCHED_FIFO loop that stops
-                # sleeping keeps the controller off its core).
-                time.sleep(BEHIND_SLEEP_S)
-            take_messages(self._command_sub, self._on_command)
             t_ns = tick * period_ns
             # The contract's timeout, checked before the engine decides this tick's torque
             # (the engine's contact rule marks a decision tick only once it has run it).

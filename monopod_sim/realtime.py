@@ -5,8 +5,7 @@ Three things keep a 1 kHz tick on time in Python (docs/architecture.md, "Realtim
 * **Absolute deadlines.** Tick k is due at ``start + k * period``, never "a period after the
   last one", so a late tick does not shift every later one. The wait sleeps until
   :data:`SPIN_NS` before the deadline, then polls the clock: the last fraction of a
-  millisecond is not left to the scheduler's wake-up latency. Commands are taken straight
-  from their subscription before each tick (:func:`take_messages`).
+  millisecond is not left to the scheduler's wake-up latency.
 * **SCHED_FIFO and locked memory** (:mod:`monopod_msgs_py.rt_sched`): other work on a loaded
   machine no longer delays a tick by a time slice.
 * **No full garbage collections** during the run (:func:`no_full_collections`).
@@ -16,10 +15,8 @@ paces its ticks the same way); this module names them for the simulator.
 """
 from __future__ import annotations
 
-from monopod_msgs_py.rt_sched import (BEHIND_SLEEP_S, DEFAULT_PRIORITY, GC_EVERY_TICKS, SPIN_NS,
-                                      TIMER_SPIN_TICKS, no_full_collections,
-                                      set_realtime_priority, take_messages, wait_until)
+from monopod_msgs_py.rt_sched import (DEFAULT_PRIORITY, GC_EVERY_TICKS, SPIN_NS,
+                                      no_full_collections, set_realtime_priority, wait_until)
 
-__all__ = ["BEHIND_SLEEP_S", "DEFAULT_PRIORITY", "GC_EVERY_TICKS", "SPIN_NS",
-           "TIMER_SPIN_TICKS", "no_full_collections", "set_realtime_priority",
-           "take_messages", "wait_until"]
+__all__ = ["DEFAULT_PRIORITY", "GC_EVERY_TICKS", "SPIN_NS", "no_full_collections",
+           "set_realtime_priority", "wait_until"]

@@ -86,3 +86,21 @@ def test_every_node_module_enters_the_common_main(module):
     source = inspect.getsource(importlib.import_module(module))
     assert "run_node(" in source and "rclpy.init(" not in source, module
     assert "DiagnosticArray" not in source, module      # /diagnostics: node_main's only
+
+
+def test_throttled_log_sums_events_between_lines(monkeypatch):
+    """Lost ticks are logged at most once a second per key, summed (a log line costs ~1 ms;
+    one per lost tick made a loaded recorder lose more)."""
+    from monopod_msgs_py import diagnostics
+    now = [100.0]
+    monkeypatch.setattr(diagnostics.time, "monotonic", lambda: now[0])
+    lines: list[str] = []
+    log = diagnostics.ThrottledLog(lines.append, period_s=1.0)
+    log.event("/imu", 3, lambda n: f"imu {n}")           # the first at once
+    for _ in range(5):
+        now[0] += 0.1
+        log.event("/imu", 2, lambda n: f"imu {n}")
+    log.event("/force", 1, lambda n: f"force {n}")       # another key: its own period
+    now[0] += 0.6
+    log.event("/imu", 1, lambda n: f"imu {n}")           # 1.1 s after the first line
+    assert lines == ["imu 3", "force 1", "imu 11"]
