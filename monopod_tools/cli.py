@@ -50,8 +50,12 @@ def _interrupt(signum: int, frame: object) -> None:
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``monopod`` console script."""
     main_thread = threading.current_thread() is threading.main_thread()
-    # SIGTERM (systemd, a CI timeout) ends a command as Ctrl-C does: one line, exit 130.
-    previous = signal.signal(signal.SIGTERM, _interrupt) if main_thread else None
+    # SIGTERM (systemd, a CI timeout) ends a command as Ctrl-C does: one line, exit 130. SIGINT
+    # too, explicitly: a process started in the background by a shell script (a CI runner's
+    # `make test`) inherits SIGINT *ignored*, and Python keeps it so; a launch signalled
+    # before its graph handler was in then ran its whole scenario (CI: killed after 30 s).
+    previous = {sig: signal.signal(sig, _interrupt) for sig in (signal.SIGINT, signal.SIGTERM)} \
+        if main_thread else None
     command = ""
     try:
         from monopod_sim.scenario import ScenarioError
@@ -85,7 +89,9 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_INTERRUPTED
     finally:
         if main_thread and previous is not None:
-            signal.signal(signal.SIGTERM, previous)
+            for sig, handler in previous.items():
+                if handler is not None:          # None: a handler not set from Python
+                    signal.signal(sig, handler)
 
 
 def console() -> None:

@@ -187,6 +187,31 @@ def test_launch_stops_at_any_moment_with_exit_130(tmp_path):
     assert not bad, bad
 
 
+def test_launch_stops_on_sigint_when_started_with_sigint_ignored(tmp_path):
+    """A shell script's background job (a CI runner's `make test`) inherits SIGINT ignored,
+    and Python keeps it so: a launch signalled before its graph handler was in once ran its
+    whole scenario. The CLI handles SIGINT from its first line whatever it inherited."""
+    log = tmp_path / "launch.log"
+    with log.open("w") as f:
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "monopod_tools.cli", "launch", SCENARIO, "--duration", "30",
+             "--out", str(tmp_path / "out"), "--domain-id", str(next(_DOMAINS))],
+            stdout=f, stderr=subprocess.STDOUT, env=dict(os.environ, PYTHONUNBUFFERED="1"),
+            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN))
+    while not _catches_sigterm(proc.pid) and proc.poll() is None:
+        time.sleep(0.001)
+    time.sleep(0.05)            # the CLI's imports: before launch's own handler
+    proc.send_signal(signal.SIGINT)
+    try:
+        code = proc.wait(STOP_BOUND_S + 1.0)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait()
+        raise AssertionError(f"launch ignored SIGINT: {log.read_text()[-400:]}") from None
+    assert code == 130, log.read_text()
+    assert "Traceback" not in log.read_text()
+
+
 DRIVER_RELEASED = "[monopod_driver]: released: "
 
 
