@@ -90,12 +90,14 @@ def free_port() -> int:
 
 
 @contextmanager
-def headless_server(scenario, hold_s: float = 1.0, join_s: float = 300.0):
-    """Serve a headless run live (``monopod run --foxglove``) in a thread; yields (port, done):
-    ``done["result"]`` is the run's result once the block has ended."""
+def headless_server(scenario, hold_s: float = 1.0, join_s: float = 300.0,
+                    port: int | None = None):
+    """Serve a headless run live (``monopod run --foxglove``) in a thread, on ``port`` (default
+    a free one); yields (port, done): ``done["result"]`` is the run's result once the block
+    has ended."""
     import threading
     from monopod_viz import headless_live
-    port = free_port()
+    port = free_port() if port is None else port
     done: dict = {}
     thread = threading.Thread(target=lambda: done.update(result=headless_live.serve_run(
         scenario, port=port, speed=1.0, hold_s=hold_s)))

@@ -19,7 +19,7 @@ import yaml
 from monopod_msgs_py import topics
 from monopod_sim import scenario as scenario_mod
 
-from foxglove_client import headless_server
+from foxglove_client import free_port, headless_server
 
 ROOT = Path(__file__).resolve().parents[1]
 TOOL = ROOT / "tools" / "foxglove_check"
@@ -100,13 +100,25 @@ def test_layout_uses_foxglove_config_keys(tool, studio_base):
 @pytest.mark.timeout(600)
 def test_live_time_follows_sim_time(tool):
     from monopod_viz import headless_live
-    # 4 s of sim time at 1x: the client (node's start-up on a loaded machine) joins in time
-    # to see several diagnostics and estimates.
+    # 4 s of sim time at 1x. The client starts first and says when its modules are loaded
+    # (node's start-up took seconds on a loaded CI machine, and a client that joined after the
+    # run saw only the hold's time broadcasts); it then retries every 200 ms until the server
+    # listens, and the run starts with the server.
     sc = scenario_mod.load("crater-mars").replace(duration_s=4.0)
-    with headless_server(sc) as (port, _):
-        report = _node(tool, "live.mjs", f"ws://127.0.0.1:{port}", "120",
-                       topics.DIAGNOSTICS.name, topics.STATE_ESTIMATE.name,
-                       topics.TF_STATIC.name, topics.JOINT_STATES.name)
+    port = free_port()
+    client = subprocess.Popen(["node", "live.mjs", f"ws://127.0.0.1:{port}", "120",
+                               topics.DIAGNOSTICS.name, topics.STATE_ESTIMATE.name,
+                               topics.TF_STATIC.name, topics.JOINT_STATES.name],
+                              cwd=tool, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        assert client.stderr.readline().strip() == "client ready"
+        with headless_server(sc, port=port):
+            out, err = client.communicate(timeout=300)
+    finally:
+        if client.poll() is None:
+            client.kill()
+    assert client.returncode == 0, err
+    report = json.loads(out.strip().splitlines()[-1])
     times = [int(t) for t in report["times"]]
     assert report["errors"] == 0 and report["monotonic"]
     assert len(times) > 100 and 0 <= min(times) and max(times) <= round(sc.duration_s * 1e9)

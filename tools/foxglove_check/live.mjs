@@ -13,6 +13,7 @@ import WebSocket from "ws";
 const { FoxgloveClient } = wsProtocol;   // a CommonJS package
 
 const [url, seconds, ...wanted] = process.argv.slice(2);
+console.error("client ready");   // modules loaded: a caller may start the server now
 const deadline = Date.now() + Number(seconds) * 1000;
 let client;
 for (;;) {          // the server may not be up yet
