@@ -69,18 +69,31 @@ def _note(signum: int, frame: FrameType | None) -> None:
         raise Stop
 
 
+def _unraisable(hook_args) -> None:
+    """``sys.unraisablehook`` while :func:`interruptible`: a :class:`Stop` that the handler
+    raised inside a finaliser (a ``__del__`` run by the collector) cannot unwind the phase and
+    would print "Exception ignored ... Traceback"; it is dropped, the signal stays noted, and
+    the caller stops once the phase is done."""
+    if not isinstance(hook_args.exc_value, Stop):
+        sys.__unraisablehook__(hook_args)
+
+
 @contextlib.contextmanager
 def interruptible() -> Iterator[None]:
     """A phase that a stop signal abandons by raising :class:`Stop` in it (one already
-    received raises at once); the caller catches it and cleans up."""
+    received raises at once); the caller catches it and cleans up (and checks
+    :func:`requested` after the phase: a Stop raised inside a finaliser is dropped)."""
     global _interruptible
     if _received:
         raise Stop
+    previous_hook = sys.unraisablehook
+    sys.unraisablehook = _unraisable
     _interruptible = True
     try:
         yield
     finally:
         _interruptible = False
+        sys.unraisablehook = previous_hook
 
 
 def install(deferred: bool | None = None) -> None:
