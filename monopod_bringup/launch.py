@@ -327,27 +327,28 @@ def launch(sc: scenario_mod.Scenario, out: str | Path, mode: str = "lockstep",
           f"{sc.duration_s:g} s) in ROS_DOMAIN_ID={domain}, "
           f"files in {files.out}", flush=True)
     problem = None
-    interrupted: list[int] = []
     # SIGINT and SIGTERM (Ctrl-C, systemd, ros2 launch, a CI timeout) stop the graph; the
     # handler only records them (an exception raised at a random point could skip the stop,
-    # and the nodes, in their own sessions, would be orphaned). Signal handlers can only be
-    # set from the main thread (a caller may run the graph in a thread of its own).
+    # and the nodes, in their own sessions, would be orphaned). One recorded before (the
+    # command line's handler: its interrupt can be swallowed, e.g. inside numba's compiler)
+    # stops it too. Signal handlers can only be set from the main thread (a caller may run
+    # the graph in a thread of its own).
+    interrupted = stop_signals.requested
     main_thread = threading.current_thread() is threading.main_thread()
     previous = {}
     if main_thread:
         with stop_signals.blocked():
             for sig in stop_signals.STOP_SIGNALS:
-                previous[sig] = signal.signal(sig, lambda signum, _: interrupted.append(signum))
+                previous[sig] = signal.signal(sig, lambda signum, _: stop_signals.record(signum))
     try:
-        graph.start(record, record_topics, foxglove_port, stop=lambda: bool(interrupted))
-        if foxglove_port is not None and not interrupted:
+        graph.start(record, record_topics, foxglove_port, stop=interrupted)
+        if foxglove_port is not None and not interrupted():
             print(f"monopod launch: Foxglove: open ws://127.0.0.1:{foxglove_port}",
                   flush=True)
-        if not interrupted:
-            problem = supervisor.Supervisor(graph, files.heartbeat_dir).watch(
-                stop=lambda: bool(interrupted))
-        if interrupted:
-            print(f"monopod launch: interrupted ({signal.Signals(interrupted[0]).name}), "
+        if not interrupted():
+            problem = supervisor.Supervisor(graph, files.heartbeat_dir).watch(stop=interrupted)
+        if interrupted():
+            print(f"monopod launch: interrupted ({stop_signals.name()}), "
                   f"stopping the graph", file=sys.stderr, flush=True)
         elif problem is not None:
             print(f"monopod launch: {problem}; stopping the graph", file=sys.stderr,
@@ -358,6 +359,6 @@ def launch(sc: scenario_mod.Scenario, out: str | Path, mode: str = "lockstep",
             for sig, handler in previous.items():
                 if handler is not None:          # None: a handler not set from Python
                     signal.signal(sig, handler)
-    graph.outcome = (supervisor.interrupted(codes) if interrupted
+    graph.outcome = (supervisor.interrupted(codes) if interrupted()
                      else conclude(graph, problem, codes, record))
     return graph, codes

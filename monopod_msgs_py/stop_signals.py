@@ -151,6 +151,13 @@ def exit_now(code: int | str | None) -> None:
     os._exit(code or 0)
 
 
+def record(signum: int) -> None:
+    """Note that stop signal ``signum`` has arrived (a handler of the caller's own: the
+    ``monopod`` command line's, a launched graph's), so that :func:`requested` says so to
+    every later stage of the process."""
+    _received.append(signum)
+
+
 def requested() -> bool:
     """Whether a stop signal has arrived."""
     return bool(_received)

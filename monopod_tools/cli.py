@@ -10,18 +10,26 @@ this one.
 Ctrl-C or SIGTERM at any moment ends a command with one line and exit code 130: :func:`main`
 handles both before the commands' modules (numpy, scipy, numba: a second or more) are
 imported, so only the interpreter's own start-up, before this module runs, is unguarded.
+The handler raises ``KeyboardInterrupt`` where the main thread is; where that cannot unwind
+(a callback from C) the signal is delivered again, and whatever exception it turns into (an
+import's ``ImportError``) still ends the command as interrupted.
 """
 from __future__ import annotations
 
 import argparse
+import os
 import signal
 import sys
 import threading
 
 # Light (no numpy): the commands' modules are imported only once the stop handlers are in.
+from monopod_msgs_py import stop_signals
 from monopod_tools.errors import EXIT_BAD_INPUT, EXIT_UNREACHABLE, OneLineParser
 
 EXIT_INTERRUPTED = 130
+REDELIVER_S = 0.02
+"""Delay before a stop swallowed inside a callback from C is delivered again
+(:func:`_redeliver`)."""
 
 
 def _command_modules() -> tuple:
@@ -44,7 +52,27 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _interrupt(signum: int, frame: object) -> None:
+    # Recorded as well as raised: a stage the interrupt cannot unwind still sees it (a graph
+    # about to start stops at once, monopod_bringup.launch).
+    stop_signals.record(signum)
     raise KeyboardInterrupt
+
+
+def _redeliver(hook_args) -> None:
+    """``sys.unraisablehook`` while a command runs: a ``KeyboardInterrupt`` that
+    :func:`_interrupt` raised inside a callback from C cannot unwind the command; Python
+    prints it ("Exception ignored on calling ctypes callback function", a traceback) and
+    goes on as if never signalled. Measured: numba's compiler, called while ``launch``
+    prepares its graph, calls back into Python through ctypes; a SIGTERM there was lost and
+    the whole scenario ran. The signal is sent again shortly, once the main thread is back
+    in Python code (or a graph's own handler is in place)."""
+    if isinstance(hook_args.exc_value, KeyboardInterrupt) and stop_signals.requested():
+        timer = threading.Timer(REDELIVER_S, os.kill,
+                                (os.getpid(), signal.Signals[stop_signals.name()]))
+        timer.daemon = True
+        timer.start()
+        return
+    sys.__unraisablehook__(hook_args)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -56,6 +84,8 @@ def main(argv: list[str] | None = None) -> int:
     # before its graph handler was in then ran its whole scenario (CI: killed after 30 s).
     previous = {sig: signal.signal(sig, _interrupt) for sig in (signal.SIGINT, signal.SIGTERM)} \
         if main_thread else None
+    previous_hook = sys.unraisablehook
+    sys.unraisablehook = _redeliver
     command = ""
     try:
         from monopod_sim.scenario import ScenarioError
@@ -63,7 +93,12 @@ def main(argv: list[str] | None = None) -> int:
         args = build_parser().parse_args(argv)
         command = f" {args.command}"
         try:
-            return int(args.func(args) or 0)
+            code = int(args.func(args) or 0)
+            if stop_signals.requested() and code != EXIT_INTERRUPTED:
+                # Stopped, though the interrupt was swallowed on the way (an import that
+                # caught the error it caused): the result is not the full command's.
+                raise KeyboardInterrupt
+            return code
         except (ScenarioError, UsageError) as exc:
             print(f"monopod {args.command}: {exc}", file=sys.stderr)
             return EXIT_BAD_INPUT
@@ -78,7 +113,12 @@ def main(argv: list[str] | None = None) -> int:
             print(f"monopod {args.command}: {files.disk_full_message(exc.filename or '')}; "
                   f"nothing half-written left", file=sys.stderr)
             return files.EXIT_DISK_FULL
-    except KeyboardInterrupt:
+    except BaseException as exc:
+        # Once a stop signal has come, whatever unwinds is its consequence: the interrupt
+        # raised inside an import or a class body surfaces wrapped (measured: ImportError
+        # "numba._devicearray failed to import", RuntimeError "Error calling __set_name__").
+        if not (stop_signals.requested() or isinstance(exc, KeyboardInterrupt)):
+            raise
         if main_thread:
             # Stopping: a further signal (or one tripped twice while an import was cut
             # short) must not raise again on the way out (measured: exit -2, not 130).
@@ -88,6 +128,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"monopod{command}: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
     finally:
+        sys.unraisablehook = previous_hook
         if main_thread and previous is not None:
             for sig, handler in previous.items():
                 if handler is not None:          # None: a handler not set from Python

@@ -8,16 +8,14 @@ from __future__ import annotations
 from pathlib import Path
 from typing import TYPE_CHECKING, Mapping, Sequence
 
-import matplotlib
+import numpy as np
 
-matplotlib.use("Agg")  # headless: CI, sweeps on workers, no display
-import matplotlib.pyplot as plt  # noqa: E402  (after the backend choice)
-import numpy as np  # noqa: E402
-
-from monopod_sim import engine  # noqa: E402
-from monopod_sim.terrain import Terrain  # noqa: E402
+from monopod_sim import engine
+from monopod_sim.terrain import Terrain
 
 if TYPE_CHECKING:
+    import matplotlib.pyplot as plt
+
     from monopod_bringup.runner import RunResult
 
 TR = engine.TRUTH_COL
@@ -26,6 +24,16 @@ LEGEND_PT = 8.5   # legend and annotation text [pt]
 LABEL_PT = 8.0    # named-body labels (Figs 8-9) [pt]
 HEADROOM = 0.45   # Figs 8-9: extra y range above the data for the body labels
 UPHILL_DEG = 1.0  # |terrain slope| above which a stride counts as up- or downhill (Fig 7)
+
+
+def _pyplot():
+    """matplotlib's pyplot on the headless Agg backend (CI, sweep workers: no display),
+    imported on first use: the ``monopod`` command line imports this module to register its
+    commands, and pyplot's import took a second of every command's start-up (``launch``)."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot
+    return matplotlib.pyplot
 
 
 def run_series(result: "RunResult", terrain: Terrain | None = None) -> dict[str, np.ndarray]:
@@ -93,7 +101,7 @@ def _targets(result: "RunResult") -> tuple[float | None, float | None]:
 def _save(fig: plt.Figure, path: Path) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=DPI)
-    plt.close(fig)
+    _pyplot().close(fig)
     return path
 
 
@@ -121,7 +129,7 @@ def plot_run(result: "RunResult", out_dir: str | Path, against: str = "x",
         raise ValueError(f"against must be 'x' or 't', got {against!r}")
     s = run_series(result)
     speed_cmd, clearance_cmd = _targets(result)
-    fig, (ax_v, ax_h) = plt.subplots(2, 1, figsize=(7, 5.5), sharex=True)
+    fig, (ax_v, ax_h) = _pyplot().subplots(2, 1, figsize=(7, 5.5), sharex=True)
     _velocity_panel(ax_v, s, against, speed_cmd)
     ax_v.set_title(f"(a) forward velocity - {result.scenario.name}", fontsize=9)
     _height_panel(ax_h, s, against, clearance_cmd)
@@ -145,7 +153,7 @@ def plot_fig6(results: Mapping[str, "RunResult"], path: Path) -> Path:
     path : Path
         PNG to write.
     """
-    fig, axes = plt.subplots(len(results), 2, figsize=(10, 2.6 * len(results)), sharex=True,
+    fig, axes = _pyplot().subplots(len(results), 2, figsize=(10, 2.6 * len(results)), sharex=True,
                              squeeze=False)
     letters = "abcdefghij"
     for i, (label, result) in enumerate(results.items()):
@@ -197,7 +205,7 @@ def plot_fig7(results: Mapping[str, "RunResult"], path: Path) -> Path:
     colours = {"uphill": "tab:red", "downhill": "tab:blue", "flat": "0.4"}
     means = {"uphill": f"slope > {UPHILL_DEG:g} deg", "downhill": f"slope < -{UPHILL_DEG:g} deg",
              "flat": f"|slope| <= {UPHILL_DEG:g} deg"}
-    fig, axes = plt.subplots(len(results), 2, figsize=(10, 2.6 * len(results)), sharex=True,
+    fig, axes = _pyplot().subplots(len(results), 2, figsize=(10, 2.6 * len(results)), sharex=True,
                              squeeze=False)
     letters = "abcdefghij"
     for i, (label, result) in enumerate(results.items()):
@@ -256,7 +264,7 @@ def plot_gravity_sweep(g: Sequence[float], value: Sequence[float], ylabel: str, 
         Gravities whose runs did not cross the crater, marked on the axis.
     """
     g, value = np.asarray(g, float), np.asarray(value, float)
-    fig, ax = plt.subplots(figsize=(6.5, 4.2))
+    fig, ax = _pyplot().subplots(figsize=(6.5, 4.2))
     ax.plot(g, value, "o-", ms=4, lw=1.0, label="simulation")
     if fit_line and g.size >= 2:
         slope, intercept, r2 = linear_fit(g, value)
@@ -335,7 +343,7 @@ def plot_bag_series(s: Mapping[str, np.ndarray], commands: Mapping[str, np.ndarr
         PNG to write.
     """
     speed_cmd, clearance_cmd = targets
-    fig, (ax_v, ax_h, ax_g, ax_t) = plt.subplots(4, 1, figsize=(8.5, 8.5), sharex=True)
+    fig, (ax_v, ax_h, ax_g, ax_t) = _pyplot().subplots(4, 1, figsize=(8.5, 8.5), sharex=True)
     ax_v.plot(s["t"], s["vx"], lw=0.8, label="body")
     if "vx_estimate" in s:
         ax_v.plot(s["t_estimate"], s["vx_estimate"], lw=0.6, alpha=0.8, label="estimate")
@@ -375,7 +383,7 @@ def plot_soil_map(results: Mapping[str, "RunResult"], path: Path,
                   x_range_m: tuple[float, float] = (0.0, 8.0)) -> Path:
     """Estimated (markers, 1-sigma bars) against true (line) k_g and permanent sinkage per
     footprint along the path, one column per run; the crater span shaded."""
-    fig, axes = plt.subplots(2, len(results), figsize=(4.0 * len(results), 6.0),
+    fig, axes = _pyplot().subplots(2, len(results), figsize=(4.0 * len(results), 6.0),
                              sharex=True, sharey="row", squeeze=False)
     for j, (label, r) in enumerate(results.items()):
         rows = [row for row in r.soil_map if x_range_m[0] <= row["true_x"] <= x_range_m[1]]
@@ -406,5 +414,5 @@ def plot_soil_map(results: Mapping[str, "RunResult"], path: Path,
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=SOIL_MAP_DPI)
-    plt.close(fig)
+    _pyplot().close(fig)
     return path

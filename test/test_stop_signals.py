@@ -212,6 +212,62 @@ def test_launch_stops_on_sigint_when_started_with_sigint_ignored(tmp_path):
     assert "Traceback" not in log.read_text()
 
 
+# A command whose work calls back from C into Python (numba's compiler does, through ctypes)
+# and is signalled inside the callback.
+_CALLBACK_COMMAND = """
+import ctypes, os, signal, sys, time
+from monopod_tools import cli, errors
+
+def work(args):
+    def inside():
+        os.kill(os.getpid(), signal.SIGTERM)
+        time.sleep(0.05)                  # the handler runs here, inside the callback
+    ctypes.CFUNCTYPE(None)(inside)()
+    time.sleep(5.0)                       # the rest of the command
+    return 0
+
+def parser():
+    p = errors.OneLineParser(prog="monopod")
+    p.add_subparsers(dest="command").add_parser("probe").set_defaults(func=work)
+    return p
+
+cli.build_parser = parser
+sys.exit(cli.main(["probe"]))
+"""
+
+
+def test_a_signal_inside_a_callback_from_c_still_stops_the_command():
+    """A KeyboardInterrupt raised inside a ctypes callback cannot unwind: Python printed it
+    ("Exception ignored ...", a traceback) and the command ran on (CI: a launch signalled
+    while numba compiled ran its whole 30 s scenario). The CLI delivers it again."""
+    start = time.monotonic()
+    done = subprocess.run([sys.executable, "-c", _CALLBACK_COMMAND], capture_output=True,
+                          text=True, timeout=30)
+    took = time.monotonic() - start
+    assert done.returncode == 130, done.stderr
+    assert done.stderr.splitlines() == ["monopod probe: interrupted"], done.stderr
+    assert took < 5.0, took
+
+
+def test_a_graph_signalled_before_its_handler_was_in_starts_no_node(tmp_path):
+    """A stop the command line's handler recorded, whose interrupt was then swallowed, stops
+    the graph before its first node (a process of its own: the record is process-wide)."""
+    code = f"""
+import signal
+from monopod_bringup import launch
+from monopod_msgs_py import stop_signals
+from monopod_sim import scenario
+stop_signals.record(signal.SIGTERM)
+graph, codes = launch.launch(scenario.load({SCENARIO!r}), {str(tmp_path)!r})
+print(graph.outcome.code, sorted(graph.processes), codes)
+"""
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.splitlines()[-1] == "130 [] {}", done.stdout
+    assert "monopod launch: interrupted (SIGTERM)" in done.stderr, done.stderr
+
+
 DRIVER_RELEASED = "[monopod_driver]: released: "
 
 
