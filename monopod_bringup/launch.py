@@ -176,9 +176,11 @@ class Graph:
             # Own session: a terminal's Ctrl-C reaches only us, and we stop the nodes in order.
             # Started with SIGINT / SIGTERM blocked: the node unblocks them once its handler is
             # in place (stop_signals), so no moment of its start-up is unguarded.
+            # And told to stop when launch dies, whatever kills it (stop_signals.follow_launcher).
+            env = {**self.env, stop_signals.LAUNCHER_ENV: str(os.getpid())}
             with stop_signals.blocked():
-                self.processes[role] = subprocess.Popen(cmd, env=self.env,
-                                                        start_new_session=True, **popen)
+                self.processes[role] = subprocess.Popen(cmd, env=env, start_new_session=True,
+                                                        **popen)
 
     def commands(self, record: bool, record_topics: Sequence[str] = (),
                  foxglove_port: int | None = None) -> dict[str, list[str]]:

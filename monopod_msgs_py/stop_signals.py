@@ -122,11 +122,33 @@ def blocked() -> Iterator[None]:
         signal.pthread_sigmask(signal.SIG_SETMASK, previous)
 
 
+LAUNCHER_ENV = "MONOPOD_LAUNCHER_PID"
+"""Set by ``monopod launch`` for the nodes it starts: its process id (:func:`follow_launcher`)."""
+_PR_SET_PDEATHSIG = 1      # <linux/prctl.h>
+
+
+def follow_launcher() -> None:
+    """Stop (SIGTERM, handled like any stop) when the process named by :data:`LAUNCHER_ENV`
+    dies, however it dies (SIGKILL, the OOM killer): the nodes run in sessions of their own, so
+    nothing else would end them, and orphaned nodes ran on (a controller warning forever, a
+    recorder holding its bag open). Linux's parent-death signal; if the launcher is already
+    gone, the signal is sent at once."""
+    launcher = os.environ.pop(LAUNCHER_ENV, "")
+    if not launcher.isdigit():
+        return
+    import ctypes
+    ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0)
+    if os.getppid() != int(launcher):
+        os.kill(os.getpid(), signal.SIGTERM)
+
+
 def run_module() -> None:
-    """``python -c BOOTSTRAP MODULE ARGS...``: install the handler, then run ``MODULE`` as
-    ``python -m MODULE ARGS...`` would; its ``sys.exit`` ends the process at once
-    (:func:`exit_now`). An uncaught exception takes Python's usual way out (a traceback)."""
+    """``python -c BOOTSTRAP MODULE ARGS...``: install the handler (and
+    :func:`follow_launcher`), then run ``MODULE`` as ``python -m MODULE ARGS...`` would; its
+    ``sys.exit`` ends the process at once (:func:`exit_now`). An uncaught exception takes
+    Python's usual way out (a traceback)."""
     install()
+    follow_launcher()
     import runpy
     del sys.argv[0]                         # "-c"; run_module puts the module's path there
     try:

@@ -311,6 +311,37 @@ def test_a_node_stopped_by_its_own_signal_is_a_named_failure(tmp_path, role):
     assert "Traceback" not in text
 
 
+@pytest.mark.parametrize("moment", ["start-up", "running"])
+def test_nodes_stop_when_launch_is_killed(tmp_path, moment):
+    """SIGKILL (or the OOM killer) gives launch no chance to stop its nodes; they run in
+    sessions of their own and would be orphaned. Each stops itself (parent-death signal)."""
+    log = tmp_path / "launch.log"
+    with log.open("w") as f:
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "monopod_tools.cli", "launch", SCENARIO, "--duration", "30",
+             "--out", str(tmp_path / "out"), "--domain-id", str(next(_DOMAINS))],
+            stdout=f, stderr=subprocess.STDOUT, env=dict(os.environ, PYTHONUNBUFFERED="1"))
+    try:
+        if moment == "running":
+            wait_for_log(log, SIMULATOR_RUNNING, 120.0, alive=lambda: proc.poll() is None)
+        else:                   # the first node started, the others not yet
+            deadline = time.monotonic() + 60.0
+            while not _descendants(proc.pid) and time.monotonic() < deadline:
+                time.sleep(0.001)
+        children = _descendants(proc.pid)
+        assert children, log.read_text()
+    finally:
+        proc.kill()
+        proc.wait()
+    deadline = time.monotonic() + STOP_BOUND_S
+    while any(map(_alive, children)) and time.monotonic() < deadline:
+        time.sleep(0.01)
+    left = [pid for pid in children if _alive(pid)]
+    for pid in left:
+        os.kill(pid, signal.SIGKILL)
+    assert not left, f"nodes still running {STOP_BOUND_S} s after launch was killed"
+
+
 def test_outcome_says_stopped_cleanly_only_when_every_node_was():
     clean = supervisor.interrupted({"simulator": 0, "controller": 0, "recorder": 0})
     assert clean == supervisor.Outcome(130, "interrupted: the graph was stopped cleanly")
