@@ -85,8 +85,25 @@ def attach_heartbeat(node: Node) -> None:
         return
     path = Path(directory) / node.get_name()
     path.touch()
-    node.create_timer(HEARTBEAT_PERIOD_S, lambda: os.utime(path),
+    node.create_timer(HEARTBEAT_PERIOD_S, lambda: _beat(path),
                       clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+
+def _beat(path: Path) -> None:
+    """One heartbeat. The heartbeat is the supervisor's, never a reason for the node to fail:
+    a file removed under it is made again (measured: a launch's output directory deleted
+    mid-run killed every node with a traceback), any other error leaves the file stale, which
+    the supervisor reports as the hang it then is."""
+    try:
+        os.utime(path)
+    except FileNotFoundError:
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            path.touch()
+        except OSError:
+            pass
+    except OSError:
+        pass
 
 
 def spin(node: Node, executor: Executor) -> int:

@@ -104,3 +104,15 @@ def test_throttled_log_sums_events_between_lines(monkeypatch):
     now[0] += 0.6
     log.event("/imu", 1, lambda n: f"imu {n}")           # 1.1 s after the first line
     assert lines == ["imu 3", "force 1", "imu 11"]
+
+
+def test_a_heartbeat_whose_file_was_removed_makes_it_again(tmp_path):
+    """The heartbeat never fails a node: a launch's output directory deleted mid-run once
+    killed every node with a FileNotFoundError traceback from the heartbeat timer."""
+    from monopod_msgs_py.node_main import _beat
+    path = tmp_path / "out" / "log" / "heartbeat" / "monopod_sim"
+    _beat(path)
+    assert path.is_file()
+    os.utime(path, (0, 0))
+    _beat(path)
+    assert path.stat().st_mtime > 0
