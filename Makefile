@@ -27,9 +27,10 @@ demo: $(STAMP)
 
 # pytest exits 5 when it collects nothing: a suite that runs no test is a failure here.
 # Zombie FastDDS shared memory of killed processes goes first; live graphs keep theirs.
+# The 20 slowest tests are listed: where the suite's time goes, in every CI log.
 test: $(STAMP)
 	@$(PY) -m monopod_bringup.shm; \
-	$(PY) -m pytest -q test; rc=$$?; \
+	$(PY) -m pytest -q --durations=20 test; rc=$$?; \
 	if [ $$rc -eq 5 ]; then echo "pytest collected no tests"; exit 1; fi; exit $$rc
 
 bench: $(STAMP)
