@@ -125,6 +125,25 @@ def blocked() -> Iterator[None]:
 LAUNCHER_ENV = "MONOPOD_LAUNCHER_PID"
 """Set by ``monopod launch`` for the nodes it starts: its process id (:func:`follow_launcher`)."""
 _PR_SET_PDEATHSIG = 1      # <linux/prctl.h>
+_launcher: int | None = None
+
+
+def orphaned() -> bool:
+    """Whether the launcher this process follows (:func:`follow_launcher`) is gone: its peers
+    are stopping at the same moment, so waiting for one of them (the simulator for the
+    recorder's last ticks) only delays the stop."""
+    if _launcher is None:
+        return False
+    if os.getppid() != _launcher:
+        return True
+    # Killed, the launcher's threads exit one by one: the signal comes when the thread that
+    # started us has gone, while the dying process may still be our parent.
+    try:
+        with open(f"/proc/{_launcher}/stat", "rb") as f:
+            state = f.read().rsplit(b")", 1)[1].split()[0]
+    except (OSError, IndexError):
+        return True
+    return state in (b"Z", b"X")
 
 
 def follow_launcher() -> None:
@@ -133,9 +152,11 @@ def follow_launcher() -> None:
     nothing else would end them, and orphaned nodes ran on (a controller warning forever, a
     recorder holding its bag open). Linux's parent-death signal; if the launcher is already
     gone, the signal is sent at once."""
+    global _launcher
     launcher = os.environ.pop(LAUNCHER_ENV, "")
     if not launcher.isdigit():
         return
+    _launcher = int(launcher)
     import ctypes
     ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0)
     if os.getppid() != int(launcher):

@@ -47,7 +47,7 @@ from builtin_interfaces.msg import Time
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import PointCloud2
 
-from monopod_msgs_py import convert, sensor_registry, topics
+from monopod_msgs_py import convert, sensor_registry, stop_signals, topics
 from monopod_msgs_py.diagnostics import Level, RateMeter, RunClock, Status
 from monopod_msgs_py.driver import SAFE_COMMAND, SAFE_STRIDE, DriverLoop
 from monopod_msgs_py.node_main import EXIT_OK, run_node, running, spin_until
@@ -389,8 +389,9 @@ class SimulatorNode(Node):
         for pub in (*self._pubs, self._clock_pub, self._truth_pub, self._terrain_pub,
                     self._footprints_pub):
             pub.wait_for_all_acked(Duration(seconds=max(0.0, ack_deadline - time.monotonic())))
-        # Also on a stop: the recorder gets every tick published (a bag of whole ticks).
-        if status != "recorder_lost" and self._recording():
+        # Also on a stop: the recorder gets every tick published (a bag of whole ticks);
+        # not when launch died: the recorder is stopping with us and records nothing more.
+        if status != "recorder_lost" and self._recording() and not stop_signals.orphaned():
             last_ns = self._last_published_ns
             if not spin_until(executor, lambda: self._recorder_ns >= last_ns,
                               ACK_TIMEOUT_S, when_stopping=True):

@@ -122,6 +122,15 @@ def _alive(pid: int) -> bool:
     return state != "Z"
 
 
+def _module(pid: int) -> str:
+    """The node module process ``pid`` runs (its command line's module argument)."""
+    try:
+        args = Path(f"/proc/{pid}/cmdline").read_bytes().decode(errors="replace").split("\0")
+    except OSError:
+        return "?"
+    return next((a for a in args if a.startswith("monopod_")), " ".join(args[:3]))
+
+
 def _catches_sigterm(pid: int) -> bool:
     """Whether process ``pid`` has a handler for SIGTERM (SigCgt in /proc/<pid>/status)."""
     try:
@@ -336,10 +345,10 @@ def test_nodes_stop_when_launch_is_killed(tmp_path, moment):
     deadline = time.monotonic() + STOP_BOUND_S
     while any(map(_alive, children)) and time.monotonic() < deadline:
         time.sleep(0.01)
-    left = [pid for pid in children if _alive(pid)]
+    left = {pid: _module(pid) for pid in children if _alive(pid)}
     for pid in left:
         os.kill(pid, signal.SIGKILL)
-    assert not left, f"nodes still running {STOP_BOUND_S} s after launch was killed"
+    assert not left, f"nodes still running {STOP_BOUND_S} s after launch was killed: {left}"
 
 
 def test_outcome_says_stopped_cleanly_only_when_every_node_was():
