@@ -93,8 +93,9 @@ N_X_H = 5
 N_AXES = 2
 
 # Auxiliary scalars of the estimator state (slots of the aux part of the state buffer).
-(A_INIT, A_T, A_CONTACT, A_FX, A_FY, A_U0, A_UMAX, A_REST) = range(8)
-A_OUT = 8                     # last output row, N_OUTPUT slots
+(A_INIT, A_T, A_CONTACT, A_FX, A_FY, A_U0, A_UMAX, A_REST, A_TAN, A_PX0, A_TDX, A_TDY,
+ A_HAS_TD, A_NST) = range(14)
+A_OUT = 14                    # last output row, N_OUTPUT slots
 N_AUX = A_OUT + N_OUTPUT
 
 # Layout of the flat state buffer: x (2, 5) | P (2, 5, 5) | aux.
@@ -106,8 +107,8 @@ N_STATE = _P_END + N_AUX
 (K_M, K_MF, K_G, K_TD, K_LO, K_VF, K_VACC, K_QBIAS, K_VQ_A, K_VQ_L, K_VRATE_A, K_VRATE_L,
  K_IMPACT, K_SLIP_RATIO, K_SLIP_STD, K_CREEP_STD, K_SINK_EXP, K_SINK_VAR, K_SINK_FRAC,
  K_ZUPT_STD, K_P0, K_V0, K_B0, K_AL0, K_AL_VAR, K_BE0, K_BE_VAR, K_AL_WALK, K_BE_WALK,
- K_AL_WALK_FRAC, K_DAMP, K_SLIP_MARGIN) = range(32)
-N_K = 32
+ K_AL_WALK_FRAC, K_DAMP, K_SLIP_MARGIN, K_TAN_MAX, K_CHORD_MIN, K_REF) = range(35)
+N_K = 35
 
 
 @dataclass(frozen=True)
@@ -196,7 +197,7 @@ class EstimatorConfig:
                                                 range_of(SensorNoise, "leg_length_rate_std"))
     accel_std_mps2: float = bounded_by(SENSORS.accel_std_mps2,
                                        range_of(SensorNoise, "accel_std_mps2"))
-    accel_sampling_std_mps2: float = bounded(0.5, 0.0, 100.0, unit="m/s^2")
+    accel_sampling_std_mps2: float = bounded(3.0, 0.0, 100.0, unit="m/s^2")
     accel_bias_std_mps2: float = bounded(0.02, 0.0, 100.0, unit="m/s^2")
     accel_bias_walk_mps2_per_sqrt_s: float = bounded(1e-4, 0.0, 100.0, unit="m/s^2/sqrt(s)")
     impact_force_factor: float = bounded(0.05, 0.0, 100.0)
@@ -218,6 +219,9 @@ class EstimatorConfig:
     foot_speed_std_mps: float = bounded(1e-3, 0.0, 100.0, lo_open=True, unit="m/s")
     initial_position_std_m: float = bounded(1e-3, 0.0, 100.0, lo_open=True, unit="m")
     initial_velocity_std_mps: float = bounded(1e-2, 0.0, 100.0, lo_open=True, unit="m/s")
+    slope_max_deg: float = bounded(8.5, 0.0, 45.0, hi_open=True, unit="deg")
+    slope_chord_min_m: float = bounded(0.02, 0.0, 100.0, lo_open=True, unit="m")
+    sink_reference_delay_ticks: int = bounded(1, 0, 1000)
 
     def __post_init__(self) -> None:
         check(self)
@@ -264,6 +268,9 @@ def _kernel_params(robot: RobotParams, gravity_mps2: float, thresholds: ContactT
     # noise of |F_x| - ratio F_n, both components independent
     k[K_SLIP_MARGIN] = (cfg.slip_test_sigmas * cfg.force_std_N
                         * math.sqrt(1.0 + cfg.slip_force_ratio ** 2))
+    k[K_TAN_MAX] = math.tan(math.radians(cfg.slope_max_deg))
+    k[K_CHORD_MIN] = cfg.slope_chord_min_m
+    k[K_REF] = float(cfg.sink_reference_delay_ticks)
     return k
 
 
@@ -379,6 +386,14 @@ def _run(ticks: np.ndarray, X: np.ndarray, P: np.ndarray, aux: np.ndarray, k: np
         was_contact = aux[A_CONTACT] != 0.0
         contact = _next_in_contact(was_contact, fa, k[K_TD], k[K_LO])
         touchdown = contact and not was_contact
+        # stance tick index (0 at touchdown); the vertical sink is referred to the tick
+        # sink_reference_delay_ticks after touchdown, not to the touchdown tick itself: that
+        # tick is the first whose axial force crossed the threshold, so its force noise is
+        # biased upward (selected), and one sample of it fixed the sink reference alpha u_0
+        # of the whole stance. The bias (~30 um a stance on the Moon) made the height drift.
+        aux[A_NST] = 0.0 if touchdown else aux[A_NST] + 1.0
+        vref = contact and aux[A_NST] == k[K_REF]
+        vsink = contact and aux[A_NST] > k[K_REF]
         dt = t - aux[A_T]
         # trapezoidal inputs between the previous tick and this one; no ground force on an
         # interval between two flight ticks: the CoM is exactly ballistic there
@@ -394,14 +409,36 @@ def _run(ticks: np.ndarray, X: np.ndarray, P: np.ndarray, aux: np.ndarray, k: np
         # d = alpha u, u = (F_n / (lambda + b ydot))^(1/n) (alpha = k^(-1/n)); loading has
         # lambda = 1; unloading (after the stance's peak of u) keeps a permanent set:
         # d = alpha u + beta (u_max - u), lambda^(-1/n) = 1 - beta / alpha from the
-        # estimates. ydot = sink rate = -(foot velocity) = -(w + rf dr_y/dt).
-        fn = fy if fy > 0.0 else 0.0
+        # estimates. All of it in the contact frame of the stance (slope phi, eqs 12-17):
+        # F_n is the ground force along the normal, ydot the foot's velocity into it.
+        if touchdown:
+            # phi = the chord between this touchdown point and the previous one (both the
+            # foot at its touchdown tick, from the current estimate; their relative error is
+            # that of one stride). Within the clip only: a chord over a hop in place, or one
+            # spanning a step, says nothing about the slope under the foot.
+            ftx = X[0, S_C] + rf * r_ax[0]
+            fty = X[1, S_C] + rf * r_ax[1]
+            tan_s = 0.0
+            chord = ftx - aux[A_TDX]
+            if aux[A_HAS_TD] != 0.0 and abs(chord) > k[K_CHORD_MIN]:
+                tan_s = (fty - aux[A_TDY]) / chord
+                tan_s = min(k[K_TAN_MAX], max(-k[K_TAN_MAX], tan_s))
+            aux[A_TAN] = tan_s
+            aux[A_TDX], aux[A_TDY], aux[A_HAS_TD] = ftx, fty, 1.0
+        tan_s = aux[A_TAN] if contact else 0.0
+        cphi = 1.0 / math.sqrt(1.0 + tan_s * tan_s)
+        # normal force F_n = n . F, n = (-sin phi, cos phi)
+        fnorm = (fy - tan_s * fx) * cphi
+        fn = fnorm if fnorm > 0.0 else 0.0
         u = 0.0
+        ydot = 0.0
         if contact:
-            ydot = -(X[1, S_W] + rf * rdot_ax[1])
+            # penetration rate -n . v_foot: a foot sliding along a 5 deg slope at 0.5 m/s
+            # moves vertically by 44 mm/s without sinking
+            ydot = ((X[0, S_W] + rf * rdot_ax[0]) * tan_s - (X[1, S_W] + rf * rdot_ax[1])) * cphi
             den = 1.0 + k[K_DAMP] * ydot
             u_load = (fn / (den if den > 0.1 else 0.1)) ** k[K_SINK_EXP]
-            if touchdown:
+            if vref:
                 aux[A_U0], aux[A_UMAX] = u_load, u_load
             # elastoplastic re-loading rule: below the stance's peak the soil follows the
             # (elastic) unloading law, beyond it virgin loading again. A one-way switch at
@@ -446,7 +483,7 @@ def _run(ticks: np.ndarray, X: np.ndarray, P: np.ndarray, aux: np.ndarray, k: np
                 else:
                     _predict_v(x, Pa, dt, a_com, abody[a], q_com, k[K_VACC], k[K_QBIAS],
                                q_contact)
-            if touchdown:
+            if (touchdown and a == 0) or (vref and a == 1):
                 # contact point = the foot at this tick: p_c = c + rf r, correlated like c,
                 # plus the encoder noise of this tick
                 x[S_P] = x[S_C] + rf * r_ax[a]
@@ -466,24 +503,37 @@ def _run(ticks: np.ndarray, X: np.ndarray, P: np.ndarray, aux: np.ndarray, k: np
             else:
                 _update_v(x, Pa, S_W, 1.0, S_V, -1.0, S_W, 0.0, S_W, 0.0, rb * rdot_ax[a],
                           rb * rb * vr_ax[a], ph)
-            if contact and not touchdown:
-                # foot = p_c - sink: horizontally sink = 0; vertically
-                # sink = alpha (u - u0) + beta (u_max - u), both coefficients estimated
+            if vref and a == 0:
+                aux[A_PX0] = x[S_P]
+            if (a == 0 and contact and not touchdown) or (a == 1 and vsink):
+                # foot = p_c + slide along the slope - sink along the normal. Vertically
+                # sink = alpha (u - u0) + beta (u_max - u) (coefficients estimated, the
+                # normal sink's cos phi folded into them) and the slide rises by tan(phi)
+                # times the horizontal contact point's travel since the reference tick (the
+                # horizontal channel estimates it: p_c moves freely while slipping).
+                # Horizontally p_c carries the slide and the sink adds tan(phi) x its
+                # vertical part, which pulled the foot-at-rest update by ~1 mm a stance.
                 r_pos = rf * rf * vq_ax[a]
                 if a == 1:
                     du = u - aux[A_U0]
                     dv = aux[A_UMAX] - u
                     depth = abs(x[S_AL] * du) + abs(x[S_BE] * dv)
                     r_pos += k[K_SINK_VAR] + (k[K_SINK_FRAC] * depth) ** 2
+                    slide = X[0, S_P] - aux[A_PX0]
                     _update_v(x, Pa, S_P, 1.0, S_C, -1.0, S_AL, -du, S_BE, -dv,
-                            rf * r_ax[a], r_pos, ph)
+                              rf * r_ax[a] - tan_s * slide, r_pos, ph)
                 else:
+                    sink_x = 0.0
+                    if vsink:
+                        sink_x = tan_s * (X[1, S_AL] * (u - aux[A_U0])
+                                          + X[1, S_BE] * (aux[A_UMAX] - u))
                     _update_h(x, Pa, S_P, 1.0, S_C, -1.0, S_P, 0.0, S_P, 0.0,
-                              rf * r_ax[a], r_pos, ph)
+                              rf * r_ax[a] - sink_x, r_pos, ph)
                 if a == 0 and not slipping:
-                    # foot velocity ((M+m) w - M v_b) / m = 0 while it sticks
-                    _update_h(x, Pa, S_W, mt / mf, S_V, -mb / mf, S_W, 0.0, S_W, 0.0, 0.0,
-                              k[K_ZUPT_STD], ph)
+                    # foot velocity ((M+m) w - M v_b) / m = sin(phi) ydot while it sticks:
+                    # a sticking foot still sinks along the normal
+                    _update_h(x, Pa, S_W, mt / mf, S_V, -mb / mf, S_W, 0.0, S_W, 0.0,
+                              tan_s * cphi * ydot, k[K_ZUPT_STD], ph)
 
         for a in range(N_AXES):
             x = X[a]
