@@ -28,6 +28,23 @@ correlated with the flight estimate) and the encoders measure ``foot - c = M/(M+
 Horizontally the foot is at ``p_c`` and at rest while it sticks; where the ground force is
 outside a friction cone it is treated as slipping and ``p_c`` may move freely.
 
+The simulator's contact, like the paper's (eqs 12-17), works in the local frame of the terrain
+under the foot: the normal force and the sink are along the normal ``n = (-sin phi, cos phi)``,
+friction along the tangent. The stance model therefore runs in that frame, with the slope
+``phi`` of a stance taken at its touchdown as the chord from the previous touchdown point to
+this one (both the estimated foot at its touchdown tick; their relative error is one stride's,
+~0.3 mm over 0.13-0.26 m; the chord is clipped to ``slope_max_deg`` and zero over a chord
+shorter than ``slope_chord_min_m``). On the development terrains the chord did as well as the
+true slope under the foot. In that frame the foot is
+
+    foot = p_c + s t - d n,   t = (cos phi, sin phi),
+
+``s`` the slide along the tangent and ``d`` the sink along the normal: vertically the foot
+rises by ``tan(phi)`` times the horizontal slide (the horizontal channel's contact point
+moves freely while slipping, so its travel since the reference tick is the slide), and
+horizontally it moves by ``tan(phi)`` times the vertical sink, also while it sticks (the
+foot-at-rest update then says ``v_foot,x = sin(phi) ydot``).
+
 Vertically the foot is *not* pinned: it sinks into the soil by up to ~1.5 cm and ends deeper
 by the permanent deformation, and pinning it (or a sink law with an assumed soil stiffness)
 biases the vertical CoM velocity at every stance, i.e. the height drifts by a bias per stride.
@@ -36,12 +53,20 @@ The CoM is carried through stance by the measured ground force (its acceleration
 
     d = alpha (u - u_td) + beta (u_max - u),  u = (F_n / (lambda + b ydot))^(1/n),
 
-the shape of the contact law ``F_n = k (lambda + b ydot) d^n`` (Hunt-Crossley, eq 1) with the
+the shape of the contact law ``F_n = k (lambda + b ydot) d^n`` (Hunt-Crossley, eq 1; ``F_n``
+the measured ground force along the normal, the ``cos phi`` of the vertical part of ``d``
+folded into the estimated coefficients) with the
 scale *estimated*: ``alpha = k^(-1/n)`` (soil compliance) and ``beta`` (permanent set on
 unloading, ``lambda^(-1/n) = 1 - beta/alpha``) are two filter states, carried from stance to
 stance with a random walk (the soil changes along the path). ``u_max`` is ``u`` at the first
-compression peak (loading: ``lambda = 1``). ``ydot = -(w + M/(M+m) dr_y/dt)`` is the sink
-rate from the current estimate. The sink shape is linear in (alpha, beta), distinct from the
+compression peak (loading: ``lambda = 1``). ``ydot = -n . (w + M/(M+m) dr/dt)`` is the
+penetration rate from the current estimate (a foot sliding at 0.5 m/s along a 5 deg slope
+moves vertically by 44 mm/s without sinking). ``u_td`` is ``u`` at the reference tick
+``sink_reference_delay_ticks`` after touchdown, where ``p_c`` is also taken vertically: the
+touchdown tick is the first whose axial force crossed the threshold, i.e. selected for an
+upward noise, and its one sample fixed the reference sink ``alpha u_td`` of the stance; the
+bias (~30 um per stance on the Moon) drifted the height by ~1 cm over 20 m on flat soft
+ground. The sink shape is linear in (alpha, beta), distinct from the
 ramp an error of the CoM velocity would leave, so each stance measures the vertical velocity
 without knowing the soil. Known: the exponent ``n`` and the damping factor ``b = 1.5 c_a`` of
 the contact model (``contact_damping_s_per_m``). Touchdown thus corrects the flight: the
@@ -51,8 +76,9 @@ built up over the flight carries that correction back to the position.
 Limits: absolute height is unobservable (design note 5); what the stance fixes is the vertical
 velocity, so the height makes a random walk of ~0.1-0.2 mm per stride with a small bias
 (< 0.05 mm/stride on the flat presets). The bias is sensitive to ``b``: a 30 % error of it
-gives ~0.2 mm/stride on stiff, ~3 mm/stride on soft ground. The gyro is not used (the body
-does not pitch).
+gives ~0.2 mm/stride on stiff, ~3 mm/stride on soft ground, and to anything that distorts
+the sink's shape by tens of micrometres (the force noise in ``u`` at low force, the IMU at
+the impact: ``accel_sampling_std_mps2``). The gyro is not used (the body does not pitch).
 
 All per-tick work runs in one numba kernel over the batch; the estimator state is one flat
 float64 array, so that feeding ticks one by one or in batches gives bit-identical results and
@@ -130,7 +156,9 @@ class EstimatorConfig:
         a body acceleration that steps with the held hip torque at every flight tick and rings
         with the leg spring, so one sample per tick misrepresents the interval. Measured on the
         simulator: weighting the IMU by its sensor noise alone lets it pull the CoM velocity
-        by ~1 mm/s.
+        by ~1 mm/s; at 0.5 m/s^2 it still pulled it at the impacts on soft ground (the worst
+        height error over 20 m of soft +-5 deg ground up to 5 mm more than at 1.5-30 m/s^2,
+        which all give the same).
     accel_bias_std_mps2 : float
         Prior standard deviation of the constant accelerometer bias.
     accel_bias_walk_mps2_per_sqrt_s : float
@@ -182,6 +210,14 @@ class EstimatorConfig:
         (horizontal only).
     initial_position_std_m, initial_velocity_std_mps : float
         Uncertainty of the release state passed to the constructor.
+    slope_max_deg : float
+        Clip of the slope of a stance's contact frame, estimated as the chord between
+        successive touchdown points (0: the flat model, vertical force and sink).
+    slope_chord_min_m : float
+        Shortest chord between touchdown points that gives a slope (a hop in place: 0).
+    sink_reference_delay_ticks : int
+        Ticks after touchdown at which the vertical sink is referred (``p_c``, ``u_td``): the
+        touchdown tick's force sample is biased upward by the contact rule's selection.
     """
 
     # The measurement noise is the robot's sensor model (SENSOR_MODEL below): defaults and

@@ -313,13 +313,10 @@ def test_run_outputs_hold_the_controllers_estimate(plant_runs, tmp_path):
     assert header[-9:] == list(ESTIMATE_FIELDS)
 
 
-@pytest.mark.xfail(strict=True, reason="issue 21 open: the released estimator takes the vertical "
-                   "force and a vertical sink; on soft +-5 deg ground the height drifts 18-44 mm "
-                   "(README, Estimator). Strict: it fails the suite once it passes")
 @pytest.mark.parametrize("body", ["earth", "mars", "moon"])
 def test_plant_soft_rough_5deg_height_within_2cm(body):
     """Soft ±5° ground (the campaign's hardest cell), 20 m: the body height within 2 cm on
-    every body (the target of issue 21; not met by the released estimator)."""
+    every body (the target of issue 21)."""
     import dataclasses
 
     from monopod_bringup.runner import run
