@@ -156,9 +156,10 @@ class EstimatorConfig:
         a body acceleration that steps with the held hip torque at every flight tick and rings
         with the leg spring, so one sample per tick misrepresents the interval. Measured on the
         simulator: weighting the IMU by its sensor noise alone lets it pull the CoM velocity
-        by ~1 mm/s; at 0.5 m/s^2 it still pulled it at the impacts on soft ground (the worst
-        height error over 20 m of soft +-5 deg ground up to 5 mm more than at 1.5-30 m/s^2,
-        which all give the same).
+        by ~1 mm/s. Its effect on the height drift changes sign between the soils (the IMU
+        at the impacts): 0.5 m/s^2 left 4 mm more worst height error over 20 m of soft
+        +-5 deg ground than 0.75, 3.0 a drift of 50 um/stride on flat stiff ground (0.75:
+        14).
     accel_bias_std_mps2 : float
         Prior standard deviation of the constant accelerometer bias.
     accel_bias_walk_mps2_per_sqrt_s : float
@@ -233,7 +234,7 @@ class EstimatorConfig:
                                                 range_of(SensorNoise, "leg_length_rate_std"))
     accel_std_mps2: float = bounded_by(SENSORS.accel_std_mps2,
                                        range_of(SensorNoise, "accel_std_mps2"))
-    accel_sampling_std_mps2: float = bounded(3.0, 0.0, 100.0, unit="m/s^2")
+    accel_sampling_std_mps2: float = bounded(0.75, 0.0, 100.0, unit="m/s^2")
     accel_bias_std_mps2: float = bounded(0.02, 0.0, 100.0, unit="m/s^2")
     accel_bias_walk_mps2_per_sqrt_s: float = bounded(1e-4, 0.0, 100.0, unit="m/s^2/sqrt(s)")
     impact_force_factor: float = bounded(0.05, 0.0, 100.0)
