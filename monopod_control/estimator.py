@@ -64,14 +64,14 @@ penetration rate from the current estimate (a foot sliding at 0.5 m/s along a 5 
 moves vertically by 44 mm/s without sinking). ``u_td`` is ``u`` at the reference tick
 ``sink_reference_delay_ticks`` after touchdown, where ``p_c`` is also taken vertically: the
 touchdown tick is the first whose axial force crossed the threshold, i.e. selected for an
-upward noise, and its one sample fixed the reference sink ``alpha u_td`` of the stance; the
-bias (~30 um per stance on the Moon) drifted the height by ~1 cm over 20 m on flat soft
-ground. The sink shape is linear in (alpha, beta), distinct from the
-ramp an error of the CoM velocity would leave, so each stance measures the vertical velocity
-without knowing the soil. Known: the exponent ``n`` and the damping factor ``b = 1.5 c_a`` of
-the contact model (``contact_damping_s_per_m``). Touchdown thus corrects the flight: the
-stance constraint reveals the CoM velocity, and the filter's position-velocity correlation
-built up over the flight carries that correction back to the position.
+upward noise, and its one sample fixed the reference sink ``alpha u_td`` of the stance (on
+soft near-flat lunar ground the worst height error over 20 m went from 24 to 10 mm). The
+sink shape is linear in (alpha, beta), distinct from the ramp an error of the CoM velocity
+would leave, so each stance measures the vertical velocity without knowing the soil.
+Known: the exponent ``n`` and the damping factor ``b = 1.5 c_a`` of the contact model
+(``contact_damping_s_per_m``). Touchdown thus corrects the flight: the stance constraint
+reveals the CoM velocity, and the filter's position-velocity correlation built up over the
+flight carries that correction back to the position.
 
 Limits: absolute height is unobservable (design note 5); what the stance fixes is the vertical
 velocity, so the height makes a random walk of ~0.1-0.2 mm per stride with a small bias
@@ -427,7 +427,8 @@ def _run(ticks: np.ndarray, X: np.ndarray, P: np.ndarray, aux: np.ndarray, k: np
         # sink_reference_delay_ticks after touchdown, not to the touchdown tick itself: that
         # tick is the first whose axial force crossed the threshold, so its force noise is
         # biased upward (selected), and one sample of it fixed the sink reference alpha u_0
-        # of the whole stance. The bias (~30 um a stance on the Moon) made the height drift.
+        # of the whole stance (offline on soft near-flat lunar ground, 20 m: worst height
+        # error 24 mm referred to the touchdown tick, 10 mm to the next one).
         aux[A_NST] = 0.0 if touchdown else aux[A_NST] + 1.0
         vref = contact and aux[A_NST] == k[K_REF]
         vsink = contact and aux[A_NST] > k[K_REF]
@@ -472,7 +473,8 @@ def _run(ticks: np.ndarray, X: np.ndarray, P: np.ndarray, aux: np.ndarray, k: np
         if contact:
             # penetration rate -n . v_foot: a foot sliding along a 5 deg slope at 0.5 m/s
             # moves vertically by 44 mm/s without sinking
-            ydot = ((X[0, S_W] + rf * rdot_ax[0]) * tan_s - (X[1, S_W] + rf * rdot_ax[1])) * cphi
+            ydot = ((X[0, S_W] + rf * rdot_ax[0]) * tan_s
+                    - (X[1, S_W] + rf * rdot_ax[1])) * cphi
             den = 1.0 + k[K_DAMP] * ydot
             u_load = (fn / (den if den > 0.1 else 0.1)) ** k[K_SINK_EXP]
             if vref:
@@ -549,7 +551,8 @@ def _run(ticks: np.ndarray, X: np.ndarray, P: np.ndarray, aux: np.ndarray, k: np
                 # times the horizontal contact point's travel since the reference tick (the
                 # horizontal channel estimates it: p_c moves freely while slipping).
                 # Horizontally p_c carries the slide and the sink adds tan(phi) x its
-                # vertical part, which pulled the foot-at-rest update by ~1 mm a stance.
+                # vertical part (without it the foot-at-rest update held a sinking foot in
+                # place: 36 mm worst x error over 20 m of soft +-5 deg ground, 6 mm with).
                 r_pos = rf * rf * vq_ax[a]
                 if a == 1:
                     du = u - aux[A_U0]
