@@ -179,8 +179,8 @@ def segment_tracking(rows: list[dict]) -> dict:
 
 
 TRUE_FOOTPRINT_FIELDS: tuple[str, ...] = (
-    "true_t", "true_x", "true_y", "true_k_g", "true_soil_class", "true_mu_s", "true_mu_c",
-    "true_sinkage_m", "true_slope_rad", "true_slipped")
+    "true_t", "true_t_end", "true_x", "true_y", "true_k_g", "true_soil_class", "true_mu_s",
+    "true_mu_c", "true_sinkage_m", "true_slope_rad", "true_slipped")
 # The foot counts as having slid when its truth tangential travel while in contact exceeds
 # this [m] (the soil map's own threshold is on speed; sub-millimetre creep is not a slide).
 TRUE_SLIDE_M = 2e-3
@@ -211,7 +211,8 @@ def footprint_truth(result: "RunResult", terrain: Terrain) -> list[dict]:
         phi = ev[EV["slope"]]
         travel = (truth[a:b, TR["x_ft"]] * np.cos(phi) + truth[a:b, TR["y_ft"]] * np.sin(phi))
         rows.append({
-            "true_t": t0, "true_x": ev[EV["x_g"]], "true_y": ev[EV["y_g"]],
+            "true_t": t0, "true_t_end": end[EV["t"]], "true_x": ev[EV["x_g"]],
+            "true_y": ev[EV["y_g"]],
             "true_k_g": soil[1], "true_soil_class": int(soil_class(soil[1])),
             "true_mu_s": soil[2], "true_mu_c": soil[3],
             "true_sinkage_m": end[EV["aux1"]] - ev[EV["aux2"]], "true_slope_rad": phi,
@@ -220,14 +221,16 @@ def footprint_truth(result: "RunResult", terrain: Terrain) -> list[dict]:
 
 
 def soil_map_table(estimated: list[dict], true: list[dict]) -> list[dict]:
-    """Estimated footprints beside the true ones they belong to (the touchdown within 5 ms
-    before the estimate's touchdown tick; NaN where none)."""
+    """Estimated footprints beside the true ones they belong to: the true stance (touchdown
+    to impact end) that holds the estimate's touchdown tick; NaN where none. (A fixed delay
+    after the true touchdown missed footprints: on soft lunar ground the force takes over
+    5 ms to reach the contact rule's threshold.)"""
     t_true = np.array([r["true_t"] for r in true])
     empty = {k: np.nan for k in TRUE_FOOTPRINT_FIELDS}
     out = []
     for row in estimated:
         j = int(np.searchsorted(t_true, row["t"] + 1e-9)) - 1 if t_true.size else -1
-        match = true[j] if j >= 0 and row["t"] - t_true[j] < 5e-3 else empty
+        match = true[j] if j >= 0 and row["t"] < true[j]["true_t_end"] else empty
         out.append({**row, **match})
     return out
 

@@ -111,3 +111,16 @@ def test_uncertainties_are_finite_and_positive():
 
 def test_soil_class_bounds():
     assert list(soil_class([8e4, 2e5, 4e5, 1.2e5, 1.3e5])) == [0, 1, 2, 0, 1]
+
+
+def test_a_footprint_is_matched_to_the_true_stance_that_holds_its_touchdown_tick():
+    """On soft lunar ground the force reaches the contact rule's threshold more than 5 ms
+    after the true touchdown; the footprint still belongs to that stance, and one detected
+    after the stance's end belongs to none."""
+    from monopod_bringup.metrics import TRUE_FOOTPRINT_FIELDS, soil_map_table
+    true = [dict.fromkeys(TRUE_FOOTPRINT_FIELDS, 0.0) | {"true_t": t0, "true_t_end": t1,
+                                                         "true_k_g": k}
+            for t0, t1, k in ((1.0, 1.1, 8e4), (1.5, 1.6, 4e5))]
+    rows = soil_map_table([{"t": 1.0052}, {"t": 1.3}, {"t": 1.5}], true)
+    assert [r["true_k_g"] for r in rows[::2]] == [8e4, 4e5]
+    assert math.isnan(rows[1]["true_k_g"])
