@@ -45,7 +45,7 @@ monopod_control:
     controller.raibert.height_gain_Nm_per_m: 30.0
     controller.raibert.touchdown_angle_min_rad: -0.17453292519943295
     controller.raibert.touchdown_angle_max_rad: 0.5235987755982988
-    controller.estimator.accel_sampling_std_mps2: 0.5
+    controller.estimator.accel_sampling_std_mps2: 0.75
     controller.estimator.accel_bias_std_mps2: 0.02
     controller.estimator.accel_bias_walk_mps2_per_sqrt_s: 0.0001
     controller.estimator.impact_force_factor: 0.05
@@ -67,6 +67,9 @@ monopod_control:
     controller.estimator.foot_speed_std_mps: 0.001
     controller.estimator.initial_position_std_m: 0.001
     controller.estimator.initial_velocity_std_mps: 0.01
+    controller.estimator.slope_max_deg: 8.5
+    controller.estimator.slope_chord_min_m: 0.02
+    controller.estimator.sink_reference_delay_ticks: 1
     controller.initial_ground_height_m: 0.0
     controller.min_stance_s: 0.015
     controller.max_speed_step_mps: 0.1
