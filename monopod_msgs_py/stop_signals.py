@@ -159,7 +159,7 @@ def follow_launcher() -> None:
     _launcher = int(launcher)
     import ctypes
     ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0)
-    if os.getppid() != int(launcher):
+    if orphaned():
         os.kill(os.getpid(), signal.SIGTERM)
 
 

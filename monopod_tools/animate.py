@@ -97,9 +97,8 @@ def animate(source: str | Path, out: str | Path, fps: float = 25.0, dpi: int = 8
         except ValueError as exc:   # BagError is reported by the CLI as well
             raise AnimateError(str(exc)) from None
     truth, events, sc = load_run(source)
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from monopod_tools.plots import pyplot
+    plt = pyplot()
 
     terrain = sc.build_terrain()
     xs = terrain.x_m

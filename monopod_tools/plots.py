@@ -5,6 +5,7 @@ sweep table) so that the CSV an experiment writes next to a PNG holds exactly wh
 """
 from __future__ import annotations
 
+import functools
 from pathlib import Path
 from typing import TYPE_CHECKING, Mapping, Sequence
 
@@ -26,7 +27,8 @@ HEADROOM = 0.45   # Figs 8-9: extra y range above the data for the body labels
 UPHILL_DEG = 1.0  # |terrain slope| above which a stride counts as up- or downhill (Fig 7)
 
 
-def _pyplot():
+@functools.cache
+def pyplot():
     """matplotlib's pyplot on the headless Agg backend (CI, sweep workers: no display),
     imported on first use: the ``monopod`` command line imports this module to register its
     commands, and pyplot's import took a second of every command's start-up (``launch``)."""
@@ -101,7 +103,7 @@ def _targets(result: "RunResult") -> tuple[float | None, float | None]:
 def _save(fig: plt.Figure, path: Path) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=DPI)
-    _pyplot().close(fig)
+    pyplot().close(fig)
     return path
 
 
@@ -129,7 +131,7 @@ def plot_run(result: "RunResult", out_dir: str | Path, against: str = "x",
         raise ValueError(f"against must be 'x' or 't', got {against!r}")
     s = run_series(result)
     speed_cmd, clearance_cmd = _targets(result)
-    fig, (ax_v, ax_h) = _pyplot().subplots(2, 1, figsize=(7, 5.5), sharex=True)
+    fig, (ax_v, ax_h) = pyplot().subplots(2, 1, figsize=(7, 5.5), sharex=True)
     _velocity_panel(ax_v, s, against, speed_cmd)
     ax_v.set_title(f"(a) forward velocity - {result.scenario.name}", fontsize=9)
     _height_panel(ax_h, s, against, clearance_cmd)
@@ -153,8 +155,8 @@ def plot_fig6(results: Mapping[str, "RunResult"], path: Path) -> Path:
     path : Path
         PNG to write.
     """
-    fig, axes = _pyplot().subplots(len(results), 2, figsize=(10, 2.6 * len(results)), sharex=True,
-                             squeeze=False)
+    fig, axes = pyplot().subplots(len(results), 2, figsize=(10, 2.6 * len(results)),
+                                  sharex=True, squeeze=False)
     letters = "abcdefghij"
     for i, (label, result) in enumerate(results.items()):
         s = run_series(result)
@@ -205,8 +207,8 @@ def plot_fig7(results: Mapping[str, "RunResult"], path: Path) -> Path:
     colours = {"uphill": "tab:red", "downhill": "tab:blue", "flat": "0.4"}
     means = {"uphill": f"slope > {UPHILL_DEG:g} deg", "downhill": f"slope < -{UPHILL_DEG:g} deg",
              "flat": f"|slope| <= {UPHILL_DEG:g} deg"}
-    fig, axes = _pyplot().subplots(len(results), 2, figsize=(10, 2.6 * len(results)), sharex=True,
-                             squeeze=False)
+    fig, axes = pyplot().subplots(len(results), 2, figsize=(10, 2.6 * len(results)),
+                                  sharex=True, squeeze=False)
     letters = "abcdefghij"
     for i, (label, result) in enumerate(results.items()):
         s = run_series(result)
@@ -264,7 +266,7 @@ def plot_gravity_sweep(g: Sequence[float], value: Sequence[float], ylabel: str, 
         Gravities whose runs did not cross the crater, marked on the axis.
     """
     g, value = np.asarray(g, float), np.asarray(value, float)
-    fig, ax = _pyplot().subplots(figsize=(6.5, 4.2))
+    fig, ax = pyplot().subplots(figsize=(6.5, 4.2))
     ax.plot(g, value, "o-", ms=4, lw=1.0, label="simulation")
     if fit_line and g.size >= 2:
         slope, intercept, r2 = linear_fit(g, value)
@@ -343,7 +345,7 @@ def plot_bag_series(s: Mapping[str, np.ndarray], commands: Mapping[str, np.ndarr
         PNG to write.
     """
     speed_cmd, clearance_cmd = targets
-    fig, (ax_v, ax_h, ax_g, ax_t) = _pyplot().subplots(4, 1, figsize=(8.5, 8.5), sharex=True)
+    fig, (ax_v, ax_h, ax_g, ax_t) = pyplot().subplots(4, 1, figsize=(8.5, 8.5), sharex=True)
     ax_v.plot(s["t"], s["vx"], lw=0.8, label="body")
     if "vx_estimate" in s:
         ax_v.plot(s["t_estimate"], s["vx_estimate"], lw=0.6, alpha=0.8, label="estimate")
@@ -383,8 +385,8 @@ def plot_soil_map(results: Mapping[str, "RunResult"], path: Path,
                   x_range_m: tuple[float, float] = (0.0, 8.0)) -> Path:
     """Estimated (markers, 1-sigma bars) against true (line) k_g and permanent sinkage per
     footprint along the path, one column per run; the crater span shaded."""
-    fig, axes = _pyplot().subplots(2, len(results), figsize=(4.0 * len(results), 6.0),
-                             sharex=True, sharey="row", squeeze=False)
+    fig, axes = pyplot().subplots(2, len(results), figsize=(4.0 * len(results), 6.0),
+                                  sharex=True, sharey="row", squeeze=False)
     for j, (label, r) in enumerate(results.items()):
         rows = [row for row in r.soil_map if x_range_m[0] <= row["true_x"] <= x_range_m[1]]
         col = {k: np.array([float(row[k]) for row in rows]) for k in rows[0]} if rows else {}
@@ -414,5 +416,5 @@ def plot_soil_map(results: Mapping[str, "RunResult"], path: Path,
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=SOIL_MAP_DPI)
-    _pyplot().close(fig)
+    pyplot().close(fig)
     return path

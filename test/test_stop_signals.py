@@ -142,18 +142,25 @@ def _catches_sigterm(pid: int) -> bool:
     return bool(mask >> (signal.SIGTERM - 1) & 1)
 
 
+def _popen_launch(tmp: Path, *args: str, **popen) -> tuple[subprocess.Popen, Path]:
+    """``monopod launch SCENARIO --duration 30`` into ``tmp/out`` in a domain of this module,
+    output (unbuffered) to ``tmp/launch.log``; (process, log)."""
+    log = tmp / "launch.log"
+    with log.open("w") as f:
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "monopod_tools.cli", "launch", SCENARIO, "--duration", "30",
+             "--out", str(tmp / "out"), "--domain-id", str(next(_DOMAINS)), *args],
+            stdout=f, stderr=subprocess.STDOUT, env=dict(os.environ, PYTHONUNBUFFERED="1"),
+            **popen)
+    return proc, log
+
+
 def _signal_launch(tmp: Path, delay: float, sig: int) -> tuple[int | None, float, str, list]:
     """``monopod launch`` signalled after ``delay``; (exit code, seconds from the signal
     until launch and every node it started are gone, its output, nodes' logs with a
     traceback)."""
     tmp.mkdir(parents=True)
-    log = tmp / "launch.log"
-    env = dict(os.environ, PYTHONUNBUFFERED="1")
-    with log.open("w") as f:
-        proc = subprocess.Popen(
-            [sys.executable, "-m", "monopod_tools.cli", "launch", SCENARIO, "--duration", "30",
-             "--out", str(tmp / "out"), "--domain-id", str(next(_DOMAINS))],
-            stdout=f, stderr=subprocess.STDOUT, env=env)
+    proc, log = _popen_launch(tmp)
     children: set[int] = set()
     # Moment 0 is the CLI's first line (its SIGTERM handler in place): before it, the
     # interpreter's own start-up (site, .pth files) follows Python's defaults, a window no
@@ -200,13 +207,8 @@ def test_launch_stops_on_sigint_when_started_with_sigint_ignored(tmp_path):
     """A shell script's background job (a CI runner's `make test`) inherits SIGINT ignored,
     and Python keeps it so: a launch signalled before its graph handler was in once ran its
     whole scenario. The CLI handles SIGINT from its first line whatever it inherited."""
-    log = tmp_path / "launch.log"
-    with log.open("w") as f:
-        proc = subprocess.Popen(
-            [sys.executable, "-m", "monopod_tools.cli", "launch", SCENARIO, "--duration", "30",
-             "--out", str(tmp_path / "out"), "--domain-id", str(next(_DOMAINS))],
-            stdout=f, stderr=subprocess.STDOUT, env=dict(os.environ, PYTHONUNBUFFERED="1"),
-            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN))
+    proc, log = _popen_launch(
+        tmp_path, preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN))
     while not _catches_sigterm(proc.pid) and proc.poll() is None:
         time.sleep(0.001)
     time.sleep(0.05)            # the CLI's imports: before launch's own handler
@@ -281,13 +283,7 @@ DRIVER_RELEASED = "[monopod_driver]: released: "
 
 
 def _start_launch(tmp_path: Path, hardware: str = "sim") -> tuple[subprocess.Popen, Path]:
-    log = tmp_path / "launch.log"
-    with log.open("w") as f:
-        proc = subprocess.Popen(
-            [sys.executable, "-m", "monopod_tools.cli", "launch", SCENARIO, "--duration", "30",
-             "--out", str(tmp_path / "out"), "--domain-id", str(next(_DOMAINS)),
-             "--hardware", hardware],
-            stdout=f, stderr=subprocess.STDOUT, env=dict(os.environ, PYTHONUNBUFFERED="1"))
+    proc, log = _popen_launch(tmp_path, "--hardware", hardware)
     wait_for_log(log, SIMULATOR_RUNNING if hardware == "sim" else DRIVER_RELEASED, 120.0,
                  alive=lambda: proc.poll() is None)
     time.sleep(0.7)
@@ -324,12 +320,7 @@ def test_a_node_stopped_by_its_own_signal_is_a_named_failure(tmp_path, role):
 def test_nodes_stop_when_launch_is_killed(tmp_path, moment):
     """SIGKILL (or the OOM killer) gives launch no chance to stop its nodes; they run in
     sessions of their own and would be orphaned. Each stops itself (parent-death signal)."""
-    log = tmp_path / "launch.log"
-    with log.open("w") as f:
-        proc = subprocess.Popen(
-            [sys.executable, "-m", "monopod_tools.cli", "launch", SCENARIO, "--duration", "30",
-             "--out", str(tmp_path / "out"), "--domain-id", str(next(_DOMAINS))],
-            stdout=f, stderr=subprocess.STDOUT, env=dict(os.environ, PYTHONUNBUFFERED="1"))
+    proc, log = _popen_launch(tmp_path)
     try:
         if moment == "running":
             wait_for_log(log, SIMULATOR_RUNNING, 120.0, alive=lambda: proc.poll() is None)
