@@ -42,7 +42,7 @@ from pathlib import Path
 
 import numpy as np
 
-from monopod_bag.cdr import stamp_ns
+from monopod_msgs_py.cdr import stamp_ns
 from monopod_bringup import launch, supervisor
 from monopod_msgs_py import topics
 from monopod_sim import scenario

@@ -38,6 +38,7 @@ from monopod_msgs_py import topics as contract
 from monopod_bag import BagError, BagWriter
 from monopod_bag.writer import BagDiskFull
 from monopod_bag.completeness import StampSequence
+from monopod_msgs_py.polled import PolledSubscriptions
 from monopod_msgs_py.rt_sched import set_realtime_priority
 from monopod_bag.writer import DEFAULT_CHUNK_DURATION_S, DEFAULT_CHUNK_SIZE
 from monopod_msgs_py import files
@@ -50,6 +51,8 @@ from monopod_bag import log_time as bag_time
 # Ten seconds of ticks: a recorder starved of CPU on a loaded machine fell more than a second
 # behind a lockstep simulator and lost the samples its queue could not hold.
 _RECORD_DEPTH = 10_000
+_PER_TICK = (contract.Direction.SENSOR, contract.Direction.CLOCK)
+"""Directions of the topics with a message every tick, taken in batches."""
 # Wall-clock period of the stale-chunk check; the timer runs on the system clock also when
 # the graph uses sim time (LogClock carries the log-time clock on by the wall clock).
 _FLUSH_PERIOD_S = 0.02
@@ -121,6 +124,8 @@ class BagRecorder(Node):
         # tick; None once it came (or when no sensor topic is recorded: nothing to wait for).
         self._pre_run: list[tuple[str, bytes, int | None, int]] | None = \
             [] if self.sequences else None
+        # The per-tick topics are taken once a millisecond by the node's loop (polled.py).
+        self.polled = PolledSubscriptions(self)
         # Sensor topics last: the simulator starts once the recorder is on them, and the
         # earlier subscriptions (stride commands above all) have then had time to match.
         for name in sorted(names, key=lambda n: contract.BY_NAME[n].direction
@@ -130,8 +135,12 @@ class BagRecorder(Node):
             # Same policies as the contract (so they match), but a deeper queue: the recorder
             # must not lose a burst that the controller would have consumed in time.
             qos = dataclasses.replace(topic.qos, depth=max(topic.qos.depth, _RECORD_DEPTH))
-            self.create_subscription(topic.msg_class(), topic.name, self._writer_for(topic.name),
-                                     qos.profile(), raw=True)
+            if topic.direction in _PER_TICK:
+                self.polled.add(topic.msg_class(), topic.name, self._writer_for(topic.name),
+                                qos.profile())
+            else:
+                self.create_subscription(topic.msg_class(), topic.name,
+                                         self._writer_for(topic.name), qos.profile(), raw=True)
         # The open chunk goes to disk once its first message is chunk_duration_s old, even if
         # nothing else arrives: a SIGKILL then loses at most that much (plus one period).
         self._flush_timer = self.create_timer(_FLUSH_PERIOD_S, self._flush_stale)

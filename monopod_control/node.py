@@ -46,6 +46,7 @@ from monopod_control.tick_stream import Stamped, TickStream
 from monopod_msgs_py import convert, sensor_registry, topics
 from monopod_msgs_py.diagnostics import Level, RateMeter, RunClock, Status, ThrottledLog
 from monopod_msgs_py.point_cloud import to_cloud
+from monopod_msgs_py.polled import PolledSubscriptions
 from monopod_msgs_py.node_main import run_node
 from monopod_msgs_py.node_params import (ParamError, checked, declare_raw,
                                          declare_robot_section, refuse_unknown,
@@ -220,10 +221,11 @@ class ControllerNode(Node):
             topics.SOIL_MAP.msg_class(), topics.SOIL_MAP.name, topics.SOIL_MAP.qos.profile())
         sensor_qos = dataclasses.replace(topics.SENSOR_QOS, depth=SENSOR_QUEUE_DEPTH).profile()
         # Serialized messages, decoded by the registry's fixed layouts (a few us a message
-        # instead of rclpy's message objects); another layout is decoded in full.
-        self._subs = [self.create_subscription(sensor.topic.msg_class(), sensor.topic.name,
-                                               self._sensor_callback(slot), sensor_qos,
-                                               raw=True)
+        # instead of rclpy's message objects; another layout is decoded in full), taken once
+        # a millisecond by the node's loop instead of a callback a message (polled.py).
+        self.polled = PolledSubscriptions(self)
+        self._subs = [self.polled.add(sensor.topic.msg_class(), sensor.topic.name,
+                                      self._sensor_callback(slot), sensor_qos)
                       for slot, sensor in enumerate(sensor_registry.SENSORS)]
         self._seen = [0] * len(topics.SENSOR_TOPICS)
         self._last_seen = [time.monotonic()] * len(topics.SENSOR_TOPICS)

@@ -31,6 +31,7 @@ from rclpy.node import Node
 
 from monopod_msgs_py import stop_signals
 from monopod_msgs_py.node_params import ParamError, check_ros_argv, init_ros
+from monopod_msgs_py.rt_sched import wait_in
 
 EXECUTORS: dict[str, type[Executor]] = {"events": EventsExecutor,
                                         "single_threaded": SingleThreadedExecutor}
@@ -48,6 +49,9 @@ HEARTBEAT_ENV = "MONOPOD_HEARTBEAT_DIR"
 :data:`HEARTBEAT_PERIOD_S` of wall time from its executor, so a supervisor (``monopod
 launch``) sees a node that is alive but no longer spinning (hung, stopped)."""
 HEARTBEAT_PERIOD_S = 0.5
+POLL_PERIOD_S = 1e-3
+"""How often :func:`spin` takes a node's polled subscriptions (:mod:`monopod_msgs_py.polled`):
+one sensor period at 1 kHz, so a tick waits at most this long in the queue [s]."""
 
 N = TypeVar("N", bound=Node)
 
@@ -107,9 +111,30 @@ def _beat(path: Path) -> None:
 
 
 def spin(node: Node, executor: Executor) -> int:
-    """Spin until shutdown (Ctrl-C, SIGTERM); exit code 0."""
+    """Spin until shutdown (Ctrl-C, SIGTERM); exit code 0.
+
+    A node with polled subscriptions (a non-empty ``polled``, :mod:`monopod_msgs_py.polled`)
+    has them taken every :data:`POLL_PERIOD_S` of wall time (absolute deadlines; a node that
+    fell behind takes again at once, without a burst of catch-up polls) and waits for the
+    next one in its executor, so timers and the low-rate topics run in between
+    (:func:`~monopod_msgs_py.rt_sched.wait_in`: one handler a poll also when the node is
+    behind, its polls then being batches of up to
+    :data:`~monopod_msgs_py.polled.TAKE_LIMIT` messages a topic).
+    What arrived after the last poll is taken once more at a stop.
+    """
+    polled = getattr(node, "polled", None)
+    if not polled:
+        while running():
+            executor.spin_once(timeout_sec=0.1)
+        return EXIT_OK
+    period_ns = round(POLL_PERIOD_S * 1e9)
+    due = time.monotonic_ns()
     while running():
-        executor.spin_once(timeout_sec=0.1)
+        polled.take_all()
+        due = max(due + period_ns, time.monotonic_ns())
+        wait_in(executor, due)
+    if rclpy.ok():
+        polled.take_all()           # what arrived since the last poll (a recorder writes it)
     return EXIT_OK
 
 
@@ -281,6 +306,9 @@ def _run_node(make_node, label, args, body, executor, bad_input, close, prepare)
         if node is not None:
             if close is not None:
                 close(node)
+            polled = getattr(node, "polled", None)
+            if polled is not None:
+                polled.destroy()
             node.destroy_node()
         rclpy.try_shutdown()
 

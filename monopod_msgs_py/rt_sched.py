@@ -21,8 +21,6 @@ from typing import Callable, Iterator
 DEFAULT_PRIORITY = 50
 """SCHED_FIFO priority of a realtime driver or simulator (1..99; normal processes are 0)."""
 _MCL_CURRENT, _MCL_FUTURE = 1, 2
-SPIN_NS = 150_000
-"""The last part of a wait spent polling the clock instead of sleeping [ns]."""
 TIMER_SPIN_TICKS = 20
 """A tick loop spins its executor (timers: diagnostics, heartbeat) every so many ticks only:
 ``spin_once`` costs ~0.3 ms a call on a slow machine; the messages a tick needs are taken
@@ -84,18 +82,29 @@ def set_realtime_priority(priority: int) -> str:
     return f"SCHED_FIFO priority {priority} (loop {loop}), {locked}"
 
 
-def wait_until(due_ns: int, spin: Callable[[float], None] = time.sleep,
-               spin_ns: int = SPIN_NS) -> None:
-    """Return at monotonic time ``due_ns``: ``spin(timeout_s)`` (an executor's
-    ``spin_once``, so messages are handled, or a plain sleep) until ``spin_ns`` before it,
-    then poll the clock: the last fraction of a millisecond is not left to the scheduler's
-    wake-up latency. Tick k due at ``start + k * period`` (absolute deadlines): a late tick
-    does not shift every later one."""
+def wait_until(due_ns: int, sleep: Callable[[float], None] = time.sleep) -> None:
+    """Return at monotonic time ``due_ns`` (sleeping). Tick k due at ``start + k * period``
+    (absolute deadlines): a late tick does not shift every later one.
+
+    No busy wait at the end: a SCHED_FIFO thread's sleep overshoots its deadline by 36 us
+    (median) / 177 us (p99) on the quiet 2-core machine and 23 / 39 us with a busy loop per
+    core (2026-12-17), well inside the 2 ms a tick may be late at its receiver; polling the
+    last 150 us of every period, as before, cost 15 % of a core."""
     clock = time.monotonic_ns
-    while (wait := due_ns - clock()) > spin_ns:
-        spin((wait - spin_ns) / 1e9)
-    while clock() < due_ns:
-        pass
+    while (wait := due_ns - clock()) > 0:
+        sleep(wait / 1e9)
+
+
+def wait_in(executor, due_ns: int, spin_when_late: bool = True) -> None:
+    """Wait in ``executor`` (its ``spin_once``, one handler a call) until ``due_ns``. A loop
+    already past its deadline runs one handler if ``spin_when_late``: one that stays behind
+    would otherwise never run its timers (heartbeat, diagnostics) or low-rate topics. (A
+    1 kHz tick loop passes it every :data:`TIMER_SPIN_TICKS` ticks only: ``spin_once(0)``
+    costs ~70 us, and one a tick kept a late simulator behind, at 0.46x real time.)"""
+    if due_ns > time.monotonic_ns():
+        wait_until(due_ns, lambda timeout: executor.spin_once(timeout_sec=timeout))
+    elif spin_when_late:
+        executor.spin_once(timeout_sec=0)
 
 
 @contextlib.contextmanager

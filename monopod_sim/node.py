@@ -217,8 +217,9 @@ class SimulatorNode(Node):
         self._footprints_pub = self.create_publisher(
             PointCloud2, topics.SIM_FOOTPRINTS.name, dataclasses.replace(
                 topics.SIM_FOOTPRINTS.qos, depth=SOIL_WRITER_DEPTH).profile())
-        self.create_subscription(topics.STRIDE_COMMAND.msg_class(), topics.STRIDE_COMMAND.name,
-                                 self._on_command, topics.STRIDE_COMMAND.qos.profile())
+        self._command_sub = self.create_subscription(
+            topics.STRIDE_COMMAND.msg_class(), topics.STRIDE_COMMAND.name, self._on_command,
+            topics.STRIDE_COMMAND.qos.profile())
         self.create_subscription(Odometry, topics.STATE_ESTIMATE.name, self._on_estimate,
                                  topics.STATE_ESTIMATE.qos.profile())
         self.create_subscription(Time, topics.RECORDER_PROGRESS.name, self._on_recorder,
@@ -504,15 +505,16 @@ class SimulatorNode(Node):
             if tick % GC_EVERY_TICKS == 0:
                 gc.collect(0)
             due = start + tick * period_ns
-            # Sleep in the executor until the tick is due, so commands apply as they arrive.
-            # (Taking commands straight from the subscription before each tick instead, with
-            # the executor spun every 20 ticks as the driver does, was tried: no fewer late
-            # ticks on the slow machine, where the DDS writes are the cost.)
-            realtime.wait_until(due, lambda timeout: executor.spin_once(timeout_sec=timeout))
+            # Sleep in the executor until the tick is due (timers, estimates, recorder
+            # progress; now and then when behind). The commands are taken before every tick:
+            # a loop that is behind would otherwise hold them (measured: ~1 s old).
+            realtime.wait_in(executor, due, tick % realtime.TIMER_SPIN_TICKS == 0)
             if not running():
                 return "interrupted"
             if time.monotonic_ns() - due > period_ns:
                 self.late_ticks += 1
+                time.sleep(realtime.BEHIND_SLEEP_S)
+            realtime.take_messages(self._command_sub, self._on_command)
             t_ns = tick * period_ns
             # The contract's timeout, checked before the engine decides this tick's torque
             # (the engine's contact rule marks a decision tick only once it has run it).

@@ -53,6 +53,7 @@ from monopod_msgs_py.node_params import (ParamError, declare, declare_raw,
                                          robot_section_from)
 from monopod_msgs_py import cdr
 from monopod_msgs_py.point_cloud import from_cloud
+from monopod_msgs_py.polled import PolledSubscriptions
 from monopod_viz import description, kinematics, markers
 from monopod_viz.scene import SoilScene
 from monopod_viz.tf_stream import TfPairer, static_tf_message, tf_message
@@ -149,6 +150,7 @@ class RobotVizNode(Node):
         self.create_subscription(Odometry, body.name, self._on_body, body.qos.profile())
         self.create_subscription(PointStamped, topics.PREDICTED_TOUCHDOWN.name,
                                  self._on_predicted, topics.PREDICTED_TOUCHDOWN.qos.profile())
+        self.polled = PolledSubscriptions(self)     # the sensor topics (subscribe_sensors)
         self._pairer = TfPairer()
         self._in_contact = False
         self._joints: tuple[float, float] | None = None     # latest (gamma, l)
@@ -184,14 +186,13 @@ class RobotVizNode(Node):
         then gets the transforms from the first tick."""
         qos = self._sensor_qos
         # Raw CDR and struct decoding: two 1 kHz topics cost ~5 us a message this way
-        # instead of ~60 us through rclpy's deserializer.
-        self.create_subscription(JointState, topics.JOINT_STATES.name, self._on_joints, qos,
-                                 raw=True)
-        self.create_subscription(WrenchStamped, topics.FOOT_FORCE.name, self._on_force, qos,
-                                 raw=True)
+        # instead of ~60 us through rclpy's deserializer; taken once a millisecond by the
+        # node's loop, not a callback a message (polled.py).
+        self.polled.add(JointState, topics.JOINT_STATES.name, self._on_joints, qos)
+        self.polled.add(WrenchStamped, topics.FOOT_FORCE.name, self._on_force, qos)
         # Not needed for the view, but a driver waits for a number of subscribers on each
         # sensor topic before its first tick, and this node must count on all three.
-        self.create_subscription(Imu, topics.IMU.name, lambda data: None, qos, raw=True)
+        self.polled.add(Imu, topics.IMU.name, lambda data: None, qos)
 
     def drain(self, executor, idle_s: float = 0.2, limit_s: float = 1.5) -> None:
         """Process what is still queued (a node behind a finished lockstep run), then wait
@@ -201,6 +202,7 @@ class RobotVizNode(Node):
         deadline = time.monotonic() + limit_s
         last, quiet_since = -1, time.monotonic()
         while time.monotonic() < deadline:
+            self.polled.take_all()
             executor.spin_once(timeout_sec=0.05)
             if self.callbacks != last:
                 last, quiet_since = self.callbacks, time.monotonic()
