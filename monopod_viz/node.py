@@ -180,10 +180,9 @@ class RobotVizNode(Node):
         return True
 
     def subscribe_sensors(self) -> None:
-        """Subscribe to the sensor topics. Called after :meth:`wait_for_tf_subscribers` and
-        before the node joins its executor (the EventsExecutor takes the entities a node has
-        then): a driver starts once its sensor topics have their subscribers, so a recorder
-        then gets the transforms from the first tick."""
+        """Subscribe to the sensor topics (polled). Called after
+        :meth:`wait_for_tf_subscribers`: a driver starts once its sensor topics have their
+        subscribers, so a recorder then gets the transforms from the first tick."""
         qos = self._sensor_qos
         # Raw CDR and struct decoding: two 1 kHz topics cost ~5 us a message this way
         # instead of ~60 us through rclpy's deserializer; taken once a millisecond by the
