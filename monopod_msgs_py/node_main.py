@@ -52,6 +52,11 @@ HEARTBEAT_PERIOD_S = 0.5
 POLL_PERIOD_S = 1e-3
 """How often :func:`spin` takes a node's polled subscriptions (:mod:`monopod_msgs_py.polled`):
 one sensor period at 1 kHz, so a tick waits at most this long in the queue [s]."""
+LATE_HANDLERS = 10
+"""Executor handlers a poll runs when the node is behind (its polls then batches of up to
+:data:`~monopod_msgs_py.polled.TAKE_LIMIT` messages a topic): a recorder behind its 1 kHz
+topics with one handler a poll let its other topics' events pile up ahead of its heartbeat,
+and the supervisor ended the run (measured 2026-12-17)."""
 
 N = TypeVar("N", bound=Node)
 
@@ -117,9 +122,8 @@ def spin(node: Node, executor: Executor) -> int:
     has them taken every :data:`POLL_PERIOD_S` of wall time (absolute deadlines; a node that
     fell behind takes again at once, without a burst of catch-up polls) and waits for the
     next one in its executor, so timers and the low-rate topics run in between
-    (:func:`~monopod_msgs_py.rt_sched.wait_in`: one handler a poll also when the node is
-    behind, its polls then being batches of up to
-    :data:`~monopod_msgs_py.polled.TAKE_LIMIT` messages a topic).
+    (:func:`~monopod_msgs_py.rt_sched.wait_in`: :data:`LATE_HANDLERS` handlers a poll when
+    the node is behind).
     What arrived after the last poll is taken once more at a stop.
     """
     polled = getattr(node, "polled", None)
@@ -132,7 +136,7 @@ def spin(node: Node, executor: Executor) -> int:
     while running():
         polled.take_all()
         due = max(due + period_ns, time.monotonic_ns())
-        wait_in(executor, due)
+        wait_in(executor, due, LATE_HANDLERS)
     if rclpy.ok():
         polled.take_all()           # what arrived since the last poll (a recorder writes it)
     return EXIT_OK

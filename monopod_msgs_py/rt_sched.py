@@ -95,15 +95,17 @@ def wait_until(due_ns: int, sleep: Callable[[float], None] = time.sleep) -> None
         sleep(wait / 1e9)
 
 
-def wait_in(executor, due_ns: int, spin_when_late: bool = True) -> None:
+def wait_in(executor, due_ns: int, late_handlers: int = 1) -> None:
     """Wait in ``executor`` (its ``spin_once``, one handler a call) until ``due_ns``. A loop
-    already past its deadline runs one handler if ``spin_when_late``: one that stays behind
+    already past its deadline runs ``late_handlers`` handlers instead: one that stays behind
     would otherwise never run its timers (heartbeat, diagnostics) or low-rate topics. (A
-    1 kHz tick loop passes it every :data:`TIMER_SPIN_TICKS` ticks only: ``spin_once(0)``
-    costs ~70 us, and one a tick kept a late simulator behind, at 0.46x real time.)"""
+    1 kHz tick loop passes 1 every :data:`TIMER_SPIN_TICKS` ticks and 0 otherwise:
+    ``spin_once(0)`` costs ~70 us, and one a tick kept a late simulator behind, at 0.46x
+    real time.)"""
     if due_ns > time.monotonic_ns():
         wait_until(due_ns, lambda timeout: executor.spin_once(timeout_sec=timeout))
-    elif spin_when_late:
+        return
+    for _ in range(late_handlers):
         executor.spin_once(timeout_sec=0)
 
 

@@ -508,7 +508,7 @@ class SimulatorNode(Node):
             # Sleep in the executor until the tick is due (timers, estimates, recorder
             # progress; now and then when behind). The commands are taken before every tick:
             # a loop that is behind would otherwise hold them (measured: ~1 s old).
-            realtime.wait_in(executor, due, tick % realtime.TIMER_SPIN_TICKS == 0)
+            realtime.wait_in(executor, due, int(tick % realtime.TIMER_SPIN_TICKS == 0))
             if not running():
                 return "interrupted"
             if time.monotonic_ns() - due > period_ns:
