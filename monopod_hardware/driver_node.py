@@ -55,7 +55,7 @@ from monopod_msgs_py import convert, sensor_registry, topics
 from monopod_msgs_py.contact_rule import ContactThresholds
 from monopod_msgs_py.diagnostics import Level, RateMeter, RunClock, Status
 from monopod_msgs_py.driver import COMMAND_TIMEOUT_S, DriverLoop, DriverParams
-from monopod_msgs_py.node_main import EXIT_OK, run_node, running, spin_until
+from monopod_msgs_py.node_main import EXIT_OK, LoopBeat, run_node, running, spin_until
 from monopod_msgs_py.node_params import (ParamError, console_main, declare, declare_raw,
                                          declare_robot_section, refuse_unknown,
                                          robot_section_from)
@@ -306,7 +306,9 @@ class DriverNode(Node):
         """Ticks on absolute deadlines until ``n_ticks`` (None: until stopped) or the
         hardware fails; (ticks run, the failure or None)."""
         k, failure = 0, None
+        beat = LoopBeat(self)
         while running() and (n_ticks is None or k < n_ticks):
+            beat(time.monotonic_ns())
             if k % GC_EVERY_TICKS == 0:
                 gc.collect(0)
             if k % TIMER_SPIN_TICKS == 0:

@@ -88,12 +88,17 @@ def attach_heartbeat(node: Node) -> None:
     """Touch ``$MONOPOD_HEARTBEAT_DIR/<node name>`` periodically (nothing if unset).
 
     A steady-clock timer: it fires only while the node's executor spins, which is the point.
+    Tick loops and polled nodes also beat from their loop (:class:`LoopBeat`): one that is
+    behind its 1 kHz work gets few executor handlers, which is slow, not hung (measured: a
+    recorder and a simulator behind on a loaded machine were declared hung and the run
+    ended, with the robot in its bands).
     """
     directory = os.environ.get(HEARTBEAT_ENV)
     if not directory:
         return
     path = Path(directory) / node.get_name()
     path.touch()
+    node.heartbeat_path = path
     node.create_timer(HEARTBEAT_PERIOD_S, lambda: _beat(path),
                       clock=Clock(clock_type=ClockType.STEADY_TIME))
 
@@ -115,6 +120,23 @@ def _beat(path: Path) -> None:
         pass
 
 
+class LoopBeat:
+    """The heartbeat (:func:`attach_heartbeat`) from a node's own loop: call it with the
+    monotonic time [ns] each turn; it beats every :data:`HEARTBEAT_PERIOD_S` (nothing if the
+    node has no heartbeat). For loops that are behind and so spin their executor little: a
+    loop that turns is slow, not hung."""
+
+    def __init__(self, node: Node) -> None:
+        self._path = getattr(node, "heartbeat_path", None)
+        self._period_ns = round(HEARTBEAT_PERIOD_S * 1e9)
+        self._next_ns = 0
+
+    def __call__(self, now_ns: int) -> None:
+        if self._path is not None and now_ns >= self._next_ns:
+            _beat(self._path)
+            self._next_ns = now_ns + self._period_ns
+
+
 def spin(node: Node, executor: Executor) -> int:
     """Spin until shutdown (Ctrl-C, SIGTERM); exit code 0.
 
@@ -124,7 +146,8 @@ def spin(node: Node, executor: Executor) -> int:
     next one in its executor, so timers and the low-rate topics run in between
     (:func:`~monopod_msgs_py.rt_sched.wait_in`: :data:`LATE_HANDLERS` handlers a poll when
     the node is behind).
-    What arrived after the last poll is taken once more at a stop.
+    The loop beats the heartbeat too (:func:`attach_heartbeat`). What arrived after the last
+    poll is taken once more at a stop.
     """
     polled = getattr(node, "polled", None)
     if not polled:
@@ -132,10 +155,13 @@ def spin(node: Node, executor: Executor) -> int:
             executor.spin_once(timeout_sec=0.1)
         return EXIT_OK
     period_ns = round(POLL_PERIOD_S * 1e9)
+    beat = LoopBeat(node)
     due = time.monotonic_ns()
     while running():
         polled.take_all()
-        due = max(due + period_ns, time.monotonic_ns())
+        now = time.monotonic_ns()
+        beat(now)
+        due = max(due + period_ns, now)
         wait_in(executor, due, LATE_HANDLERS)
     if rclpy.ok():
         polled.take_all()           # what arrived since the last poll (a recorder writes it)

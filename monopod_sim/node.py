@@ -50,7 +50,7 @@ from sensor_msgs.msg import PointCloud2
 from monopod_msgs_py import convert, sensor_registry, stop_signals, topics
 from monopod_msgs_py.diagnostics import Level, RateMeter, RunClock, Status
 from monopod_msgs_py.driver import SAFE_COMMAND, SAFE_STRIDE, DriverLoop
-from monopod_msgs_py.node_main import EXIT_OK, run_node, running, spin_until
+from monopod_msgs_py.node_main import EXIT_OK, LoopBeat, run_node, running, spin_until
 from monopod_msgs_py.node_params import ParamError, declare, declare_raw, refuse_unknown
 from monopod_msgs_py.point_cloud import to_cloud
 from monopod_sim import engine, realtime, scenario as scenario_mod, soil_truth
@@ -501,7 +501,9 @@ class SimulatorNode(Node):
 
     def _realtime_ticks(self, executor: Executor, period_ns: int) -> str:
         start = time.monotonic_ns()
+        beat = LoopBeat(self)
         for tick in range(self.n_ticks):
+            beat(time.monotonic_ns())
             if tick % GC_EVERY_TICKS == 0:
                 gc.collect(0)
             due = start + tick * period_ns

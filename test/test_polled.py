@@ -91,3 +91,18 @@ def test_a_node_behind_its_stream_still_runs_its_timers(tmp_path):
     assert report["got"] == [str(i) for i in range(450)]
     assert report["wall_s"] > 1.5
     assert report["beats"] >= 4, report
+
+
+def test_a_loop_beats_the_heartbeat_once_a_period(tmp_path):
+    """Tick loops and polled nodes beat from their loop (a loop that turns is slow, not hung)."""
+    from types import SimpleNamespace
+    from monopod_msgs_py.node_main import HEARTBEAT_PERIOD_S, LoopBeat
+    path = tmp_path / "monopod_sim"
+    path.touch()
+    beat = LoopBeat(SimpleNamespace(heartbeat_path=path))
+    period_ns = round(HEARTBEAT_PERIOD_S * 1e9)
+    for now_ns, beats in ((0, True), (period_ns - 1, False), (period_ns, True)):
+        os.utime(path, (0, 0))
+        beat(now_ns)
+        assert (path.stat().st_mtime > 0) is beats, now_ns
+    LoopBeat(SimpleNamespace())(0)          # a node without a heartbeat: nothing to do
