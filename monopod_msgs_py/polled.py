@@ -4,11 +4,13 @@ At 1 kHz every message counts. One reader process of the three sensor topics (30
 a second, 2-core machine, 2026-12-17) cost: 0.24 of a core with EventsExecutor callbacks,
 0.20 with a wait set and batched takes, 0.16 taking what has arrived once a millisecond.
 Each message an executor holds a subscription for also costs an event in its queue. So the
-1 kHz topics of a node (sensor ticks, ``/clock``, the driver's commands) are subscribed here:
-rcl subscriptions of the node like any other (they match the same QoS, count for a
-publisher's ``get_subscription_count`` and show in the graph), which no executor knows;
-:func:`monopod_msgs_py.node_main.spin` takes every queued message once a period and spins
-the executor, for timers and the low-rate topics, only every few periods.
+1 kHz topics of the controller, viz node and recorder (sensor ticks, and ``/clock`` for the
+recorder) are subscribed here: rcl subscriptions of the node like any other (they match the
+same QoS, count for a publisher's ``get_subscription_count`` and show in the graph), which no
+executor knows; :func:`monopod_msgs_py.node_main.spin` takes the queued messages once a
+period and waits for the next poll in the executor (timers, low-rate topics). The low-rate
+command topic of a tick loop (simulator, driver) stays an executor subscription, taken
+directly each tick with :func:`monopod_msgs_py.rt_sched.take_messages`.
 
 A message waits in the subscription's queue (its QoS depth) until it is taken, so a
 subscriber polled every ``period`` adds at most one period to its latency and loses nothing
