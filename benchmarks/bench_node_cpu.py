@@ -11,7 +11,10 @@ In realtime mode simulated time advances with the wall clock unless the simulato
 behind (its late-tick count is printed).
 
 Targets (issue 18): controller <= 0.10 core, simulator <= 0.25, recorder <= 0.10,
-viz <= 0.05. Prints one line per node and run, then min / median / max over the runs.
+viz <= 0.05. ``monopod launch`` runs the viz node in the recorder's process (one delivery of
+each sensor message to both, :func:`monopod_bringup.graph_nodes.graph_nodes`), so that process
+is measured against the sum, 0.15. Prints one line per process and run, then min / median /
+max over the runs.
 
 Run: ``python benchmarks/bench_node_cpu.py [--runs 3] [--duration 10] [--scenario crater-mars]``
 (runs one after another in domain ``ROS_DOMAIN_ID``, default 60; loopback DDS).
@@ -33,6 +36,8 @@ from monopod_bringup import launch
 from monopod_sim import scenario
 
 TARGETS = {"controller": 0.10, "simulator": 0.25, "recorder": 0.10, "viz": 0.05}
+HOSTED = {"recorder": "viz"}
+"""Process role -> the node it also runs (its target adds to the role's)."""
 SAMPLE_PERIOD_S = 0.05
 START_SKIP_S = 0.5
 RUN_START = re.compile(r"\[monopod_sim\]: running ")
@@ -119,10 +124,14 @@ def main() -> int:
                  f"  ({summary.strip()[-80:]})"), flush=True)
         for name, c in cores.items():
             results.setdefault(name, []).append(c)
-    print("node        min    median  max    target")
+    print("process       min    median  max    target")
     for name, values in results.items():
         target = TARGETS.get(name)
-        print(f"{name:<11} {min(values):.3f}  {statistics.median(values):.3f}   "
+        label = name
+        if name in HOSTED and HOSTED[name] not in results:
+            target += TARGETS[HOSTED[name]]
+            label = f"{name}+{HOSTED[name]}"
+        print(f"{label:<13} {min(values):.3f}  {statistics.median(values):.3f}   "
               f"{max(values):.3f}  {'<= %.2f' % target if target else '-'}"
               + ("" if target is None or statistics.median(values) <= target else "  MISSED"))
     return 0

@@ -29,7 +29,8 @@ def _nodes(context):
     params_file = arg("params_file")
     actions = []
     for spec in graph_nodes(arg("hardware"), arg("record").lower() == "true", arg("bag"),
-                            foxglove=arg("foxglove").lower() == "true"):
+                            foxglove=arg("foxglove").lower() == "true",
+                            viz_params_file=params_file):
         parameters = ([params_file] if spec.uses_params_file else []) + [spec.parameters]
         node = Node(package="monopod", executable=spec.executable, name=spec.name,
                     parameters=parameters, output="screen")

@@ -38,12 +38,12 @@ from monopod_msgs_py import topics as contract
 from monopod_bag import BagError, BagWriter
 from monopod_bag.writer import BagDiskFull
 from monopod_bag.completeness import StampSequence
-from monopod_msgs_py.polled import PolledSubscriptions
+from monopod_msgs_py.polled import Handler, PolledSubscriptions
 from monopod_msgs_py.rt_sched import set_realtime_priority
 from monopod_bag.writer import DEFAULT_CHUNK_DURATION_S, DEFAULT_CHUNK_SIZE
 from monopod_msgs_py import files
 from monopod_msgs_py.diagnostics import Level, RunClock, Status, ThrottledLog
-from monopod_msgs_py.node_main import run_node, spin
+from monopod_msgs_py.node_main import EXIT_OK, attach_diagnostics, run_node, spin
 from monopod_msgs_py.node_params import ParamError, console_main, declare
 from monopod_bag import log_time as bag_time
 
@@ -80,6 +80,10 @@ class BagRecorder(Node):
     sensor_rate_hz : float
         Tick rate of the sensor topics: a stamp step beyond one period is a gap, reported
         as it happens (error log) and counted (``missing_ticks``).
+    viz_params_file : str
+        Run the viz node (:mod:`monopod_viz.node`) in this process, with the ``monopod_viz``
+        section of this params file: it reads the sensor messages this node takes, so each
+        is delivered to the process once (what ``monopod launch`` does; "" = no viz node).
 
     Every :data:`PROGRESS_EVERY_TICKS` ticks it publishes on ``/monopod/recorder/progress``
     the stamp up to which every recorded sensor topic is written: a lockstep simulator keeps
@@ -105,11 +109,20 @@ class BagRecorder(Node):
                            "SCHED_FIFO priority where permitted (0 = normal scheduling; "
                            "monopod launch sets it in real time)", int,
                            lambda v: 0 <= v <= 99, "in [0, 99]")
+        viz_params = declare(self, "viz_params_file", "",
+                             "params file of a viz node to run in this process on the sensor "
+                             "messages recorded (empty: none)", str)
         self._period_ns = round(1e9 / rate)
         unknown = [n for n in names if n not in contract.BY_NAME]
         if unknown:
             raise BagError(f"cannot record {', '.join(unknown)}: not a contract topic "
                            f"(known: {', '.join(contract.BY_NAME)})")
+        # The per-tick topics are taken in batches by the node's loop (polled.py).
+        self.polled = PolledSubscriptions(self)
+        # Built (its parameters checked) before the bag is made, and before the sensor
+        # subscriptions: the driver starts once they are matched.
+        self.viz = _host_viz(viz_params, self.polled) if viz_params else None
+        viz_handlers = self.viz.sensor_handlers() if self.viz else {}
         output = output or time.strftime("monopod_%Y%m%d-%H%M%S", time.gmtime())
         self.bag = BagWriter(output, chunk_size=chunk_size, chunk_duration_s=chunk_duration)
         self.sequences = {t.name: StampSequence(self._period_ns) for t in contract.SENSOR_TOPICS
@@ -124,8 +137,6 @@ class BagRecorder(Node):
         # tick; None once it came (or when no sensor topic is recorded: nothing to wait for).
         self._pre_run: list[tuple[str, bytes, int | None, int]] | None = \
             [] if self.sequences else None
-        # The per-tick topics are taken once a millisecond by the node's loop (polled.py).
-        self.polled = PolledSubscriptions(self)
         # Sensor topics last: the simulator starts once the recorder is on them, and the
         # earlier subscriptions (stride commands above all) have then had time to match.
         for name in sorted(names, key=lambda n: contract.BY_NAME[n].direction
@@ -136,11 +147,16 @@ class BagRecorder(Node):
             # must not lose a burst that the controller would have consumed in time.
             qos = dataclasses.replace(topic.qos, depth=max(topic.qos.depth, _RECORD_DEPTH))
             if topic.direction in _PER_TICK:
-                self.polled.add(topic.msg_class(), topic.name, self._writer_for(topic.name),
-                                qos.profile())
+                handler = self._writer_for(topic.name)
+                if topic.name in viz_handlers:
+                    handler = _both(handler, viz_handlers.pop(topic.name))
+                self.polled.add(topic.msg_class(), topic.name, handler, qos.profile())
             else:
                 self.create_subscription(topic.msg_class(), topic.name,
                                          self._writer_for(topic.name), qos.profile(), raw=True)
+        for name, handler in viz_handlers.items():      # the viz node's, not recorded
+            self.polled.add(contract.BY_NAME[name].msg_class(), name, handler,
+                            self.viz.sensor_qos)
         # The open chunk goes to disk once its first message is chunk_duration_s old, even if
         # nothing else arrives: a SIGKILL then loses at most that much (plus one period).
         self._flush_timer = self.create_timer(_FLUSH_PERIOD_S, self._flush_stale)
@@ -149,6 +165,11 @@ class BagRecorder(Node):
             # writers' history (1 s of ticks), its DDS threads would lose ticks.
             self.get_logger().info(f"scheduling: {set_realtime_priority(priority)}")
         self.get_logger().info(f"recording {len(names)} topics to {self.bag.path}")
+
+    poll_period_s = 0.01
+    """How often the per-tick topics are taken [s] (:func:`monopod_msgs_py.node_main.spin`):
+    nothing waits for the recorder, and every wake-up of a loop costs CPU (measured: ~0.05 of
+    a core for a 1 kHz sleep loop on the 2-core machine); its queues hold 10 s of ticks."""
 
     run_clock: RunClock
     """The run's clock as recorded: the stamp every sensor topic has reached (its
@@ -228,7 +249,10 @@ class BagRecorder(Node):
         return sum(s.missing for s in self.sequences.values())
 
     def close(self) -> None:
-        """Finish the bag (summary, metadata record, metadata.yaml)."""
+        """Finish the bag (summary, metadata record, metadata.yaml); release the viz node."""
+        if self.viz is not None:
+            self.viz.destroy_node()
+            self.viz = None
         if self._pre_run:                       # no sensor tick came: their own stamps
             try:
                 self._write_pre_run(None)
@@ -249,9 +273,29 @@ class BagRecorder(Node):
                                   "; no sensor tick lost"))
 
 
+def _host_viz(params_file: str, polled: PolledSubscriptions):
+    from monopod_viz.node import hosted          # the viz's imports only when it runs here
+    viz = hosted(params_file, polled)
+    attach_diagnostics(viz)
+    return viz
+
+
+def _both(first: Handler, second: Handler) -> Handler:
+    """One handler calling ``first``, then ``second`` with each message."""
+    def handler(data: bytes) -> None:
+        first(data)
+        second(data)
+    return handler
+
+
 def _record(node: BagRecorder, executor) -> int:
+    if node.viz is not None:
+        executor.add_node(node.viz)
     try:
-        return spin(node, executor)
+        spin(node, executor)
+        if node.viz is not None:
+            node.viz.drain(executor)       # its last transforms and markers into the bag
+        return EXIT_OK
     except BagDiskFull:
         return files.EXIT_DISK_FULL        # said by close(), which keeps what fitted
 

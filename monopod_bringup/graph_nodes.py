@@ -63,9 +63,15 @@ def default_params_file(share_dir: str | Path) -> str:
 
 
 def graph_nodes(hardware: str, record: bool, bag: str = "",
-                foxglove: bool = False) -> list[NodeSpec]:
+                foxglove: bool = False, viz_params_file: str = "") -> list[NodeSpec]:
     """The nodes to start, recorder first and the robot's side last (it waits for the rest);
     the viz node (``monopod_viz``) runs in every graph, the Foxglove bridge with ``foxglove``.
+
+    With a recorder, the viz node runs in the recorder's process (its ``viz_params_file``:
+    the viz node's params file ``viz_params_file``), on the sensor messages the recorder
+    takes: one delivery of each 1 kHz message to that process instead of one to each node,
+    the largest per-tick cost of a graph on a small machine (docs/architecture.md, "Realtime
+    mode"). Without one, it is a process of its own.
 
     Raises
     ------
@@ -74,13 +80,13 @@ def graph_nodes(hardware: str, record: bool, bag: str = "",
     """
     if hardware not in HARDWARE_CHOICES:
         raise ValueError(f"hardware:={hardware}: one of {', '.join(HARDWARE_CHOICES)}")
-    nodes = [NodeSpec("recorder", "monopod_record", RECORD_NODE, "monopod_bag.record_node",
-                      False, {"output": bag} if bag else {}, sensor_subscriber=True)
-             ] if record else []
-    # URDF, /tf and robot markers of the section's robot; it subscribes to the sensors once
-    # the recorder is on /tf, so the bag has the transforms from the first tick.
-    nodes.append(NodeSpec("viz", "monopod_viz", VIZ_NODE, "monopod_viz.node", True,
-                          {"wait_for_tf_subscribers": int(record)}, sensor_subscriber=True))
+    if record:
+        wiring = {**({"output": bag} if bag else {}), "viz_params_file": viz_params_file}
+        nodes = [NodeSpec("recorder", "monopod_record", RECORD_NODE, "monopod_bag.record_node",
+                          False, wiring, sensor_subscriber=True)]
+    else:
+        nodes = [NodeSpec("viz", "monopod_viz", VIZ_NODE, "monopod_viz.node", True,
+                          sensor_subscriber=True)]
     if foxglove:
         nodes.append(NodeSpec("foxglove", "monopod_foxglove", FOXGLOVE_NODE,
                               "monopod_viz.bridge_node", False, sensor_subscriber=True))

@@ -188,7 +188,8 @@ class Graph:
         :attr:`names`."""
         f = self.files
         specs = graph_nodes.graph_nodes(self.hardware, record, str(f.bag),
-                                        foxglove=foxglove_port is not None)
+                                        foxglove=foxglove_port is not None,
+                                        viz_params_file=str(f.params_file(VIZ_NODE)))
         # What only launch knows: the run's tick rate, the port, the status file (launch's
         # plumbing, not configuration: the params files stay the checked-in config's).
         extra = {"recorder": {"sensor_rate_hz": self.sensor_rate_hz,

@@ -141,7 +141,8 @@ def spin(node: Node, executor: Executor) -> int:
     """Spin until shutdown (Ctrl-C, SIGTERM); exit code 0.
 
     A node with polled subscriptions (a non-empty ``polled``, :mod:`monopod_msgs_py.polled`)
-    has them taken every :data:`POLL_PERIOD_S` of wall time (absolute deadlines; a node that
+    has them taken every ``node.poll_period_s`` (default :data:`POLL_PERIOD_S`) of wall time
+    (absolute deadlines; a node that
     fell behind takes again at once, without a burst of catch-up polls) and waits for the
     next one in its executor, so timers and the low-rate topics run in between
     (:func:`~monopod_msgs_py.rt_sched.wait_in`: :data:`LATE_HANDLERS` handlers a poll when
@@ -154,7 +155,7 @@ def spin(node: Node, executor: Executor) -> int:
         while running():
             executor.spin_once(timeout_sec=0.1)
         return EXIT_OK
-    period_ns = round(POLL_PERIOD_S * 1e9)
+    period_ns = round(getattr(node, "poll_period_s", POLL_PERIOD_S) * 1e9)
     beat = LoopBeat(node)
     due = time.monotonic_ns()
     while running():

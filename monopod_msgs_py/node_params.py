@@ -62,19 +62,26 @@ def _parse_command_line(args: list[str] | None) -> list[tuple[str | None, str, A
     return out
 
 
+def _process_arguments(node: Any) -> list[tuple[str | None, str, Any]]:
+    """The process's ``-p`` arguments, or none for a node built with
+    ``use_global_arguments=False`` (its ``uses_global_arguments`` attribute: rclpy keeps no
+    record of it), such as a node hosted in another node's process."""
+    return _COMMAND_LINE if getattr(node, "uses_global_arguments", True) else []
+
+
 def command_line_value(node: Any, name: str, missing: Any = None) -> Any:
     """The last ``-p`` value for ``name`` that applies to ``node`` (``missing`` if none)."""
     names = {node.get_name(), node.get_fully_qualified_name(),
              node.get_fully_qualified_name().lstrip("/"), "/**", "**", "*"}
     value = missing
-    for target, key, v in _COMMAND_LINE:
+    for target, key, v in _process_arguments(node):
         if key == name and (target is None or target in names):
             value = v
     return value
 
 
 def _command_line_names(node: Any) -> set[str]:
-    return {key for target, key, _ in _COMMAND_LINE if target is None or target in {
+    return {key for target, key, _ in _process_arguments(node) if target is None or target in {
         node.get_name(), node.get_fully_qualified_name(),
         node.get_fully_qualified_name().lstrip("/")}}
 

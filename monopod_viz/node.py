@@ -40,7 +40,7 @@ from geometry_msgs.msg import Point, PointStamped, WrenchStamped
 from nav_msgs.msg import Odometry
 from rclpy.duration import Duration
 from rclpy.node import Node
-from sensor_msgs.msg import Imu, JointState, PointCloud2
+from sensor_msgs.msg import JointState, PointCloud2
 from std_msgs.msg import String
 from tf2_msgs.msg import TFMessage
 from visualization_msgs.msg import MarkerArray
@@ -53,7 +53,7 @@ from monopod_msgs_py.node_params import (ParamError, declare, declare_raw,
                                          robot_section_from)
 from monopod_msgs_py import cdr
 from monopod_msgs_py.point_cloud import from_cloud
-from monopod_msgs_py.polled import PolledSubscriptions
+from monopod_msgs_py.polled import Handler, PolledSubscriptions
 from monopod_viz import description, kinematics, markers
 from monopod_viz.scene import SoilScene
 from monopod_viz.tf_stream import TfPairer, static_tf_message, tf_message
@@ -95,6 +95,7 @@ class RobotVizNode(Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(NODE_NAME, **kwargs)
+        self.uses_global_arguments = kwargs.get("use_global_arguments", True)   # node_params
         section_values = declare_robot_section(self)
         path = declare(self, "description_file", "", "URDF to publish (empty: generate)", str)
         self.body_topic = declare(self, "body_topic", topics.STATE_ESTIMATE.name,
@@ -145,7 +146,8 @@ class RobotVizNode(Node):
             self.create_subscription(PointCloud2, topic.name, callback, topic.qos.profile())
         self.create_subscription(Odometry, topics.GROUND_TRUTH.name, self._on_truth,
                                  topics.GROUND_TRUTH.qos.profile())
-        self._sensor_qos = dataclasses.replace(topics.SENSOR_QOS, depth=1000).profile()
+        self.sensor_qos = dataclasses.replace(topics.SENSOR_QOS, depth=1000).profile()
+        """QoS of the sensor subscriptions."""
         body = topics.BY_NAME[self.body_topic]
         self.create_subscription(Odometry, body.name, self._on_body, body.qos.profile())
         self.create_subscription(PointStamped, topics.PREDICTED_TOUCHDOWN.name,
@@ -179,19 +181,22 @@ class RobotVizNode(Node):
             time.sleep(0.02)
         return True
 
-    def subscribe_sensors(self) -> None:
-        """Subscribe to the sensor topics (polled). Called after
-        :meth:`wait_for_tf_subscribers`: a driver starts once its sensor topics have their
-        subscribers, so a recorder then gets the transforms from the first tick."""
-        qos = self._sensor_qos
+    def sensor_handlers(self) -> dict[str, Handler]:
+        """The sensor topics this node reads, each with its handler of serialized messages."""
         # Raw CDR and struct decoding: two 1 kHz topics cost ~5 us a message this way
-        # instead of ~60 us through rclpy's deserializer; taken once a millisecond by the
-        # node's loop, not a callback a message (polled.py).
-        self.polled.add(JointState, topics.JOINT_STATES.name, self._on_joints, qos)
-        self.polled.add(WrenchStamped, topics.FOOT_FORCE.name, self._on_force, qos)
-        # Not needed for the view, but a driver waits for a number of subscribers on each
-        # sensor topic before its first tick, and this node must count on all three.
-        self.polled.add(Imu, topics.IMU.name, lambda data: None, qos)
+        # instead of ~60 us through rclpy's deserializer.
+        return {topics.JOINT_STATES.name: self._on_joints, topics.FOOT_FORCE.name: self._on_force}
+
+    def subscribe_sensors(self) -> None:
+        """Subscribe to the sensor topics (polled: taken once a millisecond by the node's loop,
+        not a callback a message). Called after :meth:`wait_for_tf_subscribers`: a driver
+        starts once its sensor topics have their subscribers, so a recorder then gets the
+        transforms from the first tick."""
+        # The IMU is not needed for the view, but a driver waits for a number of subscribers
+        # on each sensor topic before its first tick, and this node must count on all three.
+        handlers = {**self.sensor_handlers(), topics.IMU.name: _ignore}
+        for name, handler in handlers.items():
+            self.polled.add(topics.BY_NAME[name].msg_class(), name, handler, self.sensor_qos)
 
     def drain(self, executor, idle_s: float = 0.2, limit_s: float = 1.5) -> None:
         """Process what is still queued (a node behind a finished lockstep run), then wait
@@ -290,6 +295,32 @@ class RobotVizNode(Node):
             self._marker_pub.publish(markers.robot_markers(
                 ns, axial, lateral, self._body, self._predicted, self._measured,
                 self.force_scale))
+
+
+def _ignore(data: bytes) -> None:
+    """Handler of a topic subscribed only to be counted (see :meth:`RobotVizNode.subscribe_sensors`)."""
+
+
+def hosted(params_file: str, polled: PolledSubscriptions) -> RobotVizNode:
+    """A viz node in another node's process (the recorder's, :mod:`monopod_bag.record_node`),
+    reading the sensor messages that process takes.
+
+    Its parameters are the ``monopod_viz`` section of ``params_file`` only (the host's own
+    ``--ros-args`` are not its); ``polled`` is the host's polled subscriptions, which its
+    handlers (:meth:`RobotVizNode.sensor_handlers`) join and which :meth:`~RobotVizNode.drain`
+    then takes. It subscribes to no sensor topic itself: each tick's messages are delivered to
+    the process once, not once to each node (measured on 2 cores: every delivery of the three
+    1 kHz topics to a reader costs the reader ~0.16 of a core, and the writer ~0.05 a reader).
+
+    Raises
+    ------
+    ParamError
+        A bad parameter in its section.
+    """
+    node = RobotVizNode(cli_args=["--ros-args", "--params-file", params_file],
+                        use_global_arguments=False)
+    node.polled = polled
+    return node
 
 
 def _prepare(node: RobotVizNode) -> None:

@@ -74,7 +74,7 @@ def lockstep_bags(tmp_path_factory) -> list[Path]:
         out = tmp_path_factory.mktemp(f"lockstep{run}")
         graph, codes = launch.launch(_scenario(LOCKSTEP_DURATION_S), out, "lockstep",
                                      record=True, domain_id=next(_DOMAINS))
-        assert codes == {"simulator": 0, "controller": 0, "viz": 0, "recorder": 0}, codes
+        assert codes == {"simulator": 0, "controller": 0, "recorder": 0}, codes
         bags.append(graph.files.bag)
     return bags
 

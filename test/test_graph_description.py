@@ -132,8 +132,17 @@ def test_both_launchers_start_the_same_graph(tmp_path, hardware, record, foxglov
             assert scenario_mod.load(mine["scenario"]) == scenario_mod.load(theirs["scenario"])
         if foxglove and role == "foxglove":
             assert mine.pop("port") == 8765 == DEFAULT_PORT   # the launch file: the default
+        if role == "recorder":
+            # the viz node it hosts: the same section, from launch's file or the config's
+            assert mine.keys() >= {"viz_params_file"}, mine
+            sections = [yaml.safe_load(Path(d.pop("viz_params_file")).read_text())[
+                graph_nodes.VIZ_NODE]["ros__parameters"] for d in (mine, theirs)]
+            assert sections[0] == sections[1]
         assert {k: v for k, v in mine.items() if k not in LAUNCH_ONLY} == \
             {k: v for k, v in theirs.items() if k not in LAUNCH_ONLY}, role
-    # the robot's side waits for every sensor subscriber of the graph
+    # the viz node runs in the recorder's process when there is one
+    assert ("viz" in commands) == (not record)
+    # the robot's side waits for every sensor subscriber of the graph: the controller, the
+    # recorder (and its viz node) or the viz node alone, the bridge
     robot = _command_parameters(commands["simulator"], graph.names["simulator"])
-    assert robot["wait_for_subscribers"] == 2 + record + foxglove
+    assert robot["wait_for_subscribers"] == 2 + foxglove

@@ -58,7 +58,7 @@ def test_lockstep_recording_under_cpu_stress_loses_nothing(tmp_path):
                                      domain_id=next(_DOMAINS))
     finally:
         _stop_all(busy)
-    assert codes == {"simulator": 0, "controller": 0, "viz": 0, "recorder": 0}, codes
+    assert codes == {"simulator": 0, "controller": 0, "recorder": 0}, codes
     assert graph.outcome.code == supervisor.EXIT_DONE, graph.outcome
     assert "bag complete" in graph.outcome.message
     assert sensor_gaps(graph.files.bag, 1_000_000, 0, 10_000_000_000) == {}

@@ -161,7 +161,7 @@ def test_launch_bag_check_counts_a_drivers_epoch_ticks_from_its_first(tmp_path):
                 msg.header.stamp = convert.ns_to_time(origin + k * period)
                 if not (t.name == topics.IMU.name and k == n - 1):   # the last IMU lost
                     bag.write_message(t.name, msg, k + 1, k + 1)
-    codes = {"simulator": 0, "controller": 0, "viz": 0, "recorder": 0}
+    codes = {"simulator": 0, "controller": 0, "recorder": 0}
     outcome = launch.conclude(graph, None, codes, record=True)
     assert outcome.code == supervisor.EXIT_BAG_INCOMPLETE, outcome
     assert outcome.message.endswith(f"{topics.IMU.name} 1"), outcome

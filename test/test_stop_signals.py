@@ -61,6 +61,9 @@ def _commands(tmp: Path) -> dict[str, list[str]]:
         "viz": launch.node_command(launch.VIZ_MODULE, "--params-file", str(files.viz_params)),
         "driver": launch.node_command(launch.DRIVER_MODULE, "--params-file",
                                       str(files.driver_params)),
+        # as monopod launch starts it: the viz node in the recorder's process
+        "record_viz": launch.node_command(launch.RECORD_MODULE, "-p", f"output:={tmp}/BAG",
+                                          "-p", f"viz_params_file:={files.viz_params}"),
     }
 
 
@@ -83,9 +86,12 @@ def _signal_node(command: list[str], env: dict[str, str], delay: float,
     return proc.returncode, time.monotonic() - sent, err
 
 
-@pytest.mark.parametrize("node", ["sim", "control", "record", "viz", "driver"])
+NODES = ["sim", "control", "record", "viz", "driver", "record_viz"]
+
+
+@pytest.mark.parametrize("node", NODES)
 def test_node_stops_cleanly_at_any_moment(tmp_path, node):
-    seed = ["sim", "control", "record", "viz", "driver"].index(node)
+    seed = NODES.index(node)
     env = launch.graph_env(next(_DOMAINS), tmp_path)
     commands = _commands(tmp_path)
     runs = []
@@ -290,9 +296,10 @@ def _start_launch(tmp_path: Path, hardware: str = "sim") -> tuple[subprocess.Pop
     return proc, log
 
 
-@pytest.mark.parametrize("role", ["simulator", "viz", "controller", "mock driver"])
+@pytest.mark.parametrize("role", ["simulator", "recorder", "controller", "mock driver"])
 def test_a_node_stopped_by_its_own_signal_is_a_named_failure(tmp_path, role):
-    module = {"simulator": launch.SIM_MODULE, "viz": launch.VIZ_MODULE,
+    # (the recorder's process runs the viz node too)
+    module = {"simulator": launch.SIM_MODULE, "recorder": launch.RECORD_MODULE,
               "controller": launch.CONTROL_MODULE, "mock driver": launch.DRIVER_MODULE}[role]
     hardware = "mock" if role == "mock driver" else "sim"
     proc, log = _start_launch(tmp_path, hardware)
