@@ -129,19 +129,20 @@ def test_launch_file_arguments_all_have_defaults():
 
 def test_launch_nodes_by_hardware(tmp_path):
     assert graph_nodes.default_params_file(tmp_path) == str(tmp_path / "config" / "mars.yaml")
-    sim = graph_nodes.graph_nodes("sim", record=True, bag="/tmp/b")
-    assert [n.executable for n in sim] == ["monopod_record", "monopod_viz", "monopod_control",
-                                           "monopod_sim"]
-    assert sim[0].parameters == {"output": "/tmp/b"} and not sim[0].uses_params_file
-    assert sim[1].parameters == {"wait_for_tf_subscribers": 1}
-    assert sim[-1].ends_run and sim[-1].parameters == {"wait_for_subscribers": 3}
+    sim = graph_nodes.graph_nodes("sim", record=True, bag="/tmp/b", viz_params_file="/tmp/v.yaml")
+    # the viz node runs in the recorder's process, on its sensor subscriptions
+    assert [n.executable for n in sim] == ["monopod_record", "monopod_control", "monopod_sim"]
+    assert sim[0].parameters == {"output": "/tmp/b", "viz_params_file": "/tmp/v.yaml"} \
+        and not sim[0].uses_params_file
+    assert sim[-1].ends_run and sim[-1].parameters == {"wait_for_subscribers": 2}
     mock = graph_nodes.graph_nodes("mock", record=False)
     assert [n.executable for n in mock] == ["monopod_viz", "monopod_control", "monopod_driver"]
+    assert mock[1].parameters == {"wait_for_command_subscribers": 1}
     assert mock[-1].parameters == {"wait_for_subscribers": 2}
     live = graph_nodes.graph_nodes("sim", record=True, foxglove=True)
-    assert [n.executable for n in live] == ["monopod_record", "monopod_viz", "monopod_foxglove",
+    assert [n.executable for n in live] == ["monopod_record", "monopod_foxglove",
                                             "monopod_control", "monopod_sim"]
-    assert live[-1].parameters == {"wait_for_subscribers": 4}
+    assert live[-1].parameters == {"wait_for_subscribers": 3}
     # Every executable the launch file can start is installed.
     assert {n.executable for n in sim + mock} <= EXECUTABLES
     with pytest.raises(ValueError, match="hardware:=real"):
