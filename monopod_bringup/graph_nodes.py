@@ -69,9 +69,9 @@ def graph_nodes(hardware: str, record: bool, bag: str = "",
 
     With a recorder, the viz node runs in the recorder's process (its ``viz_params_file``:
     the viz node's params file ``viz_params_file``; "" runs none), on the sensor messages
-    the recorder takes: one delivery of each 1 kHz message to that process instead of one to each node,
-    the largest per-tick cost of a graph on a small machine (docs/architecture.md, "Realtime
-    mode"). Without one, it is a process of its own.
+    the recorder takes: one delivery of each 1 kHz message to that process instead of one
+    to each node, the largest per-tick cost of a graph on a small machine
+    (docs/architecture.md, "Realtime mode"). Without one, it is a process of its own.
 
     Raises
     ------

@@ -298,7 +298,8 @@ class RobotVizNode(Node):
 
 
 def _ignore(data: bytes) -> None:
-    """Handler of a topic subscribed only to be counted (see :meth:`RobotVizNode.subscribe_sensors`)."""
+    """Handler of a topic subscribed only to be counted
+    (:meth:`RobotVizNode.subscribe_sensors`)."""
 
 
 def hosted(params_file: str, polled: PolledSubscriptions) -> RobotVizNode:
